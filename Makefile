@@ -1,0 +1,41 @@
+# Two commands do everything: `make run` (the whole study) and `make test` (the test suite).
+# Both build .venv from environment.lock when it is missing or older than the lock.
+PYTHON ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+CORES ?= 2
+PROFILE ?=
+export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
+export MPLBACKEND := Agg
+
+.PHONY: run test lint venv dry-run fidelity clean-results test-slurm bench
+
+venv: $(VENV)/.installed
+
+$(VENV)/.installed: environment.lock pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade "pip>=24"
+	$(BIN)/python -m pip install --quiet --require-hashes -r environment.lock
+	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
+	touch $@
+
+run: venv
+	$(BIN)/snakemake -c$(CORES) $(if $(PROFILE),--configfile config/profiles/$(PROFILE).yaml,)
+
+dry-run: venv
+	$(BIN)/snakemake -n -c$(CORES) $(if $(PROFILE),--configfile config/profiles/$(PROFILE).yaml,)
+
+test: venv
+	$(BIN)/python -m pytest -n 2 --dist loadgroup -q
+
+lint: venv
+	$(BIN)/ruff check src tests benchmarks
+
+fidelity: venv
+	$(BIN)/snakemake -c$(CORES) fidelity
+
+bench: venv
+	$(BIN)/python benchmarks/dem_throughput.py
+
+clean-results:
+	rm -rf results logs

@@ -1,0 +1,83 @@
+"""The ``egbm`` command: one subcommand per stage.
+
+Each stage package ``egbm.<stage>`` that offers a command has a module ``egbm.<stage>.cli``
+with ``register(subparsers)``, which adds its subparser and sets ``func`` to a callable taking
+the parsed ``argparse.Namespace`` and returning an exit code. The list below fixes the order
+shown in ``egbm --help``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import os
+import sys
+
+from egbm import __version__
+
+STAGE_COMMANDS = [
+    "egbm.config_cli",
+    "egbm.synth.cli",
+    "egbm.thinsection.cli",
+    "egbm.imaging.cli",
+    "egbm.specimen.cli",
+    "egbm.dem.cli",
+    "egbm.experiments.cli",
+    "egbm.analysis.cli",
+    "egbm.plots.cli",
+]
+
+
+class UserError(Exception):
+    """An error caused by the user's input; printed without a traceback."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="egbm", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"egbm {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="numba threads for the hot kernels (default: NUMBA_NUM_THREADS or 1)")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for mod_name in STAGE_COMMANDS:
+        try:
+            module = importlib.import_module(mod_name)
+        except ModuleNotFoundError as exc:
+            if exc.name and mod_name.startswith(exc.name):
+                continue  # stage not built yet
+            raise
+        module.register(sub)
+    return parser
+
+
+def set_threads(threads: int | None) -> None:
+    """Set numba's thread count (from a rule's ``threads``) before any kernel runs."""
+    if threads is None:
+        threads = int(os.environ.get("EGBM_THREADS", "1"))
+    try:
+        import numba
+
+        numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+    except ImportError:  # pragma: no cover
+        pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0
+    set_threads(args.threads)
+    try:
+        return int(args.func(args) or 0)
+    except (UserError, ValueError, FileNotFoundError) as exc:
+        print(f"egbm {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,124 @@
+"""Atomic writes and provenance, shared by every stage.
+
+Every file a stage writes goes through :func:`atomic_path` (write to a temporary file in the
+same folder, then rename), so an interrupted job never leaves a half-written output that a
+rerun could mistake for a finished one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import subprocess
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from egbm import __version__
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; rename it onto ``path`` only if the block succeeds.
+
+    ``suffix`` defaults to the target's own suffix so that libraries which pick a format by
+    extension (matplotlib, OpenCV, numpy) behave the same.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    suffix = path.suffix if suffix is None else suffix
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{suffix}", dir=path.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.replace(tmp_path, path)
+    finally:
+        if tmp_path.exists():
+            tmp_path.unlink()
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating):
+        return float(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def write_json(path: str | os.PathLike, data: Any) -> None:
+    """Write ``data`` as indented JSON, atomically; numpy scalars and arrays are converted."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=2, default=_json_default, allow_nan=True) + "\n")
+
+
+def write_text(path: str | os.PathLike, text: str) -> None:
+    """Write text atomically."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+
+
+def write_csv(path: str | os.PathLike, frame) -> None:
+    """Write a pandas DataFrame as CSV atomically (no index)."""
+    with atomic_path(path) as tmp:
+        frame.to_csv(tmp, index=False)
+
+
+def save_figure(path: str | os.PathLike, fig, **kwargs) -> None:
+    """Save a matplotlib figure atomically and close it."""
+    import matplotlib.pyplot as plt
+
+    kwargs.setdefault("dpi", 150)
+    kwargs.setdefault("bbox_inches", "tight")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, **kwargs)
+    plt.close(fig)
+
+
+def git_commit(repo: str | os.PathLike | None = None) -> str:
+    """The current git commit of the checkout (``"unknown"`` outside git)."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=repo or Path(__file__).parent,
+                             capture_output=True, text=True, timeout=10, check=True)
+        return out.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def config_hash(config: Any) -> str:
+    """A stable SHA-256 of a JSON-serialisable config."""
+    blob = json.dumps(config, sort_keys=True, default=_json_default).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def provenance(config: Any = None, *, seed: int | None = None, **extra: Any) -> dict:
+    """The provenance block stored beside every result: config hash, seed, version, commit."""
+    prov = {"egbm_version": __version__, "git_commit": git_commit()}
+    if config is not None:
+        prov["config_hash"] = config_hash(config)
+    if seed is not None:
+        prov["seed"] = int(seed)
+    prov.update(extra)
+    return prov
+
+
+def write_provenance(directory: str | os.PathLike, config: Any = None, *, seed: int | None = None,
+                     **extra: Any) -> Path:
+    """Write ``provenance.json`` (resolved config included) into a result directory."""
+    path = Path(directory) / "provenance.json"
+    block = provenance(config, seed=seed, **extra)
+    if config is not None:
+        block["config"] = config
+    write_json(path, block)
+    return path
