@@ -1,0 +1,168 @@
+"""Load, merge and validate the study configuration and the specimen sheet.
+
+The config speaks the paper's units (mm, MPa, GPa, degrees). It is validated against
+``workflow/schemas/config.schema.yaml`` plus the checks a schema cannot express (thresholds in
+order, compositions summing to 100, cross-references between the sheet and the config). Every
+error names the file, the key path, the bad value and what was expected.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+import pandas as pd
+import yaml
+
+SCHEMA_DIR = Path(__file__).resolve().parents[2] / "workflow" / "schemas"
+MINERALS = ("quartz", "kfeldspar", "plagioclase", "biotite")
+
+
+class ConfigError(ValueError):
+    """A config or specimen-sheet value is wrong; the message names file, key and expectation."""
+
+
+def _schema(name: str) -> dict:
+    path = SCHEMA_DIR / name
+    if not path.exists():  # installed without the workflow folder
+        raise FileNotFoundError(f"schema {path} not found")
+    return yaml.safe_load(path.read_text())
+
+
+def deep_merge(base: dict, overlay: dict) -> dict:
+    """Return ``base`` updated recursively by ``overlay`` (overlay wins; dicts merge, rest replace)."""
+    out = copy.deepcopy(base)
+    for key, value in (overlay or {}).items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def _key_path(parts) -> str:
+    return ".".join(str(p) for p in parts) or "<top level>"
+
+
+def _read_yaml(path: Path) -> dict:
+    if not path.exists():
+        raise ConfigError(f"{path}: config file not found")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
+    return data
+
+
+def validate_config(cfg: dict, *, source: str = "config") -> dict:
+    """Validate a merged config dict; return it unchanged or raise :class:`ConfigError`."""
+    validator = jsonschema.Draft202012Validator(_schema("config.schema.yaml"))
+    errors = sorted(validator.iter_errors(cfg), key=lambda e: (len(e.absolute_path), list(map(str, e.absolute_path))))
+    if errors:
+        lines = []
+        for err in errors[:10]:
+            expected = err.schema.get("description") or ""
+            bad = err.instance if not isinstance(err.instance, dict) else "{...}"
+            lines.append(f"  {_key_path(err.absolute_path)}: {err.message} (value {bad!r})"
+                         + (f"; expected {expected}" if expected else ""))
+        more = f"\n  ... and {len(errors) - 10} more" if len(errors) > 10 else ""
+        raise ConfigError(f"{source}: invalid configuration:\n" + "\n".join(lines) + more)
+    _semantic_checks(cfg, source)
+    return cfg
+
+
+def _semantic_checks(cfg: dict, source: str) -> None:
+    for name, photo in cfg["photos"].items():
+        th = photo["thresholds"]
+        if not th["L_biotite_quartz"] < th["L_quartz_feldspar"]:
+            raise ConfigError(
+                f"{source}: photos.{name}.thresholds: L_biotite_quartz ({th['L_biotite_quartz']}) must be "
+                f"below L_quartz_feldspar ({th['L_quartz_feldspar']}); expected biotite < quartz < feldspars in L*")
+        syn = photo.get("synthetic")
+        if syn:
+            _check_composition(syn["composition"], f"{source}: photos.{name}.synthetic.composition")
+    for name, comp in cfg["voronoi"]["compositions"].items():
+        _check_composition(comp, f"{source}: voronoi.compositions.{name}")
+    scb = cfg["scb"]
+    radius = scb["diameter_mm"] / 2
+    beta = scb["notch_length_mm"] / radius
+    if not beta < 1:
+        raise ConfigError(f"{source}: scb.notch_length_mm ({scb['notch_length_mm']}) must be shorter than the "
+                          f"radius ({radius} mm); expected 0.4 <= a/R <= 0.6 for the ISRM formula")
+    if not scb["span_mm"] < scb["diameter_mm"]:
+        raise ConfigError(f"{source}: scb.span_mm ({scb['span_mm']}) must be below the diameter "
+                          f"({scb['diameter_mm']} mm); expected 0.5 <= s/2R <= 0.8")
+
+
+def _check_composition(comp: dict, where: str) -> None:
+    total = sum(comp.values())
+    if not math.isclose(total, 100.0, abs_tol=0.05):
+        raise ConfigError(f"{where}: mineral contents sum to {total:g} %; expected 100 % "
+                          f"(quartz + kfeldspar + plagioclase + biotite)")
+
+
+def load_config(path: str | Path, *overlays: str | Path, extra: dict | None = None) -> dict:
+    """Read ``path``, apply overlay files and an ``extra`` dict in order, validate, return the dict."""
+    path = Path(path)
+    cfg = _read_yaml(path)
+    sources = [str(path)]
+    for overlay in overlays:
+        cfg = deep_merge(cfg, _read_yaml(Path(overlay)))
+        sources.append(str(overlay))
+    if extra:
+        cfg = deep_merge(cfg, extra)
+    return validate_config(cfg, source=" + ".join(sources))
+
+
+SHEET_COLUMNS = ["id", "kind", "photo", "centre_x_mm", "centre_y_mm", "rotation_deg", "voronoi"]
+
+
+def load_specimens(path: str | Path, cfg: dict) -> pd.DataFrame:
+    """Read and validate the specimen sheet against its schema and the config; index by ``id``."""
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"{path}: specimen sheet not found")
+    sheet = pd.read_csv(path, sep="\t", dtype={"id": str, "kind": str, "photo": str, "voronoi": str},
+                        comment="#", skip_blank_lines=True)
+    missing = [c for c in ("id", "kind") if c not in sheet.columns]
+    if missing:
+        raise ConfigError(f"{path}: missing column(s) {missing}; expected columns {SHEET_COLUMNS}")
+    validator = jsonschema.Draft202012Validator(_schema("specimens.schema.yaml"))
+    for row_no, row in enumerate(sheet.to_dict("records"), start=2):
+        clean = {k: (None if (isinstance(v, float) and math.isnan(v)) else v) for k, v in row.items()}
+        for key in ("centre_x_mm", "centre_y_mm", "rotation_deg"):
+            if isinstance(clean.get(key), int):
+                clean[key] = float(clean[key])
+        if isinstance(clean.get("seed"), float):
+            clean["seed"] = int(clean["seed"])
+        for err in validator.iter_errors(clean):
+            raise ConfigError(f"{path}: line {row_no} (specimen {clean.get('id')!r}): "
+                              f"{_key_path(err.absolute_path)}: {err.message}")
+        if clean["kind"] == "image" and clean["photo"] not in cfg["photos"]:
+            raise ConfigError(f"{path}: line {row_no} (specimen {clean['id']!r}): photo {clean['photo']!r} "
+                              f"is not a key of config photos; expected one of {sorted(cfg['photos'])}")
+        if clean["kind"] == "voronoi" and clean["voronoi"] not in cfg["voronoi"]["compositions"]:
+            raise ConfigError(f"{path}: line {row_no} (specimen {clean['id']!r}): voronoi "
+                              f"{clean['voronoi']!r} is not a key of config voronoi.compositions; "
+                              f"expected one of {sorted(cfg['voronoi']['compositions'])}")
+    dup = sheet["id"][sheet["id"].duplicated()].tolist()
+    if dup:
+        raise ConfigError(f"{path}: duplicate specimen id(s) {dup}; expected unique ids")
+    sheet = sheet.set_index("id", drop=False)
+    ids = set(sheet.index)
+    for key in ("dfn_off",):
+        for sid in cfg["ablation"][key]:
+            if sid not in ids:
+                raise ConfigError(f"config: ablation.{key}: specimen {sid!r} is not in {path}; "
+                                  f"expected ids from the sheet")
+    for sid in cfg["ablation"]["alpha_sweep"]["specimens"]:
+        if sid not in ids:
+            raise ConfigError(f"config: ablation.alpha_sweep.specimens: specimen {sid!r} is not in {path}")
+    return sheet

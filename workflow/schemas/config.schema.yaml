@@ -1,0 +1,219 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: egbm study configuration
+description: Every key of config/config.yaml, with its unit. Units are the paper's (mm, MPa, GPa, deg).
+type: object
+additionalProperties: false
+$defs:
+  positive: {type: number, exclusiveMinimum: 0}
+  nonneg: {type: number, minimum: 0}
+  fraction: {type: number, minimum: 0, maximum: 1}
+  seed: {type: integer, minimum: 0}
+  composition:
+    description: mineral content in percent; the four values sum to 100
+    type: object
+    additionalProperties: false
+    propertyNames: {enum: [quartz, kfeldspar, plagioclase, biotite]}
+    required: [quartz, kfeldspar, plagioclase, biotite]
+    properties:
+      quartz: {type: number, minimum: 0, maximum: 100}
+      kfeldspar: {type: number, minimum: 0, maximum: 100}
+      plagioclase: {type: number, minimum: 0, maximum: 100}
+      biotite: {type: number, minimum: 0, maximum: 100}
+  mineral_params:
+    type: object
+    additionalProperties: false
+    required: [density_kg_m3, friction, contact_kn_ks, contact_modulus_gpa, pb_radius_multiplier, pb_kn_ks,
+               pb_modulus_gpa, pb_tensile_mpa, pb_cohesion_mpa, pb_friction_deg]
+    properties:
+      density_kg_m3: {description: particle density (kg/m3), $ref: "#/$defs/positive"}
+      friction: {description: particle friction coefficient, $ref: "#/$defs/nonneg"}
+      contact_kn_ks: {description: contact normal-to-shear stiffness ratio, $ref: "#/$defs/positive"}
+      contact_modulus_gpa: {description: particle-particle contact modulus (GPa), $ref: "#/$defs/positive"}
+      pb_radius_multiplier: {description: parallel-bond radius multiplier, $ref: "#/$defs/positive"}
+      pb_kn_ks: {description: parallel-bond normal-to-shear stiffness ratio, $ref: "#/$defs/positive"}
+      pb_modulus_gpa: {description: parallel-bond modulus (GPa), $ref: "#/$defs/positive"}
+      pb_tensile_mpa: {description: parallel-bond tensile strength (MPa), $ref: "#/$defs/positive"}
+      pb_cohesion_mpa: {description: parallel-bond cohesion (MPa), $ref: "#/$defs/positive"}
+      pb_friction_deg: {description: parallel-bond friction angle (deg), type: number, minimum: 0, exclusiveMaximum: 90}
+required: [seeds, photos, imaging, thinsection, scb, particles, microparameters, dfn, dem, loading, circles,
+           specimens, voronoi, ablation, classification]
+properties:
+  seeds:
+    type: object
+    additionalProperties: false
+    required: [synth_thinsections, packing, dfn, voronoi, bootstrap]
+    properties:
+      synth_thinsections: {$ref: "#/$defs/seed"}
+      packing: {$ref: "#/$defs/seed"}
+      dfn: {$ref: "#/$defs/seed"}
+      voronoi: {$ref: "#/$defs/seed"}
+      bootstrap: {$ref: "#/$defs/seed"}
+  photos:
+    type: object
+    minProperties: 1
+    propertyNames: {pattern: "^[A-Za-z0-9_.-]+$"}
+    additionalProperties:
+      type: object
+      additionalProperties: false
+      required: [file, pixel_size_mm, thresholds]
+      properties:
+        file: {description: path of the sRGB photograph (PNG/JPEG/TIFF, 8-bit RGB), type: string, minLength: 1}
+        pixel_size_mm: {description: pixel size (mm per pixel), $ref: "#/$defs/positive"}
+        thresholds:
+          description: Table 1 segmentation thresholds (L* in 0-100, b* signed)
+          type: object
+          additionalProperties: false
+          required: [L_biotite_quartz, L_quartz_feldspar, b_kfeldspar]
+          properties:
+            L_biotite_quartz: {type: number, minimum: 0, maximum: 100}
+            L_quartz_feldspar: {type: number, minimum: 0, maximum: 100}
+            b_kfeldspar: {type: number, minimum: -128, maximum: 128}
+        synthetic:
+          description: generate a stand-in photograph at `file`
+          type: object
+          additionalProperties: false
+          required: [seed, index, composition]
+          properties:
+            seed: {$ref: "#/$defs/seed"}
+            index: {description: which Table 1 specimen the stand-in imitates (1-4), type: integer, minimum: 1, maximum: 4}
+            composition: {$ref: "#/$defs/composition"}
+  imaging:
+    type: object
+    additionalProperties: false
+    required: [median_radius_px, min_speck_area_px, simplify_tolerance_px, auto_thresholds]
+    properties:
+      median_radius_px: {description: median filter radius (px; kernel 2r+1), type: integer, minimum: 0}
+      min_speck_area_px: {description: smallest kept region (px), type: integer, minimum: 0}
+      simplify_tolerance_px: {description: boundary simplification tolerance (px), $ref: "#/$defs/nonneg"}
+      auto_thresholds: {type: boolean}
+  thinsection:
+    type: object
+    additionalProperties: false
+    required: [traces, traces_format, traces_unit, areas, synthetic, bootstrap_samples]
+    properties:
+      traces: {type: string, minLength: 1}
+      traces_format: {enum: [csv, fracpaq, geojson]}
+      traces_unit: {enum: [mm, m, um]}
+      areas: {type: string, minLength: 1}
+      synthetic: {type: boolean}
+      bootstrap_samples: {type: integer, minimum: 0}
+  scb:
+    type: object
+    additionalProperties: false
+    required: [diameter_mm, notch_length_mm, notch_width_mm, span_mm, thickness_m, roller_radius_mm]
+    properties:
+      diameter_mm: {$ref: "#/$defs/positive"}
+      notch_length_mm: {$ref: "#/$defs/positive"}
+      notch_width_mm: {$ref: "#/$defs/positive"}
+      span_mm: {$ref: "#/$defs/positive"}
+      thickness_m: {$ref: "#/$defs/positive"}
+      roller_radius_mm: {$ref: "#/$defs/positive"}
+  particles:
+    type: object
+    additionalProperties: false
+    required: [r_min_mm, size_ratio]
+    properties:
+      r_min_mm: {description: minimum particle radius (mm), $ref: "#/$defs/positive"}
+      size_ratio: {description: R_max / R_min, type: number, minimum: 1}
+  microparameters:
+    type: object
+    additionalProperties: false
+    required: [minerals, pb_moment_contribution, smooth_joint, parameter_set]
+    properties:
+      minerals:
+        type: object
+        additionalProperties: false
+        propertyNames: {enum: [quartz, kfeldspar, plagioclase, biotite]}
+        required: [quartz, kfeldspar, plagioclase, biotite]
+        properties:
+          quartz: {$ref: "#/$defs/mineral_params"}
+          kfeldspar: {$ref: "#/$defs/mineral_params"}
+          plagioclase: {$ref: "#/$defs/mineral_params"}
+          biotite: {$ref: "#/$defs/mineral_params"}
+      pb_moment_contribution: {$ref: "#/$defs/fraction"}
+      smooth_joint:
+        type: object
+        additionalProperties: false
+        required: [normal_stiffness_factor, shear_stiffness_factor, tensile_mpa, cohesion_mpa, friction_deg, friction_coefficient]
+        properties:
+          normal_stiffness_factor: {$ref: "#/$defs/positive"}
+          shear_stiffness_factor: {$ref: "#/$defs/positive"}
+          tensile_mpa: {$ref: "#/$defs/positive"}
+          cohesion_mpa: {$ref: "#/$defs/positive"}
+          friction_deg: {type: number, minimum: 0, exclusiveMaximum: 90}
+          friction_coefficient: {$ref: "#/$defs/nonneg"}
+      parameter_set: {description: "table_a1 or a path to a calibrated parameter YAML", type: string, minLength: 1}
+  dfn:
+    type: object
+    additionalProperties: false
+    required: [enabled, minerals, weakening_factor]
+    properties:
+      enabled: {type: boolean}
+      minerals:
+        type: array
+        items: {enum: [quartz, kfeldspar, plagioclase, biotite]}
+        uniqueItems: true
+      weakening_factor: {description: "alpha_m in [0, 1]", $ref: "#/$defs/fraction"}
+  dem:
+    type: object
+    additionalProperties: false
+    required: [damping, timestep_safety, density_scale]
+    properties:
+      damping: {description: "local damping coefficient in [0, 1)", type: number, minimum: 0, exclusiveMaximum: 1}
+      timestep_safety: {description: fraction of the critical time step, type: number, exclusiveMinimum: 0, maximum: 1}
+      density_scale: {type: number, minimum: 1}
+  loading:
+    type: object
+    additionalProperties: false
+    required: [rate_m_s, stop_post_peak_fraction, max_displacement_mm, record_every_steps, checkpoint_every_steps]
+    properties:
+      rate_m_s: {$ref: "#/$defs/positive"}
+      stop_post_peak_fraction: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+      max_displacement_mm: {$ref: "#/$defs/positive"}
+      record_every_steps: {type: integer, minimum: 1}
+      checkpoint_every_steps: {type: integer, minimum: 1}
+  circles:
+    type: object
+    additionalProperties: false
+    required: [diameter_mm, column_offsets_mm, support_columns]
+    properties:
+      diameter_mm: {$ref: "#/$defs/positive"}
+      column_offsets_mm: {type: array, items: {type: number}}
+      support_columns: {type: boolean}
+  specimens: {description: path of the specimen sheet (TSV), type: string}
+  voronoi:
+    type: object
+    additionalProperties: false
+    required: [compositions, composition_tolerance_pct]
+    properties:
+      compositions: {type: object, additionalProperties: {$ref: "#/$defs/composition"}}
+      composition_tolerance_pct: {$ref: "#/$defs/positive"}
+  ablation:
+    type: object
+    additionalProperties: false
+    required: [dfn_off, alpha_sweep]
+    properties:
+      dfn_off: {type: array, items: {type: string}, uniqueItems: true}
+      alpha_sweep:
+        type: object
+        additionalProperties: false
+        required: [values, specimens]
+        properties:
+          values: {type: array, items: {$ref: "#/$defs/fraction"}, uniqueItems: true}
+          specimens: {type: array, items: {type: string}, uniqueItems: true}
+  classification:
+    type: object
+    additionalProperties: false
+    required: [k_ic_lab_mpa_sqrt_m, cutoff_rule, k_norm_cutoff, cit_cutoff, sensitivity]
+    properties:
+      k_ic_lab_mpa_sqrt_m: {$ref: "#/$defs/positive"}
+      cutoff_rule: {enum: [median, fixed]}
+      k_norm_cutoff: {$ref: "#/$defs/positive"}
+      cit_cutoff: {$ref: "#/$defs/fraction"}
+      sensitivity: {type: number, minimum: 0, maximum: 1}
+  calibration:
+    type: object
+    additionalProperties: false
+    properties:
+      specimen: {type: string}
+      k_ic_target_mpa_sqrt_m: {$ref: "#/$defs/positive"}
