@@ -1,0 +1,377 @@
+"""Read and write model files (``egbm-model`` NPZ, docs/model-format.md).
+
+:func:`save_model` validates every array and writes the archive atomically; :func:`load_model`
+reads one back, fills the optional keys and refuses any other format version. Both raise
+``ValueError`` naming the file and the offending key.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+
+from egbm.io import atomic_path
+
+FORMAT = "egbm-model"
+FORMAT_VERSION = 1
+
+MODEL_LINEAR = 0
+MODEL_PBOND = 1
+MODEL_SJOINT = 2
+
+# key -> (dtype, trailing shape, row group): row group "N" particles, "C" contacts, "M" minerals (5)
+_PARTICLE_KEYS = {
+    "particle_pos": (np.float64, (2,)),
+    "particle_radius": (np.float64, ()),
+    "particle_density": (np.float64, ()),
+    "particle_mineral": (np.int8, ()),
+    "particle_grain": (np.int32, ()),
+}
+_CONTACT_KEYS = {
+    "contact_i": (np.int32, ()),
+    "contact_j": (np.int32, ()),
+    "contact_model": (np.int8, ()),
+    "contact_kn": (np.float64, ()),
+    "contact_ks": (np.float64, ()),
+    "contact_mu": (np.float64, ()),
+    "pb_kn": (np.float64, ()),
+    "pb_ks": (np.float64, ()),
+    "pb_radius": (np.float64, ()),
+    "pb_ten": (np.float64, ()),
+    "pb_coh": (np.float64, ()),
+    "pb_fa_deg": (np.float64, ()),
+    "pb_mcf": (np.float64, ()),
+    "sj_kn": (np.float64, ()),
+    "sj_ks": (np.float64, ()),
+    "sj_radius": (np.float64, ()),
+    "sj_ten": (np.float64, ()),
+    "sj_coh": (np.float64, ()),
+    "sj_fa_deg": (np.float64, ()),
+    "sj_mu": (np.float64, ()),
+    "sj_normal": (np.float64, (2,)),
+    "dfn_weakened": (np.bool_, ()),
+    "pb_ten_intact": (np.float64, ()),
+    "pb_coh_intact": (np.float64, ()),
+}
+_MINERAL_KEYS = {
+    "mineral_emod": (np.float64, ()),
+    "mineral_kratio": (np.float64, ()),
+    "mineral_mu": (np.float64, ()),
+}
+_EXTRA_KEYS = {"dfn_traces": (np.float64, (4,)), "grain_edges": (np.float64, (4,))}
+
+#: contact keys a writer may leave out: filled with these values (or from another key)
+_CONTACT_DEFAULTS = {
+    "pb_kn": 0.0, "pb_ks": 0.0, "pb_radius": 0.0, "pb_ten": 0.0, "pb_coh": 0.0,
+    "pb_fa_deg": 0.0, "pb_mcf": 1.0, "sj_kn": 0.0, "sj_ks": 0.0, "sj_radius": 0.0,
+    "sj_ten": 0.0, "sj_coh": 0.0, "sj_fa_deg": 0.0, "sj_mu": 0.0, "dfn_weakened": False,
+}
+_REQUIRED_PB = ("pb_kn", "pb_ks", "pb_radius", "pb_ten", "pb_coh", "pb_fa_deg")
+_REQUIRED_SJ = ("sj_kn", "sj_ks", "sj_radius", "sj_ten", "sj_coh", "sj_fa_deg", "sj_mu", "sj_normal")
+
+
+@dataclass
+class Model:
+    """A validated model: particle, contact and new-contact arrays (SI units), plus metadata.
+
+    Array attributes are named and shaped exactly as the keys of docs/model-format.md
+    (N particles, C contacts, 5 mineral codes). ``meta`` is the parsed ``meta_json``.
+    """
+
+    particle_pos: np.ndarray
+    particle_radius: np.ndarray
+    particle_density: np.ndarray
+    particle_mineral: np.ndarray
+    particle_grain: np.ndarray
+    contact_i: np.ndarray
+    contact_j: np.ndarray
+    contact_model: np.ndarray
+    contact_kn: np.ndarray
+    contact_ks: np.ndarray
+    contact_mu: np.ndarray
+    pb_kn: np.ndarray
+    pb_ks: np.ndarray
+    pb_radius: np.ndarray
+    pb_ten: np.ndarray
+    pb_coh: np.ndarray
+    pb_fa_deg: np.ndarray
+    pb_mcf: np.ndarray
+    sj_kn: np.ndarray
+    sj_ks: np.ndarray
+    sj_radius: np.ndarray
+    sj_ten: np.ndarray
+    sj_coh: np.ndarray
+    sj_fa_deg: np.ndarray
+    sj_mu: np.ndarray
+    sj_normal: np.ndarray
+    dfn_weakened: np.ndarray
+    pb_ten_intact: np.ndarray
+    pb_coh_intact: np.ndarray
+    mineral_emod: np.ndarray
+    mineral_kratio: np.ndarray
+    mineral_mu: np.ndarray
+    dfn_traces: np.ndarray
+    grain_edges: np.ndarray
+    thickness: float = 1.0
+    meta: dict = field(default_factory=dict)
+    source: str = "<memory>"
+
+    @property
+    def n_particles(self) -> int:
+        return int(self.particle_radius.shape[0])
+
+    @property
+    def n_contacts(self) -> int:
+        return int(self.contact_i.shape[0])
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """All array keys of the file format, as a dict."""
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if f.name not in ("thickness", "meta", "source")}
+
+    def copy(self) -> Model:
+        kw = {k: v.copy() for k, v in self.arrays().items()}
+        return Model(**kw, thickness=self.thickness, meta=json.loads(json.dumps(self.meta)),
+                     source=self.source)
+
+
+def _fail(where: str, msg: str) -> None:
+    raise ValueError(f"{where}: {msg}")
+
+
+def _coerce(where: str, key: str, value, dtype, trailing: tuple, rows: int | None) -> np.ndarray:
+    arr = np.asarray(value)
+    kind = np.dtype(dtype).kind
+    ok_kinds = {"f": "biuf", "i": "biu", "u": "biu", "b": "biu"}[kind]
+    if arr.dtype.kind not in ok_kinds and not (arr.dtype.kind == "f" and kind in "iu" and arr.size
+                                               and np.all(arr == np.round(arr))):
+        _fail(where, f"`{key}` has dtype {arr.dtype}, expected {np.dtype(dtype).name}")
+    lead = rows if rows is not None else (arr.shape[0] if arr.ndim else None)
+    expected = (lead,) + trailing
+    if arr.ndim != len(expected) or arr.shape != expected:
+        want = ", ".join(["N" if rows is None else str(rows)] + [str(t) for t in trailing])
+        _fail(where, f"`{key}` has shape {arr.shape}, expected ({want},)")
+    out = arr.astype(dtype, copy=True)
+    if kind in "iu" and not np.array_equal(out, arr):
+        _fail(where, f"`{key}` has values that do not fit {np.dtype(dtype).name}")
+    return out
+
+
+def _check_positive(where: str, key: str, arr: np.ndarray, mask=None, allow_inf=False) -> None:
+    sel = arr if mask is None else arr[mask]
+    bad = ~(sel > 0) | (~np.isfinite(sel) if not allow_inf else np.isnan(sel))
+    if np.any(bad):
+        idx = np.flatnonzero(bad)[0] if mask is None else np.flatnonzero(mask)[np.flatnonzero(bad)[0]]
+        _fail(where, f"`{key}` must be > 0{'' if allow_inf else ' and finite'}; row {idx} is "
+                     f"{arr[idx]!r} ({int(bad.sum())} bad rows)")
+
+
+def validate_arrays(arrays: dict, *, where: str = "<model>") -> dict:
+    """Check and normalise the arrays of a model; return a complete dict (optional keys filled).
+
+    Raises ``ValueError`` naming ``where`` and the key for a missing, ill-shaped or
+    out-of-range array.
+    """
+    a = dict(arrays)
+    for key in ("particle_pos", "particle_radius", "particle_density", "particle_mineral",
+                "contact_i", "contact_j", "contact_model", "contact_kn", "contact_ks", "contact_mu",
+                "mineral_emod", "mineral_kratio", "mineral_mu"):
+        if key not in a:
+            _fail(where, f"missing key `{key}` (see docs/model-format.md)")
+    out: dict = {}
+    n = np.asarray(a["particle_radius"]).shape[0] if np.asarray(a["particle_radius"]).ndim else -1
+    if n <= 0:
+        _fail(where, "`particle_radius` must be a non-empty 1-D array")
+    if "particle_grain" not in a:
+        a["particle_grain"] = np.full(n, -1, np.int32)
+    for key, (dt, tr) in _PARTICLE_KEYS.items():
+        out[key] = _coerce(where, key, a[key], dt, tr, n)
+    c = np.asarray(a["contact_i"]).shape[0] if np.asarray(a["contact_i"]).ndim else -1
+    if c < 0:
+        _fail(where, "`contact_i` must be a 1-D array")
+    model = np.asarray(a["contact_model"])
+    has_pb = bool(np.any(model == MODEL_PBOND))
+    has_sj = bool(np.any(model == MODEL_SJOINT))
+    for key in _REQUIRED_PB if has_pb else ():
+        if key not in a:
+            _fail(where, f"missing key `{key}`, needed because some contact_model is 1")
+    for key in _REQUIRED_SJ if has_sj else ():
+        if key not in a:
+            _fail(where, f"missing key `{key}`, needed because some contact_model is 2")
+    for key, default in _CONTACT_DEFAULTS.items():
+        a.setdefault(key, np.full(c, default))
+    a.setdefault("sj_normal", np.zeros((c, 2)))
+    a.setdefault("pb_ten_intact", np.asarray(a["pb_ten"]))
+    a.setdefault("pb_coh_intact", np.asarray(a["pb_coh"]))
+    for key, (dt, tr) in _CONTACT_KEYS.items():
+        out[key] = _coerce(where, key, a[key], dt, tr, c)
+    for key, (dt, tr) in _MINERAL_KEYS.items():
+        out[key] = _coerce(where, key, a[key], dt, tr, 5)
+    for key, (dt, tr) in _EXTRA_KEYS.items():
+        out[key] = _coerce(where, key, a.get(key, np.zeros((0, 4))), dt, tr, None)
+
+    pos = out["particle_pos"]
+    if not np.all(np.isfinite(pos)):
+        _fail(where, f"`particle_pos` row {np.flatnonzero(~np.isfinite(pos).all(1))[0]} is not finite")
+    _check_positive(where, "particle_radius", out["particle_radius"])
+    _check_positive(where, "particle_density", out["particle_density"])
+    if np.any((out["particle_mineral"] < 0) | (out["particle_mineral"] > 4)):
+        _fail(where, "`particle_mineral` must be a code 0..4 (egbm.minerals)")
+    ci, cj = out["contact_i"], out["contact_j"]
+    if c:
+        if np.any(ci < 0) or np.any(cj >= n):
+            _fail(where, f"`contact_i`/`contact_j` must index particles 0..{n - 1}")
+        bad = np.flatnonzero(ci >= cj)
+        if bad.size:
+            _fail(where, f"`contact_i` < `contact_j` is required; row {bad[0]} has "
+                         f"{ci[bad[0]]}, {cj[bad[0]]}")
+        keys = ci.astype(np.int64) * n + cj
+        if np.unique(keys).size != c:
+            _fail(where, "`contact_i`, `contact_j` hold a duplicate pair")
+    m = out["contact_model"]
+    if np.any((m < 0) | (m > 2)):
+        _fail(where, "`contact_model` must be 0 (linear), 1 (parallel bond) or 2 (smooth joint)")
+    lin = m != MODEL_SJOINT
+    _check_positive(where, "contact_kn", out["contact_kn"], lin)
+    _check_positive(where, "contact_ks", out["contact_ks"], lin)
+    if np.any(out["contact_mu"][lin] < 0) or not np.all(np.isfinite(out["contact_mu"][lin])):
+        _fail(where, "`contact_mu` must be finite and >= 0")
+    pb, sj = m == MODEL_PBOND, m == MODEL_SJOINT
+    for key in ("pb_kn", "pb_ks", "pb_radius"):
+        _check_positive(where, key, out[key], pb)
+    for key in ("pb_ten", "pb_coh"):
+        _check_positive(where, key, out[key], pb, allow_inf=True)
+    for key in ("sj_kn", "sj_ks", "sj_radius"):
+        _check_positive(where, key, out[key], sj)
+    for key in ("sj_ten", "sj_coh"):
+        _check_positive(where, key, out[key], sj, allow_inf=True)
+    for key in ("pb_fa_deg", "sj_fa_deg"):
+        sel = out[key][pb if key.startswith("pb") else sj]
+        if np.any(~np.isfinite(sel) | (sel < 0) | (sel >= 90)):
+            _fail(where, f"`{key}` must lie in [0, 90) degrees")
+    if np.any(out["pb_mcf"][pb] < 0) or np.any(out["pb_mcf"][pb] > 1):
+        _fail(where, "`pb_mcf` must lie in [0, 1]")
+    if np.any(out["sj_mu"][sj] < 0):
+        _fail(where, "`sj_mu` must be >= 0")
+    if np.any(sj):
+        nrm = out["sj_normal"][sj]
+        bad = np.flatnonzero(np.abs(np.hypot(nrm[:, 0], nrm[:, 1]) - 1.0) > 1e-6)
+        if bad.size:
+            _fail(where, f"`sj_normal` must be unit vectors; contact {np.flatnonzero(sj)[bad[0]]} "
+                         f"is {nrm[bad[0]].tolist()}")
+        branch = pos[cj[sj]] - pos[ci[sj]]
+        bad = np.flatnonzero(np.einsum("ij,ij->i", branch, nrm) < 0)
+        if bad.size:
+            _fail(where, f"`sj_normal` must satisfy n.(x_j - x_i) > 0; contact "
+                         f"{np.flatnonzero(sj)[bad[0]]} does not")
+    _check_positive(where, "mineral_emod", out["mineral_emod"][1:])
+    _check_positive(where, "mineral_kratio", out["mineral_kratio"][1:])
+    if np.any(out["mineral_mu"] < 0):
+        _fail(where, "`mineral_mu` must be >= 0")
+    return out
+
+
+def _meta_of(where: str, value) -> dict:
+    if value is None:
+        return {}
+    if isinstance(value, dict):
+        return value
+    try:
+        meta = json.loads(str(np.asarray(value).item() if isinstance(value, np.ndarray) else value))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{where}: `meta_json` is not valid JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        _fail(where, "`meta_json` must be a JSON object")
+    return meta
+
+
+def model_from_arrays(arrays: dict, *, where: str = "<model>") -> Model:
+    """Build a validated :class:`Model` from a dict of arrays (file keys); header keys optional."""
+    arrays = dict(arrays)
+    thickness = float(np.asarray(arrays.pop("thickness", 1.0)))
+    if not (thickness > 0 and np.isfinite(thickness)):
+        _fail(where, f"`thickness` must be > 0 and finite, got {thickness}")
+    meta = _meta_of(where, arrays.pop("meta_json", arrays.pop("meta", None)))
+    arrays.pop("format", None)
+    arrays.pop("format_version", None)
+    unknown = set(arrays) - set(_PARTICLE_KEYS) - set(_CONTACT_KEYS) - set(_MINERAL_KEYS) \
+        - set(_EXTRA_KEYS)
+    if unknown:
+        _fail(where, f"unknown keys {sorted(unknown)} (see docs/model-format.md)")
+    return Model(**validate_arrays(arrays, where=where), thickness=thickness, meta=meta,
+                 source=where)
+
+
+def save_model(path: str | os.PathLike, **arrays) -> Path:
+    """Validate and write a model file atomically (compressed NPZ).
+
+    Parameters
+    ----------
+    path : path-like
+        Target ``.npz`` file.
+    **arrays
+        The keys of docs/model-format.md (SI units). ``thickness`` [m] defaults to 1.0;
+        ``meta_json`` may be a JSON string or a dict (passed as ``meta_json`` or ``meta``);
+        optional keys are filled (zeros for the unused law, ``pb_*_intact`` = current strengths).
+
+    Returns
+    -------
+    Path of the written file.
+
+    Raises
+    ------
+    ValueError
+        Naming the file and the key, for a missing, ill-shaped or out-of-range array.
+    """
+    path = Path(path)
+    model = model_from_arrays(arrays, where=str(path))
+    return write_model(path, model)
+
+
+def write_model(path: str | os.PathLike, model: Model) -> Path:
+    """Write an already validated :class:`Model` atomically."""
+    path = Path(path)
+    payload = model.arrays()
+    payload["format"] = np.array(FORMAT)
+    payload["format_version"] = np.array(FORMAT_VERSION, dtype=np.int64)
+    payload["thickness"] = np.array(float(model.thickness))
+    payload["meta_json"] = np.array(json.dumps(model.meta, sort_keys=True))
+    with atomic_path(path, suffix=".npz") as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **payload)
+    return path
+
+
+def load_model(path: str | os.PathLike) -> Model:
+    """Read and validate a model file.
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``path`` does not exist.
+    ValueError
+        If the file is not an ``egbm-model`` NPZ of version 1 (the message names the file, the
+        version found and the version expected), or a key is missing, ill-shaped or out of range.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"model file {path} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            data = {k: npz[k] for k in npz.files}
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: not a readable NPZ model file ({exc})") from None
+    fmt = str(data.get("format", np.array("<missing>")).item()) if "format" in data else "<missing>"
+    if fmt != FORMAT:
+        _fail(str(path), f"format is {fmt!r}, expected {FORMAT!r}")
+    if "format_version" not in data:
+        _fail(str(path), f"missing `format_version` (this reader reads version {FORMAT_VERSION})")
+    version = int(np.asarray(data["format_version"]))
+    if version != FORMAT_VERSION:
+        _fail(str(path), f"format_version is {version}, but this egbm reads version "
+                         f"{FORMAT_VERSION}; rewrite the file with a matching egbm")
+    return model_from_arrays(data, where=str(path))
