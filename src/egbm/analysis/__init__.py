@@ -1,0 +1,42 @@
+"""Analysis of SCB runs: K_IC, crack initiation, crack types, the main crack, study tables."""
+
+from .cracks import (
+    CRACK_TYPE_LABELS,
+    CRACK_TYPES,
+    classify_cracks,
+    crack_counts,
+    crack_path_distance,
+    dfn_coincidence,
+    first_crack,
+    main_crack,
+    quasi_static_check,
+)
+from .run import analyse_run, write_run_analysis
+from .runio import ScbGeometry, load_model_info, load_run, resolve_geometry
+from .stress import circle_stress_profiles
+from .study import (
+    PAPER_TYPES,
+    ablation_table,
+    alpha_sweep_table,
+    classification_sensitivity,
+    classify_patterns,
+    compare_groups,
+    dfn_quartz_share,
+    read_results,
+    runs_table,
+)
+from .toughness import (
+    LAB_K_IC,
+    scb_fracture_toughness,
+    scb_geometry_factor,
+    scb_peak_load_for_toughness,
+)
+
+__all__ = [
+    "CRACK_TYPES", "CRACK_TYPE_LABELS", "LAB_K_IC", "PAPER_TYPES", "ScbGeometry", "ablation_table",
+    "alpha_sweep_table", "analyse_run", "circle_stress_profiles", "classification_sensitivity",
+    "classify_cracks", "classify_patterns", "compare_groups", "crack_counts", "crack_path_distance",
+    "dfn_coincidence", "dfn_quartz_share", "first_crack", "load_model_info", "load_run", "main_crack",
+    "quasi_static_check", "read_results", "resolve_geometry", "runs_table", "scb_fracture_toughness",
+    "scb_geometry_factor", "scb_peak_load_for_toughness", "write_run_analysis",
+]

@@ -1,0 +1,305 @@
+"""Study-level tables: all runs, DFN ablation, alpha_m sweep, cracking-pattern types, EGBM vs VGBM."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from .cracks import CRACK_TYPES
+from .toughness import LAB_K_IC
+
+#: cracking-pattern types of the paper (section 5.4), by EGBM number
+PAPER_TYPES = {1: 1, 6: 1, 10: 1, 3: 2, 7: 2, 9: 2, 15: 2, 2: 3, 12: 3, 13: 3, 14: 3,
+               4: 4, 5: 4, 8: 4, 11: 4, 16: 4}
+TYPE_NAMES = {1: "high K_IC / high CIT", 2: "high K_IC / low CIT", 3: "low K_IC / high CIT",
+              4: "low K_IC / low CIT"}
+
+RUN_COLUMNS = ["specimen", "kind", "experiment", "alpha_m", "dfn_active", "peak_load_N", "disp_at_peak_m",
+               "k_ic_Pa_sqrt_m", "k_ic_normalised", "crack_initiation_threshold", "first_crack_load_N",
+               "first_crack_type", "first_crack_distance_m", "first_crack_angle_deg", "n_cracks",
+               *[f"n_{t}" for t in CRACK_TYPES], *[f"share_{t}" for t in CRACK_TYPES],
+               "n_intragranular", "n_intergranular", "inter_share", "intra_subvertical_share",
+               "inter_subvertical_share", "n_intra_quartz", "n_intra_quartz_weakened",
+               "share_intra_quartz_weakened", "main_crack_length_m", "main_crack_tortuosity",
+               "main_crack_n_cracks", "main_crack_touches_notch", "qs_rel_diff", "qs_passed",
+               "stop_reason", "run_dir"]
+
+
+def read_results(paths: Iterable[str | Path]) -> list[dict]:
+    """Read per-run result JSON files (from ``egbm analyse run``)."""
+    out = []
+    for p in paths:
+        p = Path(p)
+        if not p.is_file():
+            raise FileNotFoundError(f"{p}: run result not found")
+        data = json.loads(p.read_text())
+        for key in ("specimen", "peak_load_N", "k_ic_Pa_sqrt_m"):
+            if key not in data:
+                raise ValueError(f"{p}: not a run result (no {key!r}); write it with `egbm analyse run`")
+        out.append(data)
+    return out
+
+
+def runs_table(results: Sequence[dict]) -> pd.DataFrame:
+    """One row per run result with the scalar metrics (columns :data:`RUN_COLUMNS`, then tags)."""
+    rows = []
+    for r in results:
+        row = {k: r.get(k) for k in RUN_COLUMNS}
+        main = r.get("main_crack") or {}
+        row["main_crack_length_m"] = main.get("length_m")
+        row["main_crack_tortuosity"] = main.get("tortuosity")
+        row["main_crack_n_cracks"] = main.get("n_cracks")
+        row["main_crack_touches_notch"] = main.get("touches_notch")
+        qs = r.get("quasi_static") or {}
+        row["qs_rel_diff"] = qs.get("rel_diff")
+        row["qs_passed"] = qs.get("passed")
+        for key, value in (r.get("tags") or {}).items():
+            row[f"tag_{key}"] = value
+        rows.append(row)
+    frame = pd.DataFrame(rows)
+    for col in RUN_COLUMNS:
+        if col not in frame.columns:
+            frame[col] = None
+    numeric = [c for c in RUN_COLUMNS if c.startswith(("n_", "share_", "k_ic", "peak", "disp", "main_crack_l",
+                                                        "main_crack_t", "qs_rel", "first_crack_l",
+                                                        "first_crack_d", "first_crack_a", "crack_init",
+                                                        "inter_share", "intra_sub", "inter_sub", "alpha"))]
+    for col in numeric:
+        frame[col] = pd.to_numeric(frame[col], errors="coerce")
+    return frame
+
+
+def _check_unique(frame: pd.DataFrame, name: str) -> None:
+    dup = frame["specimen"][frame["specimen"].duplicated()].tolist()
+    if dup:
+        raise ValueError(f"{name}: specimen(s) {dup} appear more than once")
+
+
+def ablation_table(with_dfn: pd.DataFrame, without_dfn: pd.DataFrame) -> pd.DataFrame:
+    """Per specimen: peak-load change (DFN off vs on) in %, K_IC change, crack-count changes by type.
+
+    ``peak_load_change_pct`` = 100 (P_off - P_on) / P_on, positive when removing the DFN raised the
+    peak load (the paper's +6.62 % for EGBM-5). Count changes are off - on. Only specimens present
+    in both tables are listed; a specimen in ``without_dfn`` but not ``with_dfn`` is an error.
+    """
+    _check_unique(with_dfn, "DFN-on runs")
+    _check_unique(without_dfn, "DFN-off runs")
+    missing = sorted(set(without_dfn["specimen"]) - set(with_dfn["specimen"]))
+    if missing:
+        raise ValueError(f"ablation: DFN-off run(s) {missing} have no DFN-on run to compare with")
+    count_cols = ["n_cracks", *[f"n_{t}" for t in CRACK_TYPES]]
+    keep = ["specimen", "peak_load_N", "k_ic_Pa_sqrt_m", *count_cols]
+    merged = with_dfn[keep].merge(without_dfn[keep], on="specimen", suffixes=("_on", "_off"))
+    out = pd.DataFrame({"specimen": merged["specimen"],
+                        "peak_load_on_N": merged["peak_load_N_on"], "peak_load_off_N": merged["peak_load_N_off"]})
+    out["peak_load_change_pct"] = 100.0 * (merged["peak_load_N_off"] - merged["peak_load_N_on"]) / merged["peak_load_N_on"]
+    out["k_ic_on_Pa_sqrt_m"] = merged["k_ic_Pa_sqrt_m_on"]
+    out["k_ic_off_Pa_sqrt_m"] = merged["k_ic_Pa_sqrt_m_off"]
+    for col in count_cols:
+        out[f"{col}_on"] = merged[f"{col}_on"]
+        out[f"{col}_off"] = merged[f"{col}_off"]
+        out[f"delta_{col}"] = merged[f"{col}_off"] - merged[f"{col}_on"]
+    return out.reset_index(drop=True)
+
+
+def dfn_quartz_share(with_dfn: pd.DataFrame, *, min_quartz_cracks: int = 1,
+                     kind: str | None = "image") -> dict:
+    """Share of intragranular quartz cracks that broke a DFN-weakened bond, pooled.
+
+    Pooled over the runs whose cracks cross quartz, i.e. with at least ``min_quartz_cracks``
+    intragranular quartz cracks (the paper's ~30.7 %, over the EGBMs whose crack crosses quartz).
+    ``kind`` restricts to one specimen kind (None: all).
+
+    Returns
+    -------
+    dict
+        ``share`` (NaN when no run qualifies), ``n_intra_quartz``, ``n_weakened``, ``specimens``
+        (those pooled), ``excluded`` (those without enough quartz cracks), ``per_specimen``.
+    """
+    frame = with_dfn if kind is None else with_dfn[with_dfn["kind"] == kind]
+    n_q = frame["n_intra_quartz"].fillna(0).astype(int)
+    pooled = frame[n_q >= min_quartz_cracks]
+    total = int(pooled["n_intra_quartz"].sum())
+    weak = int(pooled["n_intra_quartz_weakened"].sum())
+    return {"share": weak / total if total else math.nan, "n_intra_quartz": total, "n_weakened": weak,
+            "min_quartz_cracks": min_quartz_cracks, "specimens": pooled["specimen"].tolist(),
+            "excluded": frame.loc[n_q < min_quartz_cracks, "specimen"].tolist(),
+            "per_specimen": {s: (w / q if q else None) for s, w, q in
+                             zip(frame["specimen"], frame["n_intra_quartz_weakened"], frame["n_intra_quartz"])}}
+
+
+def alpha_sweep_table(runs: pd.DataFrame, *, alpha_column: str = "alpha_m") -> pd.DataFrame:
+    """K_IC, peak load and crack counts against alpha_m, one row per (specimen, alpha_m).
+
+    Also ``k_ic_change_pct``: the change of K_IC relative to the specimen's largest alpha_m in the
+    sweep (the least weakened), so the effect of stronger weakening reads directly.
+    """
+    if runs[alpha_column].isna().any():
+        bad = runs.loc[runs[alpha_column].isna(), "specimen"].tolist()
+        raise ValueError(f"alpha sweep: run(s) of {bad} have no {alpha_column!r}; the model meta "
+                         "must give dfn.alpha_m, or tag the run with alpha_m")
+    cols = ["specimen", alpha_column, "peak_load_N", "k_ic_Pa_sqrt_m", "k_ic_normalised", "n_cracks",
+            *[f"n_{t}" for t in CRACK_TYPES], "inter_share", "n_intra_quartz", "n_intra_quartz_weakened",
+            "crack_initiation_threshold", "main_crack_tortuosity"]
+    out = runs[cols].copy().rename(columns={alpha_column: "alpha_m"})
+    dup = out.duplicated(["specimen", "alpha_m"])
+    if dup.any():
+        raise ValueError(f"alpha sweep: duplicate (specimen, alpha_m) rows {out.loc[dup, ['specimen', 'alpha_m']].values.tolist()}")
+    out = out.sort_values(["specimen", "alpha_m"]).reset_index(drop=True)
+    ref = out.loc[out.groupby("specimen")["alpha_m"].idxmax(), ["specimen", "k_ic_Pa_sqrt_m"]]
+    ref = ref.rename(columns={"k_ic_Pa_sqrt_m": "_ref"})
+    out = out.merge(ref, on="specimen")
+    out["k_ic_change_pct"] = 100.0 * (out["k_ic_Pa_sqrt_m"] - out["_ref"]) / out["_ref"]
+    return out.drop(columns="_ref")
+
+
+# --- cracking-pattern types ---------------------------------------------------------------------
+
+
+def pattern_type(k_norm: float, cit: float, *, k_cut: float, cit_cut: float) -> int:
+    """Type 1 high/high, 2 high K / low CIT, 3 low K / high CIT, 4 low/low; 'high' means >= cut."""
+    high_k = k_norm >= k_cut
+    high_c = cit >= cit_cut
+    return {(True, True): 1, (True, False): 2, (False, True): 3, (False, False): 4}[(high_k, high_c)]
+
+
+def cutoffs(frame: pd.DataFrame, *, k_cut: float | None = None, cit_cut: float | None = None) -> dict:
+    """Cut-offs on normalised K_IC and CIT: given numbers, else the median of each axis."""
+    return {"k_cut": float(frame["k_ic_normalised"].median()) if k_cut is None else float(k_cut),
+            "cit_cut": float(frame["crack_initiation_threshold"].median()) if cit_cut is None else float(cit_cut),
+            "k_rule": "median" if k_cut is None else "fixed",
+            "cit_rule": "median" if cit_cut is None else "fixed"}
+
+
+def _paper_number(specimen: str) -> int | None:
+    m = re.fullmatch(r"(?i)\s*egbm[-_ ]?0*(\d+)\s*", str(specimen))
+    return int(m.group(1)) if m else None
+
+
+def _prepare_classification(runs: pd.DataFrame, kind: str | None, lab_k_ic: float) -> pd.DataFrame:
+    frame = runs if kind is None else runs[runs["kind"] == kind]
+    frame = frame.copy()
+    if frame.empty:
+        raise ValueError(f"classification: no runs of kind {kind!r}")
+    frame["k_ic_normalised"] = frame["k_ic_Pa_sqrt_m"] / lab_k_ic
+    bad = frame.loc[frame["crack_initiation_threshold"].isna(), "specimen"].tolist()
+    if bad:
+        raise ValueError(f"classification: run(s) {bad} have no crack initiation threshold (no crack)")
+    _check_unique(frame, "classification")
+    return frame
+
+
+def classify_patterns(runs: pd.DataFrame, *, k_cut: float | None = None, cit_cut: float | None = None,
+                      kind: str | None = "image", lab_k_ic: float = LAB_K_IC) -> tuple[pd.DataFrame, dict]:
+    """Classify runs into the four cracking-pattern types of paper section 5.4.
+
+    Parameters
+    ----------
+    runs : DataFrame
+        :func:`runs_table` rows (one per specimen).
+    k_cut, cit_cut : float, optional
+        Cut-offs on K_IC / lab_k_ic and on the CIT; default the median of each axis.
+    kind : str or None
+        Restrict to one specimen kind (default EGBMs, ``image``).
+    lab_k_ic : float
+        Normalising toughness [Pa m^0.5] (paper 1.279 MPa m^0.5).
+
+    Returns
+    -------
+    table : DataFrame
+        ``specimen``, ``k_ic_normalised``, ``crack_initiation_threshold``, ``type``, ``type_name``,
+        ``paper_type`` (where the id reads EGBM-n).
+    cuts : dict
+        The cut-offs used and their rule.
+    """
+    frame = _prepare_classification(runs, kind, lab_k_ic)
+    cuts = cutoffs(frame, k_cut=k_cut, cit_cut=cit_cut)
+    types = [pattern_type(k, c, k_cut=cuts["k_cut"], cit_cut=cuts["cit_cut"])
+             for k, c in zip(frame["k_ic_normalised"], frame["crack_initiation_threshold"])]
+    out = frame[["specimen", "k_ic_normalised", "crack_initiation_threshold"]].copy()
+    out["type"] = types
+    out["type_name"] = out["type"].map(TYPE_NAMES)
+    out["paper_type"] = [PAPER_TYPES.get(_paper_number(s)) for s in out["specimen"]]
+    out["paper_type"] = out["paper_type"].astype("Int64")
+    return out.reset_index(drop=True), cuts
+
+
+def classification_sensitivity(runs: pd.DataFrame, *, k_cut: float | None = None,
+                               cit_cut: float | None = None, kind: str | None = "image",
+                               lab_k_ic: float = LAB_K_IC, factors=(0.9, 1.1)) -> pd.DataFrame:
+    """How the types change when each cut-off moves by the given factors (default +-10 %).
+
+    Returns one row per scenario (``base``, then each axis x factor): the cut-offs, the count of
+    each type, ``n_changed`` versus the base and ``changes`` ("specimen:old->new; ...").
+    """
+    base, cuts = classify_patterns(runs, k_cut=k_cut, cit_cut=cit_cut, kind=kind, lab_k_ic=lab_k_ic)
+    scenarios = [("base", 1.0, cuts["k_cut"], cuts["cit_cut"])]
+    for f in factors:
+        scenarios.append(("k_cut", f, cuts["k_cut"] * f, cuts["cit_cut"]))
+    for f in factors:
+        scenarios.append(("cit_cut", f, cuts["k_cut"], cuts["cit_cut"] * f))
+    rows = []
+    for axis, factor, kc, cc in scenarios:
+        table, _ = classify_patterns(runs, k_cut=kc, cit_cut=cc, kind=kind, lab_k_ic=lab_k_ic)
+        changed = [(s, int(a), int(b)) for s, a, b in zip(base["specimen"], base["type"], table["type"]) if a != b]
+        row = {"moved": axis, "factor": factor, "k_cut": kc, "cit_cut": cc}
+        for t in (1, 2, 3, 4):
+            row[f"n_type{t}"] = int((table["type"] == t).sum())
+        row["n_changed"] = len(changed)
+        row["changes"] = "; ".join(f"{s}:{a}->{b}" for s, a, b in changed)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+# --- EGBM vs VGBM --------------------------------------------------------------------------------
+
+
+def compare_groups(runs: pd.DataFrame, *, metrics=("k_ic_Pa_sqrt_m", "inter_share"), group_column: str = "kind",
+                   groups=("image", "voronoi"), n_resamples: int = 10000, confidence: float = 0.95,
+                   seed: int = 0) -> pd.DataFrame:
+    """Group means with percentile-bootstrap CIs and a two-sided Mann-Whitney U test.
+
+    For each metric: mean and CI of each group, the difference of means (first - second) with
+    its CI (independent resampling of both groups), U, the p-value (exact for small samples) and
+    the rank-biserial effect size 2U/(n1 n2) - 1. Same inputs and seed give identical numbers.
+    With three VGBMs the bootstrap CI of that group is coarse (few distinct resamples); the table
+    says so through ``n_second``.
+    """
+    first, second = groups
+    rows = []
+    for metric in metrics:
+        if metric not in runs.columns:
+            raise ValueError(f"compare_groups: no column {metric!r}")
+        a = runs.loc[runs[group_column] == first, metric].dropna().to_numpy(float)
+        b = runs.loc[runs[group_column] == second, metric].dropna().to_numpy(float)
+        if len(a) < 2 or len(b) < 2:
+            raise ValueError(f"compare_groups: {metric}: need >= 2 values per group, got "
+                             f"{first}={len(a)}, {second}={len(b)}")
+        rng = np.random.default_rng(seed)
+        ci_a = _boot_ci((a,), np.mean, n_resamples, confidence, rng)
+        ci_b = _boot_ci((b,), np.mean, n_resamples, confidence, rng)
+        ci_d = _boot_ci((a, b), lambda x, y, axis=-1: np.mean(x, axis=axis) - np.mean(y, axis=axis),
+                        n_resamples, confidence, rng)
+        test = stats.mannwhitneyu(a, b, alternative="two-sided")
+        rows.append({"metric": metric, "group_first": first, "group_second": second,
+                     "n_first": len(a), "n_second": len(b),
+                     "mean_first": a.mean(), "ci_low_first": ci_a[0], "ci_high_first": ci_a[1],
+                     "mean_second": b.mean(), "ci_low_second": ci_b[0], "ci_high_second": ci_b[1],
+                     "mean_diff": a.mean() - b.mean(), "ci_low_diff": ci_d[0], "ci_high_diff": ci_d[1],
+                     "mannwhitney_u": float(test.statistic), "p_value": float(test.pvalue),
+                     "rank_biserial": 2.0 * float(test.statistic) / (len(a) * len(b)) - 1.0,
+                     "confidence": confidence, "n_resamples": n_resamples, "seed": seed})
+    return pd.DataFrame(rows)
+
+
+def _boot_ci(samples, statistic, n_resamples, confidence, rng) -> tuple[float, float]:
+    res = stats.bootstrap(samples, statistic, n_resamples=n_resamples, confidence_level=confidence,
+                          method="percentile", vectorized=True, paired=False, rng=rng)
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
