@@ -1,0 +1,71 @@
+"""``egbm stats``: microcrack statistics of thin-section traces (paper section 3)."""
+
+from __future__ import annotations
+
+import logging
+
+logger = logging.getLogger(__name__)
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "stats", help="microcrack counts, P21 and length/orientation fits (paper section 3)",
+        description="Read microcrack traces and mineral areas; write stats.json, table2.csv, "
+                    "traces.csv, Figure 7 and rose diagrams per mineral into --out.")
+    p.add_argument("--traces", required=True, metavar="FILE",
+                   help="traces: CSV (section,mineral,x1,y1,x2,y2), FracPaQ node file, GeoJSON "
+                        "LineStrings or a polyline shapefile")
+    p.add_argument("--format", choices=["csv", "fracpaq", "geojson", "shapefile"], default=None,
+                   help="traces format (default: from the suffix; .txt etc. = fracpaq)")
+    p.add_argument("--unit", choices=["mm", "m", "um", "px"], default="mm",
+                   help="unit of trace (and polygon) coordinates (default mm; px needs "
+                        "--pixel-size-mm)")
+    p.add_argument("--areas", metavar="FILE", default=None,
+                   help="mineral areas: CSV (section,mineral,area_mm2|area_m2|area_um2|area) or "
+                        "GeoJSON polygons (a section boundary; traces are clipped to it)")
+    p.add_argument("--areas-raster", metavar="PNG", default=None,
+                   help="mineral-code label raster (0 outside, 1-4 minerals); area = pixels x "
+                        "pixel area (equation 1)")
+    p.add_argument("--pixel-size-mm", type=float, default=None,
+                   help="pixel side [mm] of --areas-raster (and of traces with --unit px)")
+    p.add_argument("--mineral", default=None,
+                   help="mineral for traces/polygons that carry none (e.g. FracPaQ files)")
+    p.add_argument("--section", default=None, help="section name where the input has none")
+    p.add_argument("--polyline", choices=["trace", "segments"], default="trace",
+                   help="a polyline is one trace with its polyline length (default) or one "
+                        "trace per segment")
+    p.add_argument("--skip-bad-lines", action="store_true",
+                   help="skip unusable lines/features (corrupt, zero length, outside, unknown "
+                        "mineral) and report how many, instead of stopping with the list")
+    p.add_argument("--bootstrap", type=int, default=200, help="bootstrap resamples (default 200)")
+    p.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
+    p.add_argument("--min-fit-count", type=int, default=10,
+                   help="fewest traces of a mineral for its distribution fits (default 10)")
+    p.add_argument("--no-figures", action="store_true", help="skip Figure 7 and rose diagrams")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from egbm.thinsection.stats import microcrack_statistics
+
+    pixel_size = None if args.pixel_size_mm is None else args.pixel_size_mm * 1e-3
+    doc = microcrack_statistics(
+        traces_path=args.traces, out_dir=args.out, areas_path=args.areas,
+        areas_raster_path=args.areas_raster, pixel_size=pixel_size, trace_format=args.format,
+        unit=args.unit, mineral=args.mineral, section=args.section,
+        skip_bad_records=args.skip_bad_lines, polyline=args.polyline,
+        n_bootstrap=args.bootstrap, seed=args.seed, min_fit_count=args.min_fit_count,
+        figures=not args.no_figures)
+    skipped = doc["input"]["skipped"]
+    if skipped["total"]:
+        kinds = ", ".join(f"{k} {v}" for k, v in skipped.items() if k != "total")
+        print(f"skipped {skipped['total']} bad records ({kinds})")
+    for name, block in doc["minerals"].items():
+        if block["count"]:
+            p21 = block["p21_per_mm"]
+            print(f"{name}: {block['count']} traces ({block['percent']:.2f} %), "
+                  f"L = {block['total_length_mm']:.4g} mm, A = {block['area_mm2']:.4g} mm2, "
+                  f"P21 = {p21:.4g} /mm" if p21 is not None else f"{name}: no area")
+    print(f"wrote {args.out}/stats.json")
+    return 0

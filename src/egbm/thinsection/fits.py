@@ -1,0 +1,228 @@
+"""Maximum-likelihood fits of microcrack trace lengths (paper section 3.2, equation 2).
+
+Four candidate models are fitted to lengths in metres: lognormal with location fixed at 0
+(the paper's choice, parameters in natural log of metres), exponential (location 0), Weibull
+(location 0) and a continuous power law above a fitted lower cut-off chosen, as in Clauset,
+Shalizi & Newman (2009), by minimising the Kolmogorov-Smirnov distance of the tail. Every
+parameter gets a seeded percentile bootstrap confidence interval.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import stats
+
+#: the smallest tail a power-law cut-off may leave (Clauset et al. warn that alpha is biased
+#: for small tails; fewer than this many points are never considered)
+MIN_POWER_LAW_TAIL = 10
+
+
+def _ks_distance(sorted_x: np.ndarray, model_cdf: np.ndarray) -> float:
+    """Two-sided KS distance between the empirical CDF of sorted data and model CDF values."""
+    n = sorted_x.size
+    upper = np.arange(1, n + 1) / n
+    lower = np.arange(0, n) / n
+    return float(max(np.max(upper - model_cdf), np.max(model_cdf - lower)))
+
+
+def _aic(log_likelihood: float, n_params: int) -> float:
+    return 2.0 * n_params - 2.0 * log_likelihood
+
+
+def fit_lognormal(lengths: np.ndarray) -> dict:
+    """Lognormal MLE with location 0: ``mu`` and ``sigma`` of ln(length / 1 m)."""
+    logs = np.log(lengths)
+    mu = float(np.mean(logs))
+    sigma = float(np.std(logs))  # the MLE (ddof=0), as scipy.stats.lognorm.fit(floc=0)
+    dist = stats.lognorm(s=sigma, scale=math.exp(mu))
+    ll = float(np.sum(dist.logpdf(lengths)))
+    x = np.sort(lengths)
+    return {"mu": mu, "sigma": sigma, "mean_m": float(dist.mean()), "median_m": math.exp(mu),
+            "log_likelihood": ll, "n_params": 2, "aic": _aic(ll, 2),
+            "ks": _ks_distance(x, dist.cdf(x))}
+
+
+def fit_exponential(lengths: np.ndarray) -> dict:
+    """Exponential MLE with location 0: rate ``lambda_per_m`` = 1 / mean length."""
+    loc, scale = stats.expon.fit(lengths, floc=0.0)
+    dist = stats.expon(loc=loc, scale=scale)
+    ll = float(np.sum(dist.logpdf(lengths)))
+    x = np.sort(lengths)
+    return {"lambda_per_m": 1.0 / scale, "scale_m": float(scale), "log_likelihood": ll,
+            "n_params": 1, "aic": _aic(ll, 1), "ks": _ks_distance(x, dist.cdf(x))}
+
+
+def fit_weibull(lengths: np.ndarray) -> dict:
+    """Weibull MLE with location 0: ``shape`` k and ``scale_m``."""
+    shape, _, scale = stats.weibull_min.fit(lengths, floc=0.0)
+    dist = stats.weibull_min(shape, loc=0.0, scale=scale)
+    ll = float(np.sum(dist.logpdf(lengths)))
+    x = np.sort(lengths)
+    return {"shape": float(shape), "scale_m": float(scale), "log_likelihood": ll, "n_params": 2,
+            "aic": _aic(ll, 2), "ks": _ks_distance(x, dist.cdf(x))}
+
+
+#: empirical-CDF conventions of the cut-off search: the full two-sided KS distance, or the
+#: left-limit ECDF only (i/n at the i-th smallest point), as the ``powerlaw`` package
+#: (Alstott et al. 2014) and hence fractopo compute it
+KS_CONVENTIONS = ("two_sided", "powerlaw_package")
+
+
+def _power_law_scan(sorted_x: np.ndarray, min_tail: int,
+                    ks_convention: str = "two_sided") -> tuple[int, float, float]:
+    """Index of the best cut-off, its alpha and its tail KS distance (vectorised by blocks)."""
+    if ks_convention not in KS_CONVENTIONS:
+        raise ValueError(f"ks_convention {ks_convention!r}; expected one of {KS_CONVENTIONS}")
+    n = sorted_x.size
+    logs = np.log(sorted_x)
+    suffix_log_sum = np.cumsum(logs[::-1])[::-1]
+    # candidates: distinct values leaving at least min_tail points at or above them
+    first_of_value = np.r_[True, sorted_x[1:] > sorted_x[:-1]]
+    candidates = np.flatnonzero(first_of_value & (n - np.arange(n) >= min_tail))
+    candidates = candidates[sorted_x[candidates] > 0]
+    if candidates.size == 0:
+        raise ValueError(f"power law: need at least {min_tail} positive lengths, got {n}")
+    tail_n = n - candidates
+    denom = suffix_log_sum[candidates] - tail_n * logs[candidates]
+    with np.errstate(divide="ignore"):
+        alphas = 1.0 + tail_n / denom
+    best = (np.inf, -1, np.nan)
+    block = max(1, 4_000_000 // n)
+    cols = np.arange(n)
+    for start in range(0, candidates.size, block):
+        idx = candidates[start:start + block]
+        alpha = alphas[start:start + block]
+        tn = tail_n[start:start + block]
+        # rows: candidate cut-offs; columns: data points (masked below the cut-off)
+        rank = cols[None, :] - idx[:, None]
+        valid = rank >= 0
+        ratio = np.where(valid, sorted_x[None, :] / sorted_x[idx][:, None], 1.0)
+        model = 1.0 - ratio ** (1.0 - alpha[:, None])
+        lower = model - rank / tn[:, None]
+        if ks_convention == "two_sided":
+            gap = np.maximum((rank + 1) / tn[:, None] - model, lower)
+        else:
+            gap = np.abs(lower)
+        dist = np.where(valid, gap, -np.inf).max(axis=1)
+        dist[~np.isfinite(alpha)] = np.inf
+        j = int(np.argmin(dist))
+        if dist[j] < best[0]:
+            best = (float(dist[j]), int(idx[j]), float(alpha[j]))
+    ks, index, alpha = best
+    return index, alpha, ks
+
+
+def fit_power_law(lengths: np.ndarray, *, min_tail: int = MIN_POWER_LAW_TAIL,
+                  ks_convention: str = "two_sided") -> dict:
+    """Continuous power law p(x) = (alpha-1)/x_min (x/x_min)^-alpha above a fitted cut-off.
+
+    The cut-off ``xmin_m`` minimises the KS distance between the tail and its own MLE fit
+    (Clauset et al. 2009, section 3.3). Log-likelihood, AIC and KS refer to the tail only
+    (``n_tail`` points), so they are not comparable with the full-range models.
+    ``ks_convention="powerlaw_package"`` selects the cut-off the way the ``powerlaw`` package
+    does (left-limit empirical CDF), which reproduces fractopo's published values.
+    """
+    x = np.sort(np.asarray(lengths, dtype=float))
+    index, alpha, ks = _power_law_scan(x, min_tail, ks_convention)
+    xmin = float(x[index])
+    tail = x[index:]
+    ll = float(np.sum(np.log((alpha - 1.0) / xmin) - alpha * np.log(tail / xmin)))
+    return {"alpha": alpha, "xmin_m": xmin, "n_tail": int(tail.size),
+            "tail_fraction": tail.size / x.size, "alpha_se": (alpha - 1.0) / math.sqrt(tail.size),
+            "log_likelihood": ll, "n_params": 2, "aic": _aic(ll, 2), "ks": ks,
+            "compared_on": "tail (length >= xmin_m) only", "ks_convention": ks_convention}
+
+
+FITTERS = {"lognormal": fit_lognormal, "exponential": fit_exponential, "weibull": fit_weibull,
+           "power_law": fit_power_law}
+#: the parameters that get a bootstrap interval, per model
+BOOTSTRAP_PARAMS = {"lognormal": ("mu", "sigma"), "exponential": ("lambda_per_m",),
+                    "weibull": ("shape", "scale_m"), "power_law": ("alpha", "xmin_m")}
+#: models fitted to the whole sample, ranked against each other by AIC
+FULL_RANGE_MODELS = ("lognormal", "exponential", "weibull")
+
+
+def _bootstrap(lengths: np.ndarray, n_bootstrap: int, seed: int, confidence: float) -> dict:
+    rng = np.random.default_rng(seed)
+    n = lengths.size
+    draws = {model: {p: [] for p in params} for model, params in BOOTSTRAP_PARAMS.items()}
+    for _ in range(n_bootstrap):
+        sample = lengths[rng.integers(0, n, n)]
+        for model, params in BOOTSTRAP_PARAMS.items():
+            try:
+                fit = FITTERS[model](sample)
+            except ValueError:  # e.g. a resample with too few distinct values for a tail
+                continue
+            for p in params:
+                draws[model][p].append(fit[p])
+    tail = (1.0 - confidence) / 2.0
+    out = {}
+    for model, params in draws.items():
+        out[model] = {}
+        for p, values in params.items():
+            values = np.asarray(values)
+            if values.size == 0:
+                out[model][p] = None
+                continue
+            lo, hi = np.quantile(values, [tail, 1.0 - tail])
+            out[model][p] = {"low": float(lo), "high": float(hi), "se": float(np.std(values, ddof=1))
+                             if values.size > 1 else None, "n": int(values.size)}
+    return out
+
+
+def fit_lengths(lengths_m, *, n_bootstrap: int = 200, seed: int = 0,
+                confidence: float = 0.95) -> dict:
+    """Fit all four length models, rank them and bootstrap their parameters.
+
+    Parameters
+    ----------
+    lengths_m : (N,) array_like
+        Trace lengths [m], all > 0.
+    n_bootstrap : int
+        Number of bootstrap resamples (0 disables the intervals).
+    seed : int
+        Seed of the bootstrap resampling; same data and seed give identical intervals.
+    confidence : float
+        Two-sided confidence level of the percentile intervals.
+
+    Returns
+    -------
+    dict
+        ``{"n", "models": {name: {params..., "log_likelihood", "aic", "ks", "ci": {param:
+        {"low", "high", "se", "n"}}}}, "best_by_aic", "best_by_ks", "aic_rank"}``. AIC and KS
+        rankings cover the full-range models (lognormal, exponential, Weibull); the power law is
+        fitted to its tail and reported beside them. A model that cannot be fitted gets
+        ``{"error": message}``.
+
+    Raises
+    ------
+    ValueError
+        If fewer than 2 lengths are given or any length is not finite and positive.
+    """
+    lengths = np.asarray(lengths_m, dtype=float).ravel()
+    if lengths.size < 2:
+        raise ValueError(f"length fits need at least 2 traces, got {lengths.size}")
+    if not np.all(np.isfinite(lengths) & (lengths > 0)):
+        raise ValueError("length fits need finite, positive lengths [m]")
+    models = {}
+    for name, fitter in FITTERS.items():
+        try:
+            models[name] = fitter(lengths)
+        except ValueError as exc:
+            models[name] = {"error": str(exc)}
+    if n_bootstrap > 0:
+        cis = _bootstrap(lengths, n_bootstrap, seed, confidence)
+        for name, ci in cis.items():
+            if "error" not in models[name]:
+                models[name]["ci"] = ci
+    ranked = sorted(FULL_RANGE_MODELS, key=lambda m: models[m]["aic"])
+    best_ks = min(FULL_RANGE_MODELS, key=lambda m: models[m]["ks"])
+    best_aic = models[ranked[0]]["aic"]
+    for m in FULL_RANGE_MODELS:
+        models[m]["delta_aic"] = models[m]["aic"] - best_aic
+    return {"n": int(lengths.size), "mean_m": float(lengths.mean()), "models": models,
+            "aic_rank": ranked, "best_by_aic": ranked[0], "best_by_ks": best_ks,
+            "bootstrap": {"n_resamples": int(n_bootstrap), "seed": int(seed),
+                          "confidence": confidence, "method": "percentile"}}
