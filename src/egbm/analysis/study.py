@@ -141,6 +141,10 @@ def alpha_sweep_table(runs: pd.DataFrame, *, alpha_column: str = "alpha_m") -> p
     Also ``k_ic_change_pct``: the change of K_IC relative to the specimen's largest alpha_m in the
     sweep (the least weakened), so the effect of stronger weakening reads directly.
     """
+    required = ["specimen", alpha_column, "k_ic_Pa_sqrt_m"]
+    missing = [c for c in required if c not in runs.columns]
+    if missing:
+        raise ValueError(f"alpha sweep: runs table lacks {missing}")
     if runs[alpha_column].isna().any():
         bad = runs.loc[runs[alpha_column].isna(), "specimen"].tolist()
         raise ValueError(f"alpha sweep: run(s) of {bad} have no {alpha_column!r}; the model meta "
@@ -148,7 +152,7 @@ def alpha_sweep_table(runs: pd.DataFrame, *, alpha_column: str = "alpha_m") -> p
     cols = ["specimen", alpha_column, "peak_load_N", "k_ic_Pa_sqrt_m", "k_ic_normalised", "n_cracks",
             *[f"n_{t}" for t in CRACK_TYPES], "inter_share", "n_intra_quartz", "n_intra_quartz_weakened",
             "crack_initiation_threshold", "main_crack_tortuosity"]
-    out = runs[cols].copy().rename(columns={alpha_column: "alpha_m"})
+    out = runs[[c for c in cols if c in runs.columns]].copy().rename(columns={alpha_column: "alpha_m"})
     dup = out.duplicated(["specimen", "alpha_m"])
     if dup.any():
         raise ValueError(f"alpha sweep: duplicate (specimen, alpha_m) rows {out.loc[dup, ['specimen', 'alpha_m']].values.tolist()}")
