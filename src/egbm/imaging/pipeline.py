@@ -1,0 +1,324 @@
+"""Photograph to mineral map to watertight grain fabric: the ``egbm segment`` step."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import math
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+import shapely
+
+from egbm.imaging.colour import srgb_to_lab
+from egbm.imaging.enhance import grey_image, remove_specks
+from egbm.imaging.grains import composition, grain_table, label_grains, size_statistics
+from egbm.imaging.photo import read_photo
+from egbm.imaging.segment import Thresholds, auto_thresholds, classify, median_classify
+from egbm.imaging.vectorise import (
+    boundary_segments,
+    check_coverage,
+    pixel_polygons,
+    simplify_coverage,
+)
+from egbm.io import provenance, save_figure
+from egbm.minerals import NAMES
+
+logger = logging.getLogger(__name__)
+
+#: files written by :func:`segment_photo` (figures are added when requested)
+OUTPUT_FILES = ("labels.png", "gray.png", "grains.npz", "fabric.geojson", "boundaries.csv",
+                "grains.csv", "summary.json")
+FIGURE_FILES = ("fig2_lab_channels.png", "fig3_histograms.png", "fig5_processing.png",
+                "figA2_grain_sizes.png")
+
+
+@dataclass
+class SegmentationResult:
+    """Everything :func:`process_photo` computes (pixel coordinates: x = column, y = row)."""
+
+    rgb: np.ndarray                 #: (H, W, 3) uint8 input
+    lab: np.ndarray                 #: (H, W, 3) float32 CIE L*a*b*
+    segmented: np.ndarray           #: (H, W) uint8 codes from the unfiltered channels
+    labels: np.ndarray              #: (H, W) uint8 enhanced codes (median filter + speck removal)
+    grains: np.ndarray              #: (H, W) int32 grain ids 1..n
+    grain_mineral: np.ndarray       #: (n + 1,) uint8 code per grain id
+    polygons: np.ndarray            #: (n,) shapely Polygons, element k is grain k + 1
+    boundaries: dict                #: boundary segments, see vectorise.boundary_segments
+    table: dict                     #: per-grain table, see grains.grain_table
+    summary: dict                   #: the content of summary.json
+    timings_s: dict = field(default_factory=dict)
+
+
+def _check_pixel_size(pixel_size_m) -> float:
+    if pixel_size_m is None:
+        raise ValueError("pixel size: missing; expected a positive number (--pixel-size-mm, "
+                         "config photos.<id>.pixel_size_mm)")
+    try:
+        value = float(pixel_size_m)
+    except (TypeError, ValueError):
+        raise ValueError(f"pixel size: {pixel_size_m!r}; expected a positive number") from None
+    if not math.isfinite(value) or value <= 0:
+        raise ValueError(f"pixel size: {pixel_size_m!r}; expected a positive, finite number")
+    return value
+
+
+def _check_int(name: str, value, minimum: int = 0) -> int:
+    if isinstance(value, bool) or not float(value).is_integer() or value < minimum:
+        raise ValueError(f"{name}: {value!r}; expected an integer >= {minimum}")
+    return int(value)
+
+
+def process_photo(rgb: np.ndarray, *, pixel_size_m: float, thresholds: Thresholds | None = None,
+                  auto: bool = False, median_radius_px: int = 5, min_speck_px: int = 400,
+                  simplify_px: float = 1.5, source: str = "<array>") -> SegmentationResult:
+    """Segment, enhance and vectorise one photograph (all in memory, nothing written).
+
+    Parameters
+    ----------
+    rgb : (H, W, 3) uint8 ndarray
+        sRGB photo.
+    pixel_size_m : float
+        Pixel side in metres (> 0).
+    thresholds : Thresholds, optional
+        Configured thresholds (Table 1). Required unless ``auto``.
+    auto : bool
+        Segment with the automatic thresholds instead (they are always computed and reported).
+    median_radius_px : int
+        Median filter radius r on the L* and b* channels, kernel 2r + 1 (0: none).
+    min_speck_px : int
+        Regions of fewer pixels are reassigned to their dominant neighbour (0: none).
+    simplify_px : float
+        Coverage simplification tolerance in pixels (0: exact pixel outlines).
+    source : str
+        Name of the input, for messages and provenance.
+
+    Returns
+    -------
+    SegmentationResult
+    """
+    pixel_size_m = _check_pixel_size(pixel_size_m)
+    median_radius_px = _check_int("median radius (px)", median_radius_px)
+    min_speck_px = _check_int("min speck area (px)", min_speck_px)
+    simplify_px = float(simplify_px)
+    if not math.isfinite(simplify_px) or simplify_px < 0:
+        raise ValueError(f"simplify tolerance (px): {simplify_px!r}; expected a number >= 0")
+    if thresholds is None and not auto:
+        raise ValueError("thresholds: none given; expected --thresholds L1,L2,B or --auto")
+    timings = {}
+    t0 = time.perf_counter()
+    lab = srgb_to_lab(rgb)
+    lightness, b_star = lab[..., 0], lab[..., 2]
+    timings["lab"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    try:
+        automatic = auto_thresholds(lightness, b_star)
+        auto_error = None
+    except ValueError as exc:
+        if auto:
+            raise ValueError(f"{source}: {exc}") from None
+        automatic, auto_error = None, str(exc)
+    used = automatic["thresholds"] if auto else thresholds
+    timings["auto_thresholds"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    segmented = classify(lightness, b_star, used)
+    filtered = median_classify(lightness, b_star, used, median_radius_px)
+    timings["segment_and_median"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    labels = remove_specks(filtered, min_speck_px)
+    timings["speck_removal"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    grains, grain_mineral = label_grains(labels)
+    table = grain_table(grains, grain_mineral, pixel_size_m)
+    sizes = size_statistics(table)
+    timings["grains_and_statistics"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    exact = pixel_polygons(grains)
+    polygons = simplify_coverage(exact, simplify_px)
+    check_coverage(polygons, grains.shape)
+    grain_ids = np.arange(1, len(polygons) + 1, dtype=np.int32)
+    boundaries = boundary_segments(polygons, grain_ids, grain_mineral)
+    timings["vectorise"] = time.perf_counter() - t0
+
+    h, w = labels.shape
+    counts = {NAMES[c]: int(np.sum(grain_mineral[1:] == c)) for c in NAMES}
+    summary = {
+        "source": source,
+        "image_shape_px": [h, w],
+        "pixel_size_m": pixel_size_m,
+        "thresholds": {
+            "mode": "auto" if auto else "configured",
+            "used": used.as_dict(),
+            "configured": thresholds.as_dict() if thresholds is not None else None,
+            "auto": automatic["thresholds"].as_dict() if automatic else None,
+            "auto_otsu": automatic["otsu"] if automatic else None,
+            "auto_method": automatic["method"] if automatic else None,
+            "auto_error": auto_error,
+        },
+        "parameters": {"median_radius_px": median_radius_px, "median_kernel_px": 2 * median_radius_px + 1,
+                       "median_applied_to": "L* and b* channels before thresholding",
+                       "min_speck_px": min_speck_px, "simplify_px": simplify_px,
+                       "grain_connectivity": "4 (edge neighbours)"},
+        "composition_segmented": composition(segmented),
+        "composition": composition(labels),
+        "grain_counts": {**counts, "all": int(len(polygons))},
+        "size_statistics": sizes,
+        "fabric": {"n_polygons": int(len(polygons)),
+                   "n_vertices": int(shapely.get_num_coordinates(polygons).sum()),
+                   "n_vertices_exact": int(shapely.get_num_coordinates(exact).sum()),
+                   "n_boundary_segments": int(boundaries["x1"].size),
+                   "coverage_valid": True, "area_px2": float(np.sum(shapely.area(polygons)))},
+    }
+    return SegmentationResult(rgb=rgb, lab=lab, segmented=segmented, labels=labels, grains=grains,
+                              grain_mineral=grain_mineral, polygons=polygons, boundaries=boundaries,
+                              table=table, summary=summary, timings_s=timings)
+
+
+def fabric_geojson(polygons: np.ndarray, grain_mineral: np.ndarray) -> str:
+    """GeoJSON FeatureCollection of grain polygons, properties ``grain_id`` and ``mineral`` (code)."""
+    geoms = shapely.to_geojson(polygons)
+    features = [
+        f'{{"type":"Feature","properties":{{"grain_id":{k + 1},"mineral":{int(grain_mineral[k + 1])}}},'
+        f'"geometry":{g}}}' for k, g in enumerate(geoms)]
+    return ('{"type":"FeatureCollection","coordinate_system":"pixel: x = column, y = row, '
+            'image domain [0, W] x [0, H]","features":[\n' + ",\n".join(features) + "\n]}\n")
+
+
+def _write_png(path: Path, image: np.ndarray) -> None:
+    ok = cv2.imwrite(str(path), image)
+    if not ok:
+        raise OSError(f"could not write {path}")
+
+
+def _stage_outputs(result: SegmentationResult, stage: Path, figures: bool) -> list[str]:
+    """Write every output into ``stage``; return the file names."""
+    _write_png(stage / "labels.png", result.labels)
+    _write_png(stage / "gray.png", grey_image(result.labels))
+    np.savez_compressed(stage / "grains.npz", grains=result.grains.astype(np.int32),
+                        labels=result.labels.astype(np.uint8),
+                        pixel_size_m=np.float64(result.summary["pixel_size_m"]),
+                        grain_mineral=result.grain_mineral)
+    (stage / "fabric.geojson").write_text(fabric_geojson(result.polygons, result.grain_mineral))
+    pd.DataFrame(result.boundaries).to_csv(stage / "boundaries.csv", index=False)
+    pd.DataFrame(result.table).to_csv(stage / "grains.csv", index=False)
+    names = list(OUTPUT_FILES)
+    if figures:
+        from egbm.imaging import figures as fg
+
+        th = result.summary["thresholds"]
+        save_figure(stage / "fig2_lab_channels.png", fg.figure_lab_channels(result.rgb, result.lab))
+        save_figure(stage / "fig3_histograms.png",
+                    fg.figure_histograms(result.lab, th["used"], th["configured"], th["auto"]))
+        save_figure(stage / "fig5_processing.png",
+                    fg.figure_processing(result.rgb, result.segmented, result.labels, result.polygons,
+                                         result.grain_mineral))
+        save_figure(stage / "figA2_grain_sizes.png",
+                    fg.figure_grain_sizes(result.table, result.summary["size_statistics"]))
+        names += list(FIGURE_FILES)
+    (stage / "summary.json").write_text(json.dumps(result.summary, indent=2, default=_json_default) + "\n")
+    return names
+
+
+def _json_default(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(type(obj).__name__)
+
+
+def write_outputs(result: SegmentationResult, out_dir: str | os.PathLike, *, figures: bool = True) -> list[Path]:
+    """Write all outputs of one photo into ``out_dir``, all or nothing.
+
+    Files are first written into a hidden staging folder inside ``out_dir``, then renamed into
+    place; if anything fails, files already renamed are put back as they were (earlier versions
+    restored) and the staging folder is removed.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stage = Path(tempfile.mkdtemp(prefix=".segment-staging-", dir=out_dir))
+    backup = stage / ".previous"
+    moved: list[tuple[Path, Path | None]] = []
+    try:
+        names = _stage_outputs(result, stage, figures)
+        backup.mkdir()
+        for name in names:
+            target = out_dir / name
+            previous = None
+            if target.exists():
+                previous = backup / name
+                os.replace(target, previous)
+            moved.append((target, previous))
+            os.replace(stage / name, target)
+        return [out_dir / n for n in names]
+    except BaseException:
+        for target, previous in reversed(moved):
+            if target.exists():
+                target.unlink()
+            if previous is not None and previous.exists():
+                os.replace(previous, target)
+        raise
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def segment_photo(*, photo: str | os.PathLike, out_dir: str | os.PathLike, pixel_size_m: float,
+                  thresholds: Thresholds | None = None, auto: bool = False, median_radius_px: int = 5,
+                  min_speck_px: int = 400, simplify_px: float = 1.5, figures: bool = True) -> dict:
+    """Run the whole imaging step on one photo file and write its outputs (the ``egbm segment`` step).
+
+    Parameters
+    ----------
+    photo : path-like
+        8-bit sRGB photograph.
+    out_dir : path-like
+        Output folder (created). Written: labels.png, gray.png, grains.npz, fabric.geojson,
+        boundaries.csv, grains.csv, summary.json and, with ``figures``, the four figures.
+    pixel_size_m : float
+        Pixel side in metres.
+    thresholds, auto, median_radius_px, min_speck_px, simplify_px
+        See :func:`process_photo`.
+    figures : bool
+        Also draw Figures 2, 3, 5 and A2.
+
+    Returns
+    -------
+    dict
+        The summary written to summary.json.
+    """
+    photo = Path(photo)
+    pixel_size_m = _check_pixel_size(pixel_size_m)
+    rgb = read_photo(photo)
+    result = process_photo(rgb, pixel_size_m=pixel_size_m, thresholds=thresholds, auto=auto,
+                           median_radius_px=median_radius_px, min_speck_px=min_speck_px,
+                           simplify_px=simplify_px, source=str(photo))
+    params = {"photo": str(photo), "pixel_size_m": pixel_size_m,
+              "thresholds": thresholds.as_dict() if thresholds else None, "auto": auto,
+              "median_radius_px": median_radius_px, "min_speck_px": min_speck_px,
+              "simplify_px": simplify_px}
+    result.summary["provenance"] = provenance(params, photo_sha256=_sha256(photo))
+    result.summary["timings_s"] = {k: round(v, 4) for k, v in result.timings_s.items()}
+    write_outputs(result, out_dir, figures=figures)
+    logger.info("%s: %d grains, composition %s", photo, len(result.polygons),
+                {k: round(v, 4) for k, v in result.summary["composition"].items()})
+    return result.summary
