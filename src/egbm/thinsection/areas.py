@@ -46,7 +46,11 @@ def read_areas_csv(path, *, unit: str = "mm") -> AreaTable:
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"areas file not found: {path}")
-    frame = pd.read_csv(path, dtype=str, skipinitialspace=True)
+    try:
+        frame = pd.read_csv(path, dtype=str, skipinitialspace=True)
+    except (pd.errors.EmptyDataError, pd.errors.ParserError) as exc:
+        raise ValueError(f"{path}: not a readable areas CSV ({exc}); expected columns "
+                         "section, mineral, area_mm2") from exc
     frame.columns = [c.strip().lower() for c in frame.columns]
     area_col = next((c for c in AREA_COLUMNS if c in frame.columns), None)
     if area_col is not None:

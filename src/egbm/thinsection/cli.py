@@ -30,6 +30,9 @@ def register(subparsers) -> None:
                    help="pixel side [mm] of --areas-raster (and of traces with --unit px)")
     p.add_argument("--mineral", default=None,
                    help="mineral for traces/polygons that carry none (e.g. FracPaQ files)")
+    p.add_argument("--mineral-map", default=None, metavar="LABEL=MINERAL,...",
+                   help="rename trace labels to minerals, e.g. 'intra-q=quartz,intra-p="
+                        "plagioclase'")
     p.add_argument("--section", default=None, help="section name where the input has none")
     p.add_argument("--polyline", choices=["trace", "segments"], default="trace",
                    help="a polyline is one trace with its polyline length (default) or one "
@@ -49,6 +52,13 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from egbm.thinsection.stats import microcrack_statistics
 
+    mineral_map = None
+    if args.mineral_map:
+        try:
+            mineral_map = dict(item.split("=", 1) for item in args.mineral_map.split(",") if item)
+        except ValueError as exc:
+            raise ValueError(f"--mineral-map {args.mineral_map!r}: expected LABEL=MINERAL pairs "
+                             "separated by commas") from exc
     pixel_size = None if args.pixel_size_mm is None else args.pixel_size_mm * 1e-3
     doc = microcrack_statistics(
         traces_path=args.traces, out_dir=args.out, areas_path=args.areas,
@@ -56,7 +66,7 @@ def run(args) -> int:
         unit=args.unit, mineral=args.mineral, section=args.section,
         skip_bad_records=args.skip_bad_lines, polyline=args.polyline,
         n_bootstrap=args.bootstrap, seed=args.seed, min_fit_count=args.min_fit_count,
-        figures=not args.no_figures)
+        figures=not args.no_figures, mineral_map=mineral_map)
     skipped = doc["input"]["skipped"]
     if skipped["total"]:
         kinds = ", ".join(f"{k} {v}" for k, v in skipped.items() if k != "total")

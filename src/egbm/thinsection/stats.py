@@ -167,7 +167,8 @@ def microcrack_statistics(*, traces_path, out_dir, areas_path=None, areas_raster
                           unit: str = "mm", mineral: str | None = None,
                           section: str | None = None, skip_bad_records: bool = False,
                           polyline: str = "trace", n_bootstrap: int = 200, seed: int = 0,
-                          min_fit_count: int = MIN_FIT_COUNT, figures: bool = True) -> dict:
+                          min_fit_count: int = MIN_FIT_COUNT, figures: bool = True,
+                          mineral_map: dict[str, str] | None = None) -> dict:
     """Thin-section microcrack statistics: read, check, fit, draw, then write everything.
 
     Parameters
@@ -198,6 +199,9 @@ def microcrack_statistics(*, traces_path, out_dir, areas_path=None, areas_raster
         Minimum traces for a mineral's distribution fits.
     figures : bool
         Draw Figure 7 and the rose diagram for each fitted mineral.
+    mineral_map : dict of str -> str, optional
+        Renames trace labels to minerals before checking (e.g. ``{"intra-q": "quartz"}``);
+        unmapped labels that are not mineral names are reported as unknown minerals.
 
     Returns
     -------
@@ -210,6 +214,8 @@ def microcrack_statistics(*, traces_path, out_dir, areas_path=None, areas_raster
                        pixel_size=pixel_size, unit=unit, mineral=mineral, section=section)
     raw = read_traces(traces_path, format=trace_format, scale_m=scale_m, mineral=mineral,
                       section=section, polyline=polyline)
+    if mineral_map:
+        raw.frame["mineral"] = [mineral_map.get(m, m) for m in raw.frame["mineral"]]
     n_read = len(raw.frame) + len({(p.record, p.file) for p in raw.problems})
     pairing = None
     trace_sections = set(raw.frame["section"])
@@ -269,7 +275,8 @@ def microcrack_statistics(*, traces_path, out_dir, areas_path=None, areas_raster
         traces_path=traces_path, areas_path=areas_path, areas_raster_path=areas_raster_path,
         pixel_size=pixel_size, trace_format=trace_format, unit=unit, mineral=mineral,
         section=section, skip_bad_records=skip_bad_records, polyline=polyline,
-        n_bootstrap=n_bootstrap, min_fit_count=min_fit_count).items()}, seed=seed)
+        n_bootstrap=n_bootstrap, min_fit_count=min_fit_count,
+        mineral_map=mineral_map).items()}, seed=seed)
     io.write_json(out_dir / "stats.json", _finite(stats_doc))  # last: its presence means done
     return stats_doc
 
