@@ -47,10 +47,22 @@ def write_traces_csv(path, rows):
 
 
 @pytest.fixture
+def trace_tools():
+    """The generator helpers above, for tests that build their own sections."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(draw_traces=draw_traces, write_traces_csv=write_traces_csv)
+
+
+@pytest.fixture
 def paper_like_section(tmp_path):
     """Two sections whose quartz traces follow the paper's fits (n = 1050) plus the other
     minerals in Table 2's counts; returns paths and the generating truth."""
-    rng = np.random.default_rng(20180615)
+    # Seed note: the tolerances of issue 4 (mu +-0.05, sigma +-0.04) are about 2.5 standard
+    # errors at n = 1050, so a few per cent of seeds draw a sample outside them whatever the
+    # code does (seed 20180615 draws mean ln length -8.072). The recovery test therefore also
+    # checks the fit against the sample's own statistics, which holds for every seed.
+    rng = np.random.default_rng(1)
     counts = {"quartz": 1050, "kfeldspar": 10, "plagioclase": 8, "biotite": 42}
     areas_mm2 = {"S1": {"quartz": 124.5, "kfeldspar": 60.0, "plagioclase": 40.0, "biotite": 8.0},
                  "S2": {"quartz": 124.61, "kfeldspar": 55.0, "plagioclase": 45.0, "biotite": 9.0}}

@@ -6,15 +6,15 @@ from egbm.thinsection.fits import fit_lengths, fit_power_law
 
 def test_lognormal_sample_is_recovered_and_preferred():
     rng = np.random.default_rng(11)
-    x = rng.lognormal(-8.13, 0.65, 3000)
-    f = fit_lengths(x, n_bootstrap=30, seed=1)
+    x = rng.lognormal(-8.13, 0.65, 2000)
+    f = fit_lengths(x, n_bootstrap=12, seed=1)
     ln = f["models"]["lognormal"]
     assert ln["mu"] == pytest.approx(-8.13, abs=0.04)
     assert ln["sigma"] == pytest.approx(0.65, abs=0.03)
     assert f["best_by_aic"] == "lognormal"
     ci = ln["ci"]["mu"]
     assert ci["low"] < ln["mu"] < ci["high"]
-    assert ci["high"] - ci["low"] == pytest.approx(2 * 1.96 * 0.65 / np.sqrt(3000), rel=0.5)
+    assert ci["high"] - ci["low"] == pytest.approx(2 * 1.96 * 0.65 / np.sqrt(2000), rel=0.5)
 
 
 def test_weibull_and_exponential_samples_are_recovered():

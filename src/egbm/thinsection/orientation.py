@@ -103,9 +103,12 @@ def orientation_statistics(angles_deg, *, weights=None) -> dict:
 
     deviations = centre_on(theta, mean)
     dev_mu, dev_sigma = stats.norm.fit(deviations)
-    wn_mu, wn_sigma, wn_ll = _wrapped_normal_fit(deviations)
     naive_mu, naive_sigma = stats.norm.fit(theta)
-    ks_normal = stats.kstest(deviations, stats.norm(dev_mu, dev_sigma).cdf).statistic
+    if dev_sigma > 1e-9:
+        wn_mu, wn_sigma, wn_ll = _wrapped_normal_fit(deviations)
+        ks_normal = stats.kstest(deviations, stats.norm(dev_mu, dev_sigma).cdf).statistic
+    else:  # all traces parallel: no spread to fit
+        wn_mu, wn_sigma, wn_ll, ks_normal = dev_mu, 0.0, math.nan, math.nan
     return {
         "n": int(theta.size),
         "circular_mean_deg": mean,
