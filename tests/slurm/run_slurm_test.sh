@@ -1,0 +1,145 @@
+#!/usr/bin/env bash
+# The real-Slurm test: start a single-node Slurm on localhost, run a workflow once locally and
+# once through `snakemake --executor slurm --workflow-profile profiles/slurm`, check that every
+# job of the second run went through Slurm and that both runs wrote identical results, then stop
+# the cluster. Bounded in time; cleans up (cluster, scratch copies) on every exit path.
+#
+#   tests/slurm/run_slurm_test.sh                  # the toy workflow in tests/slurm/toy
+#   tests/slurm/run_slurm_test.sh workflow [TARGET ...]
+#                                                  # the real workflow, quick profile; TARGET
+#                                                  # defaults to the workflow's default target
+# Environment:
+#   EGBM_SLURM_RUN_TIMEOUT  seconds allowed for each of the two workflow runs (default 1800)
+#   EGBM_SLURM_CONFIGFILE   config overlay for `workflow` (default config/profiles/quick.yaml)
+#   EGBM_SLURM_COMPARE      paths compared between the runs (default "results")
+#   EGBM_SLURM_REPORT       write a JSON summary (timings, job counts, verdict) to this file
+#   EGBM_SLURM_KEEP=1       keep the scratch copies (their path is printed) for inspection
+#   EGBM_SLURM_SNAKEMAKE    the snakemake to use (default: .venv/bin/snakemake of this repo)
+# Exit status: 0 results equal, 1 a run failed or results differ, 2 bad usage / setup.
+set -euo pipefail
+
+repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
+mode="${1:-toy}"
+shift || true
+targets=("$@")
+run_timeout="${EGBM_SLURM_RUN_TIMEOUT:-1800}"
+compare_paths="${EGBM_SLURM_COMPARE:-results}"
+snakemake="${EGBM_SLURM_SNAKEMAKE:-$repo/.venv/bin/snakemake}"
+python="$(dirname "$snakemake")/python"
+t_start=$SECONDS
+
+log() { printf '[slurm-test %(%H:%M:%S)T] %s\n' -1 "$*" >&2; }
+
+case "$mode" in
+    toy)
+        source_dir="$repo/tests/slurm/toy"
+        config_args=()
+        ;;
+    workflow)
+        source_dir="$repo"
+        config_args=(--configfile "${EGBM_SLURM_CONFIGFILE:-config/profiles/quick.yaml}")
+        ;;
+    *)
+        echo "usage: $0 [toy | workflow [TARGET ...]]" >&2
+        exit 2
+        ;;
+esac
+[[ -x "$snakemake" ]] || { echo "no snakemake at $snakemake (run 'make venv')" >&2; exit 2; }
+
+# The executor plugin is an optional extra with its own hashed lock (a superset of
+# environment.lock with identical pins, so this changes nothing else in the venv).
+if ! "$python" -c "import snakemake_executor_plugin_slurm" 2>/dev/null; then
+    log "installing the Slurm executor plugin from environment-slurm.lock"
+    "$python" -m pip install --quiet --require-hashes -r "$repo/environment-slurm.lock"
+fi
+
+scratch="$(mktemp -d /tmp/egbm-slurm-test.XXXXXX)"
+export EGBM_SLURM_DIR="$scratch/cluster"
+cluster_started=0
+finish() {
+    local rc=$?
+    if [[ $cluster_started == 1 ]]; then
+        "$repo/scripts/slurm/stop_cluster.sh" || true
+    fi
+    if [[ "${EGBM_SLURM_KEEP:-0}" == 1 ]]; then
+        log "kept scratch copies in $scratch"
+    else
+        rm -rf -- "$scratch"
+    fi
+    log "finished with exit status $rc after $(( SECONDS - t_start )) s"
+}
+trap finish EXIT
+trap 'exit 130' INT TERM
+
+# Two copies of the workflow (tracked and untracked-but-not-ignored files only, so no results,
+# .snakemake or logs come along): one per run, so neither run can see the other's outputs.
+copy_workflow() {
+    local dest=$1
+    mkdir -p "$dest"
+    if git -C "$source_dir" rev-parse --show-toplevel >/dev/null 2>&1; then
+        (cd "$source_dir" && git ls-files -z --cached --others --exclude-standard -- . \
+            | xargs -0 -r sh -c 'for f; do [ -e "$f" ] && printf "%s\0" "$f"; done' _ \
+            | tar --null -T - -cf -) | tar -C "$dest" -xf -
+    else
+        cp -a "$source_dir/." "$dest/"
+    fi
+}
+copy_workflow "$scratch/local"
+copy_workflow "$scratch/slurm"
+
+t0=$SECONDS
+"$repo/scripts/slurm/start_cluster.sh"
+cluster_started=1
+# shellcheck disable=SC1091
+source "$EGBM_SLURM_DIR/env.sh"
+t_cluster=$(( SECONDS - t0 ))
+
+# The local reference run: what `make run` does, on the same cores.
+log "local run: snakemake -c2 ${config_args[*]} ${targets[*]}"
+t0=$SECONDS
+local_rc=0
+(cd "$scratch/local" && timeout "$run_timeout" "$snakemake" -c2 "${config_args[@]}" \
+    "${targets[@]}" >"$scratch/local.log" 2>&1) || local_rc=$?
+t_local=$(( SECONDS - t0 ))
+if [[ $local_rc != 0 ]]; then
+    tail -n 40 "$scratch/local.log" >&2
+    log "local run failed (exit $local_rc)"
+    exit 1
+fi
+
+# The run through the executor, with the repository's profile unchanged. Only settings that
+# belong to this test cluster are given here: it has no accounting database (so job status
+# comes from squeue, which keeps finished jobs for MinJobAge), and it answers fast.
+log "slurm run: snakemake --workflow-profile profiles/slurm ${config_args[*]} ${targets[*]}"
+t0=$SECONDS
+slurm_rc=0
+(cd "$scratch/slurm" && timeout "$run_timeout" "$snakemake" --executor slurm \
+    --workflow-profile "$repo/profiles/slurm" \
+    --slurm-status-command squeue --slurm-init-seconds-before-status-checks 3 \
+    --slurm-keep-successful-logs --latency-wait 5 \
+    "${config_args[@]}" "${targets[@]}" >"$scratch/slurm.log" 2>&1) || slurm_rc=$?
+t_slurm=$(( SECONDS - t0 ))
+if [[ $slurm_rc != 0 ]]; then
+    tail -n 60 "$scratch/slurm.log" >&2
+    for f in "$scratch"/slurm/.snakemake/slurm_logs/*/*/*.log; do
+        [[ -f "$f" ]] && { echo "=== $f"; tail -n 20 "$f"; } >&2
+    done
+    log "slurm run failed (exit $slurm_rc)"
+    exit 1
+fi
+
+# Jobs Slurm saw for this run (squeue keeps finished ones for MinJobAge seconds).
+squeue --states=all --noheader --format='%i|%j|%T|%C|%m' >"$scratch/squeue.txt" || true
+
+log "comparing ${compare_paths} of the two runs"
+verdict_rc=0
+read -r -a compare_list <<<"$compare_paths"
+"$python" "$repo/tests/slurm/compare_runs.py" \
+    --local "$scratch/local" --slurm "$scratch/slurm" \
+    --local-log "$scratch/local.log" --slurm-log "$scratch/slurm.log" \
+    --squeue "$scratch/squeue.txt" --mode "$mode" \
+    --timings "cluster_start_s=$t_cluster" "local_run_s=$t_local" "slurm_run_s=$t_slurm" \
+    --report "${EGBM_SLURM_REPORT:-$scratch/report.json}" \
+    --paths "${compare_list[@]}" || verdict_rc=$?
+log "timings: cluster start ${t_cluster} s, local run ${t_local} s, slurm run ${t_slurm} s"
+exit $verdict_rc
