@@ -1,0 +1,26 @@
+"""Specimen generation (paper section 4): SCB packing, image-based EGBMs, Voronoi GBMs, DFN.
+
+Public functions (keyword-only, SI units):
+
+- :func:`make_packing` - material genesis of the carved SCB packing, shared by every specimen;
+- :func:`build_egbm` - image-based model from a photo window's grain raster and fabric;
+- :func:`build_vgbm` - Voronoi (power-diagram) model matching a Table A2 composition;
+- :func:`make_variant` / :func:`with_weakening` - DFN-off and alpha_m variants.
+"""
+
+from egbm.specimen.build import (
+    build_egbm,
+    build_egbm_arrays,
+    build_vgbm,
+    build_vgbm_arrays,
+    make_variant,
+    read_model_arrays,
+    with_weakening,
+    write_model,
+)
+from egbm.specimen.genesis import Packing, inside_scb, load_packing, make_packing, save_packing
+from egbm.specimen.params import params_from_config, table_a1
+
+__all__ = ["make_packing", "load_packing", "save_packing", "Packing", "inside_scb", "build_egbm",
+           "build_egbm_arrays", "build_vgbm", "build_vgbm_arrays", "make_variant", "with_weakening",
+           "read_model_arrays", "write_model", "params_from_config", "table_a1"]
