@@ -7,8 +7,8 @@ import cv2
 import numpy as np
 import pytest
 
-from egbm.cli import main
 from egbm.thinsection import TraceInputError, microcrack_statistics
+from egbm.thinsection.cli import main
 
 
 def _csv(tmp_path, body):

@@ -7,7 +7,6 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from egbm.cli import main
 from egbm.thinsection import (
     TraceInputError,
     check_traces,
@@ -16,6 +15,7 @@ from egbm.thinsection import (
     read_areas_geojson,
     read_traces,
 )
+from egbm.thinsection.cli import main
 from egbm.thinsection.stats import microcrack_statistics
 from egbm.thinsection.traces import raise_or_skip
 

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from egbm.cli import main
+from egbm.thinsection.cli import main
 from egbm.thinsection.orientation import centre_on
 
 

@@ -79,3 +79,23 @@ def run(args) -> int:
                   f"P21 = {p21:.4g} /mm" if p21 is not None else f"{name}: no area")
     print(f"wrote {args.out}/stats.json")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``egbm stats`` on its own (``python -m egbm.thinsection.cli stats ...``), independent of
+    the other stages' commands; bad input prints the message and returns 2 like ``egbm``."""
+    import argparse
+    import sys
+
+    parser = argparse.ArgumentParser(prog="egbm")
+    register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"egbm {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
