@@ -21,6 +21,9 @@ def register(sub) -> None:
                    help="regions smaller than this many pixels go to their dominant neighbour (default 400)")
     p.add_argument("--simplify-px", type=float, default=1.5,
                    help="boundary simplification tolerance in px (default 1.5; 0 = exact pixel edges)")
+    p.add_argument("--split-delta-e", type=float, default=None,
+                   help="also split one mineral into grains where its colour jumps by this Delta E "
+                        "(default: off; a grain is a connected region of one mineral)")
     p.add_argument("--no-figures", action="store_true", help="skip Figures 2, 3, 5, A2")
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_run)
@@ -36,6 +39,7 @@ def _run(args) -> int:
     summary = segment_photo(photo=args.photo, out_dir=args.out, pixel_size_m=args.pixel_size_mm * 1e-3,
                             thresholds=thresholds, auto=args.auto, median_radius_px=args.median_radius_px,
                             min_speck_px=args.min_speck_px, simplify_px=args.simplify_px,
+                            split_delta_e=args.split_delta_e,
                             figures=not args.no_figures)
     comp = ", ".join(f"{k} {100 * v:.2f} %" for k, v in summary["composition"].items())
     print(f"{args.photo}: {summary['grain_counts']['all']} grains; {comp}; outputs in {args.out}")

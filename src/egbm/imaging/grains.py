@@ -31,6 +31,104 @@ def label_grains(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return grains, grain_minerals(grains, labels)
 
 
+def split_by_colour(labels: np.ndarray, lab: np.ndarray, delta_e: float) -> tuple[np.ndarray, np.ndarray]:
+    """Grains that also split one mineral where its colour jumps (touching crystals of one mineral).
+
+    Two edge-neighbouring pixels belong to the same grain when they carry the same mineral code
+    and their colours differ by less than ``delta_e`` (CIE76 Delta E on ``lab``); grains are the
+    connected components of that relation. With ``delta_e = inf`` this equals
+    :func:`label_grains`.
+
+    Parameters
+    ----------
+    labels : (H, W) uint8 ndarray
+        Mineral codes.
+    lab : (H, W, 3) float ndarray
+        L*a*b* used for the colour test (e.g. the median-filtered channels).
+    delta_e : float
+        Colour jump (Delta E units) that separates two grains; > 0.
+
+    Returns
+    -------
+    grains, grain_mineral
+        As :func:`label_grains`, ids in raster order of each grain's first pixel.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components as graph_components
+
+    if not delta_e > 0:
+        raise ValueError(f"split colour difference: {delta_e!r}; expected a number > 0 (Delta E)")
+    h, w = labels.shape
+    index = np.arange(h * w, dtype=np.int64).reshape(h, w)
+    lab = np.asarray(lab, dtype=np.float32)
+    src, dst = [], []
+    for sl_a, sl_b in (((slice(None), slice(None, -1)), (slice(None), slice(1, None))),
+                       ((slice(None, -1), slice(None)), (slice(1, None), slice(None)))):
+        same = labels[sl_a] == labels[sl_b]
+        close = np.sum((lab[sl_a] - lab[sl_b]) ** 2, axis=-1) < delta_e**2
+        link = same & close
+        src.append(index[sl_a][link])
+        dst.append(index[sl_b][link])
+    src, dst = np.concatenate(src), np.concatenate(dst)
+    graph = coo_matrix((np.ones(src.size, dtype=np.int8), (src, dst)), shape=(h * w, h * w))
+    _, comp = graph_components(graph, directed=False)
+    # renumber in raster order of first appearance so ids do not depend on the graph library
+    _, first = np.unique(comp, return_index=True)
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    grains = (rank[comp] + 1).reshape(h, w).astype(np.int32)
+    return grains, grain_minerals(grains, labels)
+
+
+def merge_small_grains(grains: np.ndarray, labels: np.ndarray, min_area_px: int, *, max_passes: int = 50
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Merge every grain smaller than ``min_area_px`` into the neighbouring grain it shares the
+    most pixel edges with (taking that grain's mineral), counting only neighbours that are not
+    small themselves; repeated until no small grain with a large neighbour is left.
+
+    Returns
+    -------
+    grains, labels
+        Renumbered grain ids (1..n, raster order) and the updated mineral codes.
+    """
+    grains = np.asarray(grains)
+    labels = np.array(labels, dtype=np.uint8, copy=True)
+    if min_area_px <= 1:
+        return grains, labels
+    from egbm.imaging.enhance import neighbour_pairs
+
+    for _ in range(max_passes):
+        n = int(grains.max())
+        area = np.bincount(grains.ravel(), minlength=n + 1)
+        small = area < min_area_px
+        small[0] = False
+        if not small.any():
+            break
+        src, dst = neighbour_pairs(grains)
+        keep = small[src] & ~small[dst] & (dst > 0)
+        if not keep.any():
+            break
+        pair = src[keep].astype(np.int64) * (n + 1) + dst[keep]
+        uniq, count = np.unique(pair, return_counts=True)
+        a, b = uniq // (n + 1), uniq % (n + 1)
+        # for each small grain the neighbour with the largest count (ties: lowest id)
+        order = np.lexsort((b, -count, a))
+        a, b = a[order], b[order]
+        first = np.ones(a.size, dtype=bool)
+        first[1:] = a[1:] != a[:-1]
+        target = np.arange(n + 1)
+        target[a[first]] = b[first]
+        mineral = grain_minerals(grains, labels)
+        grains = target[grains]
+        labels = mineral[grains].astype(np.uint8)
+    _, first_pixel, inverse = np.unique(grains.ravel(), return_index=True, return_inverse=True)
+    rank = np.empty(first_pixel.size, dtype=np.int64)
+    rank[np.argsort(first_pixel)] = np.arange(first_pixel.size)
+    grains = (rank[inverse.ravel()] + 1).reshape(grains.shape).astype(np.int32)
+    return grains, labels
+
+
 def grain_minerals(grains: np.ndarray, labels: np.ndarray) -> np.ndarray:
     """Mineral code per grain id (index 0: 0)."""
     mineral = np.zeros(int(grains.max()) + 1, dtype=np.uint8)

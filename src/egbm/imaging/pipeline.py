@@ -20,7 +20,15 @@ import shapely
 
 from egbm.imaging.colour import srgb_to_lab
 from egbm.imaging.enhance import grey_image, remove_specks
-from egbm.imaging.grains import composition, grain_table, label_grains, size_statistics
+from egbm.imaging.grains import (
+    composition,
+    grain_minerals,
+    grain_table,
+    label_grains,
+    merge_small_grains,
+    size_statistics,
+    split_by_colour,
+)
 from egbm.imaging.photo import read_photo
 from egbm.imaging.segment import Thresholds, auto_thresholds, classify, median_classify
 from egbm.imaging.vectorise import (
@@ -79,7 +87,8 @@ def _check_int(name: str, value, minimum: int = 0) -> int:
 
 def process_photo(rgb: np.ndarray, *, pixel_size_m: float, thresholds: Thresholds | None = None,
                   auto: bool = False, median_radius_px: int = 5, min_speck_px: int = 400,
-                  simplify_px: float = 1.5, source: str = "<array>") -> SegmentationResult:
+                  simplify_px: float = 1.5, split_delta_e: float | None = None,
+                  source: str = "<array>") -> SegmentationResult:
     """Segment, enhance and vectorise one photograph (all in memory, nothing written).
 
     Parameters
@@ -98,6 +107,10 @@ def process_photo(rgb: np.ndarray, *, pixel_size_m: float, thresholds: Threshold
         Regions of fewer pixels are reassigned to their dominant neighbour (0: none).
     simplify_px : float
         Coverage simplification tolerance in pixels (0: exact pixel outlines).
+    split_delta_e : float, optional
+        Also split a mineral into grains where its (median-filtered) colour jumps by at least
+        this Delta E (touching crystals of one mineral, see :func:`grains.split_by_colour`).
+        Default None: a grain is an edge-connected region of one mineral, as in the paper.
     source : str
         Name of the input, for messages and provenance.
 
@@ -139,7 +152,12 @@ def process_photo(rgb: np.ndarray, *, pixel_size_m: float, thresholds: Threshold
     timings["speck_removal"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    grains, grain_mineral = label_grains(labels)
+    if split_delta_e is None:
+        grains, grain_mineral = label_grains(labels)
+    else:
+        grains, _ = split_by_colour(labels, _median_lab(lab, median_radius_px), float(split_delta_e))
+        grains, labels = merge_small_grains(grains, labels, min_speck_px)
+        grain_mineral = grain_minerals(grains, labels)
     table = grain_table(grains, grain_mineral, pixel_size_m)
     sizes = size_statistics(table)
     timings["grains_and_statistics"] = time.perf_counter() - t0
@@ -170,7 +188,7 @@ def process_photo(rgb: np.ndarray, *, pixel_size_m: float, thresholds: Threshold
         "parameters": {"median_radius_px": median_radius_px, "median_kernel_px": 2 * median_radius_px + 1,
                        "median_applied_to": "L* and b* channels before thresholding",
                        "min_speck_px": min_speck_px, "simplify_px": simplify_px,
-                       "grain_connectivity": "4 (edge neighbours)"},
+                       "grain_connectivity": "4 (edge neighbours)", "split_delta_e": split_delta_e},
         "composition_segmented": composition(segmented),
         "composition": composition(labels),
         "grain_counts": {**counts, "all": int(len(polygons))},
@@ -184,6 +202,19 @@ def process_photo(rgb: np.ndarray, *, pixel_size_m: float, thresholds: Threshold
     return SegmentationResult(rgb=rgb, lab=lab, segmented=segmented, labels=labels, grains=grains,
                               grain_mineral=grain_mineral, polygons=polygons, boundaries=boundaries,
                               table=table, summary=summary, timings_s=timings)
+
+
+def _median_lab(lab: np.ndarray, radius_px: int) -> np.ndarray:
+    """Median-filtered L*a*b* for the colour split (8-bit quantised: it only locates colour jumps,
+    it never meets a threshold)."""
+    if radius_px == 0:
+        return lab
+    scale = np.array([255.0 / 100.0, 1.0, 1.0], dtype=np.float32)
+    offset = np.array([0.0, 128.0, 128.0], dtype=np.float32)
+    quantised = np.clip(np.round(lab * scale + offset), 0, 255).astype(np.uint8)
+    k = 2 * radius_px + 1
+    filtered = np.stack([cv2.medianBlur(np.ascontiguousarray(quantised[..., c]), k) for c in range(3)], -1)
+    return (filtered.astype(np.float32) - offset) / scale
 
 
 def fabric_geojson(polygons: np.ndarray, grain_mineral: np.ndarray) -> str:
@@ -284,7 +315,8 @@ def _sha256(path: Path) -> str:
 
 def segment_photo(*, photo: str | os.PathLike, out_dir: str | os.PathLike, pixel_size_m: float,
                   thresholds: Thresholds | None = None, auto: bool = False, median_radius_px: int = 5,
-                  min_speck_px: int = 400, simplify_px: float = 1.5, figures: bool = True) -> dict:
+                  min_speck_px: int = 400, simplify_px: float = 1.5, split_delta_e: float | None = None,
+                  figures: bool = True) -> dict:
     """Run the whole imaging step on one photo file and write its outputs (the ``egbm segment`` step).
 
     Parameters
@@ -296,7 +328,7 @@ def segment_photo(*, photo: str | os.PathLike, out_dir: str | os.PathLike, pixel
         boundaries.csv, grains.csv, summary.json and, with ``figures``, the four figures.
     pixel_size_m : float
         Pixel side in metres.
-    thresholds, auto, median_radius_px, min_speck_px, simplify_px
+    thresholds, auto, median_radius_px, min_speck_px, simplify_px, split_delta_e
         See :func:`process_photo`.
     figures : bool
         Also draw Figures 2, 3, 5 and A2.
@@ -311,11 +343,11 @@ def segment_photo(*, photo: str | os.PathLike, out_dir: str | os.PathLike, pixel
     rgb = read_photo(photo)
     result = process_photo(rgb, pixel_size_m=pixel_size_m, thresholds=thresholds, auto=auto,
                            median_radius_px=median_radius_px, min_speck_px=min_speck_px,
-                           simplify_px=simplify_px, source=str(photo))
+                           simplify_px=simplify_px, split_delta_e=split_delta_e, source=str(photo))
     params = {"photo": str(photo), "pixel_size_m": pixel_size_m,
               "thresholds": thresholds.as_dict() if thresholds else None, "auto": auto,
               "median_radius_px": median_radius_px, "min_speck_px": min_speck_px,
-              "simplify_px": simplify_px}
+              "simplify_px": simplify_px, "split_delta_e": split_delta_e}
     result.summary["provenance"] = provenance(params, photo_sha256=_sha256(photo))
     result.summary["timings_s"] = {k: round(v, 4) for k, v in result.timings_s.items()}
     write_outputs(result, out_dir, figures=figures)
