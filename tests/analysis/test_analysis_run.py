@@ -8,7 +8,6 @@ from egbm.analysis.runio import load_model_info, load_run
 from egbm.analysis.stress import circle_stress_profiles
 from egbm.analysis.synthetic import write_synthetic_case
 from egbm.analysis.toughness import scb_fracture_toughness
-from egbm.cli import main as egbm_main
 
 
 def test_run_result_on_synthetic_run(synthetic_case):
@@ -53,18 +52,18 @@ def test_circle_profiles_follow_load_levels(synthetic_case):
     assert (prof[prof.load_fraction == 1.0]["load_N"] == 5.0e4).all()
 
 
-def test_cli_run_writes_json_and_rejects_bad_input(synthetic_case, tmp_path, capsys):
+def test_cli_run_writes_json_and_rejects_bad_input(synthetic_case, tmp_path, capsys, egbm_cli):
     run_dir, model = synthetic_case
     out = tmp_path / "res.json"
-    assert egbm_main(["analyse", "run", str(run_dir), "--model", str(model), "--out", str(out),
+    assert egbm_cli(["analyse", "run", str(run_dir), "--model", str(model), "--out", str(out),
                       "--tag", "variant=dfn_on", "--tag", "alpha_m=0.8"]) == 0
     data = json.loads(out.read_text())
     assert data["tags"] == {"variant": "dfn_on", "alpha_m": 0.8}
     # without a model the geometry must be given; then it matches the model's
     out2 = tmp_path / "res2.json"
-    assert egbm_main(["analyse", "run", str(run_dir), "--out", str(out2)]) == 2
+    assert egbm_cli(["analyse", "run", str(run_dir), "--out", str(out2)]) == 2
     assert "geometry" in capsys.readouterr().err and not out2.exists()
-    assert egbm_main(["analyse", "run", str(run_dir), "--out", str(out2), "--radius-mm", "5",
+    assert egbm_cli(["analyse", "run", str(run_dir), "--out", str(out2), "--radius-mm", "5",
                       "--notch-mm", "2.5", "--span-mm", "6", "--thickness-m", "1"]) == 0
     assert json.loads(out2.read_text())["k_ic_Pa_sqrt_m"] == pytest.approx(data["k_ic_Pa_sqrt_m"])
 
@@ -76,3 +75,12 @@ def test_wrong_model_format_is_refused(tmp_path):
              particle_mineral=np.ones(1), contact_i=np.zeros(0), contact_j=np.zeros(0), contact_model=np.zeros(0))
     with pytest.raises(ValueError, match="format 'other' version 2; expected 'egbm-model' version 1"):
         load_model_info(path)
+
+
+def test_cli_path_distance_of_a_run_with_itself_is_zero(synthetic_case, tmp_path, egbm_cli):
+    run_dir, model = synthetic_case
+    res = tmp_path / "r.json"
+    assert egbm_cli(["analyse", "run", str(run_dir), "--model", str(model), "--out", str(res)]) == 0
+    out = tmp_path / "d.json"
+    assert egbm_cli(["analyse", "path-distance", str(res), str(res), "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["hausdorff_m"] == 0.0

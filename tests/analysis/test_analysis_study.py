@@ -14,7 +14,6 @@ from egbm.analysis.study import (
     dfn_quartz_share,
     runs_table,
 )
-from egbm.cli import main as egbm_main
 
 LAB = 1.279e6
 
@@ -133,25 +132,25 @@ def test_group_comparison_is_reproducible_and_exact_for_separated_groups():
     assert other["ci_low_first"] != k["ci_low_first"]
 
 
-def test_runs_table_and_cli_study_commands(synthetic_case, tmp_path):
+def test_runs_table_and_cli_study_commands(synthetic_case, tmp_path, egbm_cli):
     run_dir, model = synthetic_case
     results = []
     for name, extra in (("on", []), ("off", ["--tag", "variant=dfn_off"])):
         out = tmp_path / f"{name}.json"
-        assert egbm_main(["analyse", "run", str(run_dir), "--model", str(model), "--out", str(out), *extra]) == 0
+        assert egbm_cli(["analyse", "run", str(run_dir), "--model", str(model), "--out", str(out), *extra]) == 0
         results.append(out)
     table_csv = tmp_path / "runs.csv"
-    assert egbm_main(["analyse", "table", "--runs", *map(str, results), "--out", str(table_csv)]) == 0
+    assert egbm_cli(["analyse", "table", "--runs", *map(str, results), "--out", str(table_csv)]) == 0
     table = pd.read_csv(table_csv)
     assert len(table) == 2 and table["k_ic_Pa_sqrt_m"].notna().all()
     assert table["tag_variant"].tolist()[1] == "dfn_off"
     assert runs_table([json.loads(results[0].read_text())])["specimen"].tolist() == ["EGBM-4"]
     abl = tmp_path / "abl.csv"
     share = tmp_path / "share.json"
-    assert egbm_main(["analyse", "ablation", "--with-dfn", str(results[0]), "--without-dfn", str(results[1]),
+    assert egbm_cli(["analyse", "ablation", "--with-dfn", str(results[0]), "--without-dfn", str(results[1]),
                       "--out", str(abl), "--share-out", str(share)]) == 0
     assert pd.read_csv(abl)["peak_load_change_pct"].iloc[0] == 0.0
     assert json.loads(share.read_text())["specimens"] == ["EGBM-4"]
     bad = tmp_path / "bad.csv"
-    assert egbm_main(["analyse", "classify", "--runs", str(tmp_path / "missing.json"), "--out", str(bad)]) == 2
+    assert egbm_cli(["analyse", "classify", "--runs", str(tmp_path / "missing.json"), "--out", str(bad)]) == 2
     assert not bad.exists()

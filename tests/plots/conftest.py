@@ -25,3 +25,15 @@ def study(tmp_path_factory):
     compare_groups(table, n_resamples=500).to_csv(stats_csv, index=False)
     return {"cases": cases, "table": table, "table_csv": table_csv, "classes_csv": classes_csv,
             "cuts": cuts, "stats_csv": stats_csv, "base": base}
+
+
+@pytest.fixture
+def egbm_cli(monkeypatch):
+    """``egbm.cli.main`` with only the analysis and plot commands registered.
+
+    Keeps these tests independent of the other stages' command modules.
+    """
+    import egbm.cli
+
+    monkeypatch.setattr(egbm.cli, "STAGE_COMMANDS", ["egbm.analysis.cli", "egbm.plots.cli"])
+    return egbm.cli.main

@@ -4,7 +4,6 @@ import pytest
 from matplotlib.image import imread
 
 from egbm.analysis.study import alpha_sweep_table
-from egbm.cli import main as egbm_main
 from egbm.plots import fig14_crack_maps, fig20_classification
 from egbm.plots.style import crack_segments
 
@@ -22,60 +21,60 @@ def runs_args(cases):
 
 
 @pytest.mark.parametrize("figure", ["fig12", "fig16"])
-def test_single_run_figures(study, tmp_path, figure):
+def test_single_run_figures(study, tmp_path, figure, egbm_cli):
     run, model = study["cases"][0]
     out = tmp_path / f"{figure}.png"
-    assert egbm_main(["plot", figure, str(run), "--model", str(model), "--out", str(out)]) == 0
+    assert egbm_cli(["plot", figure, str(run), "--model", str(model), "--out", str(out)]) == 0
     assert_figure(out)
 
 
 @pytest.mark.parametrize("figure", ["fig14", "fig18"])
-def test_crack_map_grids(study, tmp_path, figure):
+def test_crack_map_grids(study, tmp_path, figure, egbm_cli):
     out = tmp_path / f"{figure}.png"
-    assert egbm_main(["plot", figure, *runs_args(study["cases"]), "--out", str(out)]) == 0
+    assert egbm_cli(["plot", figure, *runs_args(study["cases"]), "--out", str(out)]) == 0
     assert_figure(out)
 
 
-def test_dfn_comparison(study, tmp_path):
+def test_dfn_comparison(study, tmp_path, egbm_cli):
     on, off = study["cases"][:2], study["cases"][2:]
     out = tmp_path / "fig19.svg"
-    assert egbm_main(["plot", "fig19", "--with-dfn", *[str(r) for r, _ in on], "--without-dfn",
+    assert egbm_cli(["plot", "fig19", "--with-dfn", *[str(r) for r, _ in on], "--without-dfn",
                       *[str(r) for r, _ in off], "--models-with", *[str(m) for _, m in on],
                       "--labels", "EGBM-1", "EGBM-2", "--out", str(out)]) == 0
     assert out.stat().st_size > 15_000 and out.read_text().lstrip().startswith("<?xml")
     bad = tmp_path / "bad.png"
-    assert egbm_main(["plot", "fig19", "--with-dfn", str(on[0][0]), "--without-dfn", str(off[0][0]),
+    assert egbm_cli(["plot", "fig19", "--with-dfn", str(on[0][0]), "--without-dfn", str(off[0][0]),
                       str(off[1][0]), "--out", str(bad)]) == 2
     assert not bad.exists()
 
 
 @pytest.mark.parametrize("figure", ["fig15", "fig17"])
-def test_table_figures(study, tmp_path, figure):
+def test_table_figures(study, tmp_path, figure, egbm_cli):
     out = tmp_path / f"{figure}.png"
-    assert egbm_main(["plot", figure, "--table", str(study["table_csv"]), "--out", str(out)]) == 0
+    assert egbm_cli(["plot", figure, "--table", str(study["table_csv"]), "--out", str(out)]) == 0
     assert_figure(out)
 
 
-def test_classification_figure(study, tmp_path):
+def test_classification_figure(study, tmp_path, egbm_cli):
     out = tmp_path / "fig20.png"
-    assert egbm_main(["plot", "fig20", "--classes", str(study["classes_csv"]), "--out", str(out)]) == 0
+    assert egbm_cli(["plot", "fig20", "--classes", str(study["classes_csv"]), "--out", str(out)]) == 0
     assert_figure(out)
     fig20_classification(pd.read_csv(study["classes_csv"]), tmp_path / "fig20b.png", cuts={"k_cut": 1.0,
                                                                                              "cit_cut": 0.5})
     assert_figure(tmp_path / "fig20b.png")
 
 
-def test_alpha_and_group_figures(study, tmp_path):
+def test_alpha_and_group_figures(study, tmp_path, egbm_cli):
     sweep = study["table"].iloc[:3].copy()
     sweep["specimen"] = "EGBM-1"
     sweep["alpha_m"] = [0.0, 0.4, 0.8]
     sweep_csv = tmp_path / "sweep.csv"
     alpha_sweep_table(sweep).to_csv(sweep_csv, index=False)
     out = tmp_path / "alpha.png"
-    assert egbm_main(["plot", "alpha-sweep", "--table", str(sweep_csv), "--out", str(out)]) == 0
+    assert egbm_cli(["plot", "alpha-sweep", "--table", str(sweep_csv), "--out", str(out)]) == 0
     assert_figure(out)
     out = tmp_path / "groups.png"
-    assert egbm_main(["plot", "groups", "--table", str(study["table_csv"]), "--stats", str(study["stats_csv"]),
+    assert egbm_cli(["plot", "groups", "--table", str(study["table_csv"]), "--stats", str(study["stats_csv"]),
                       "--out", str(out)]) == 0
     assert_figure(out)
 

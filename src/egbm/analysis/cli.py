@@ -12,6 +12,7 @@ import pandas as pd
 
 from egbm.io import write_csv, write_json
 
+from .cracks import crack_path_distance
 from .run import analyse_run
 from .runio import ScbGeometry, load_model_info, load_run, resolve_geometry
 from .study import (
@@ -118,6 +119,18 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def _cmd_path_distance(args) -> int:
+    paths = []
+    for name in (args.a, args.b):
+        data = read_results([name])[0]
+        path = (data.get("main_crack") or {}).get("path_xy") or []
+        if not path:
+            raise ValueError(f"{name}: the run has no main crack path")
+        paths.append(path)
+    write_json(args.out, {"a": args.a, "b": args.b, **crack_path_distance(paths[0], paths[1])})
+    return 0
+
+
 def register(subparsers) -> None:
     parser = subparsers.add_parser("analyse", help="analyse SCB runs and build the study tables",
                                    description=__doc__.splitlines()[0])
@@ -183,6 +196,12 @@ def register(subparsers) -> None:
     p.add_argument("--confidence", type=float, default=0.95)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser("path-distance", help="distance between the main crack paths of two runs")
+    p.add_argument("a", help="result JSON of run A")
+    p.add_argument("b", help="result JSON of run B")
+    p.add_argument("--out", required=True, help="JSON with mean_distance_m and hausdorff_m")
+    p.set_defaults(func=_cmd_path_distance)
 
 
 __all__ = ["register", "runs_frame", "ScbGeometry"]

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy.spatial import cKDTree
 
 from egbm.io import atomic_path, write_csv, write_json
 
@@ -56,10 +57,9 @@ def write_synthetic_model(path: str | Path, spec: SyntheticSpec, *, specimen: st
     grain = np.argmin(((pos[:, None, :] - seeds[None]) ** 2).sum(-1), axis=1).astype(np.int32)
     grain_mineral = np.array([1, 2, 1, 3, 1, 4, 2, 1], dtype=np.int8)
     mineral = grain_mineral[grain]
-    i_idx, j_idx = np.triu_indices(n, 1)
-    d = np.hypot(*(pos[i_idx] - pos[j_idx]).T)
-    touching = d < 2.02 * r
-    ci, cj = i_idx[touching].astype(np.int32), j_idx[touching].astype(np.int32)
+    pairs = cKDTree(pos).query_pairs(2.02 * r, output_type="ndarray")
+    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    ci, cj = pairs[:, 0].astype(np.int32), pairs[:, 1].astype(np.int32)
     model_code = np.where(grain[ci] == grain[cj], 1, 2).astype(np.int8)
     c = len(ci)
     weakened = (model_code == 1) & (mineral[ci] == 1) & (rng.random(c) < 0.3) if spec.dfn else np.zeros(c, bool)

@@ -114,13 +114,37 @@ def _panels(run_dirs, models, labels, fallbacks=None) -> list[_Panel]:
     return [_Panel(r, m, lab, fb) for r, m, lab, fb in zip(run_dirs, models, labels, fallbacks)]
 
 
-def _grid(n, ncols, panel_size=2.2):
+def _window_aspect(window) -> float:
+    (x0, x1), (y0, y1) = window
+    return (y1 - y0) / (x1 - x0)
+
+
+def _grid(n, ncols, aspect=1.0, panel_size=2.2):
+    """A grid of panels whose boxes match the drawing's aspect ratio, so no space is wasted."""
     nrows, ncols = grid_shape(n, ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(panel_size * ncols, panel_size * 1.05 * nrows + 0.6),
-                             squeeze=False)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(panel_size * ncols, (panel_size * aspect + 0.4) * nrows + 0.8),
+                             squeeze=False, layout="compressed")
     for ax in axes.flat[n:]:
         ax.set_visible(False)
     return fig, axes.flat
+
+
+def _centre_on_axes(fig, title: str, legend=None) -> None:
+    """Centre the title (and a figure legend) over the visible axes after a fixed-aspect layout.
+
+    A compressed layout leaves slack beside fixed-aspect panels that ``bbox_inches='tight'``
+    crops away, so a title centred on the figure would look off-centre.
+    """
+    fig.canvas.draw()
+    boxes = [ax.get_position() for ax in fig.axes if ax.get_visible()]
+    x0, x1 = min(b.x0 for b in boxes), max(b.x1 for b in boxes)
+    y1, y0 = max(b.y1 for b in boxes), min(b.y0 for b in boxes)
+    fig.set_layout_engine("none")
+    fig.text(0.5 * (x0 + x1), min(0.995, y1 + 0.12 / fig.get_figheight() + 0.04), title, ha="center", va="bottom",
+             fontsize=11)
+    if legend is not None:
+        legend.set_loc("upper center")
+        legend.set_bbox_to_anchor((0.5 * (x0 + x1), y0 - 0.02), transform=fig.transFigure)
 
 
 # --- Figure 12 ----------------------------------------------------------------------------------
@@ -179,15 +203,14 @@ def fig14_crack_maps(run_dirs: Sequence, out, *, models: Sequence | None = None,
     """Figure 14: crack maps of all models, one colour per crack type, notch and outline drawn."""
     apply_style()
     panels = _panels(run_dirs, models, labels)
-    fig, axes = _grid(len(panels), ncols)
+    fig, axes = _grid(len(panels), ncols, _window_aspect(default_window(panels[0].geo, zoom)))
     for ax, p in zip(axes, panels):
         window = default_window(p.geo, zoom)
         p.base(ax, window, background=background)
         draw_cracks_by_type(ax, p.cracks)
         ax.set_title(f"{p.label}  (n = {len(p.cracks)})")
-    crack_type_legend(fig, loc="lower center", ncol=4, bbox_to_anchor=(0.5, -0.01))
-    fig.suptitle("Figure 14: distribution of the four microcrack types (zoomed on the ligament)", fontsize=11)
-    fig.tight_layout(rect=(0, 0.04, 1, 0.97))
+    legend = crack_type_legend(fig, loc="outside lower center", ncol=4)
+    _centre_on_axes(fig, "Figure 14: distribution of the four microcrack types", legend)
     save_figure(out, fig)
 
 
@@ -196,7 +219,7 @@ def fig18_dfn_cracks(run_dirs: Sequence, out, *, models: Sequence | None = None,
     """Figure 18: cracks in DFN-weakened bonds in green, all other cracks dark grey."""
     apply_style()
     panels = _panels(run_dirs, models, labels)
-    fig, axes = _grid(len(panels), ncols)
+    fig, axes = _grid(len(panels), ncols, _window_aspect(default_window(panels[0].geo, zoom)))
     for ax, p in zip(axes, panels):
         window = default_window(p.geo, zoom)
         p.base(ax, window)
@@ -204,12 +227,11 @@ def fig18_dfn_cracks(run_dirs: Sequence, out, *, models: Sequence | None = None,
         weak = p.cracks[flag].astype(bool).to_numpy() if len(p.cracks) else np.zeros(0, bool)
         draw_cracks(ax, p.cracks[~weak], PLAIN_CRACK_COLOUR, linewidth=1.1)
         draw_cracks(ax, p.cracks[weak], WEAKENED_COLOUR, linewidth=1.8, zorder=6)
-        ax.set_title(f"{p.label}  ({int(weak.sum())} of {len(p.cracks)} in weakened bonds)", fontsize=8)
+        ax.set_title(f"{p.label}\n{int(weak.sum())} of {len(p.cracks)} cracks in weakened bonds", fontsize=8)
     handles = [Line2D([], [], color=WEAKENED_COLOUR, lw=2.5, label="crack in a DFN-weakened bond"),
                Line2D([], [], color=PLAIN_CRACK_COLOUR, lw=2.5, label="other crack")]
-    fig.legend(handles=handles, loc="lower center", ncol=2, frameon=False, bbox_to_anchor=(0.5, -0.01))
-    fig.suptitle("Figure 18: microcracks coinciding with the installed DFN", fontsize=11)
-    fig.tight_layout(rect=(0, 0.04, 1, 0.97))
+    legend = fig.legend(handles=handles, loc="outside lower center", ncol=2, frameon=False)
+    _centre_on_axes(fig, "Figure 18: microcracks coinciding with the installed DFN", legend)
     save_figure(out, fig)
 
 
@@ -231,7 +253,9 @@ def fig19_dfn_comparison(with_dfn: Sequence, without_dfn: Sequence, out, *, mode
     n = len(on)
     nrows = int(np.ceil(n / pairs_per_row))
     ncols = 2 * min(n, pairs_per_row)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(1.8 * ncols, 1.9 * nrows + 0.6), squeeze=False)
+    aspect = _window_aspect(default_window(on[0].geo, zoom))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(1.8 * ncols, (1.8 * aspect + 0.4) * nrows + 0.8),
+                             squeeze=False, layout="compressed")
     for ax in axes.flat[2 * n:]:
         ax.set_visible(False)
     for k, (p_on, p_off) in enumerate(zip(on, off)):
@@ -246,9 +270,8 @@ def fig19_dfn_comparison(with_dfn: Sequence, without_dfn: Sequence, out, *, mode
             ax.set_title(f"{short}-{tag}")
     handles = [Line2D([], [], color=CRACK_COLOURS[t], lw=2.5, label=CRACK_TYPE_LABELS[t]) for t in CRACK_TYPES]
     handles.append(Line2D([], [], color=DFN_TRACE_COLOUR, lw=2.0, label="DFN-weakened bond (quartz)"))
-    fig.legend(handles=handles, loc="lower center", ncol=5, frameon=False, bbox_to_anchor=(0.5, -0.01))
-    fig.suptitle("Figure 19: microcracking with (Y) and without (N) the DFN", fontsize=11)
-    fig.tight_layout(rect=(0, 0.05, 1, 0.96))
+    legend = fig.legend(handles=handles, loc="outside lower center", ncol=3, frameon=False)
+    _centre_on_axes(fig, "Figure 19: microcracking with (Y) and without (N) the DFN", legend)
     save_figure(out, fig)
 
 
