@@ -91,7 +91,7 @@ def _cmd_ablation(args) -> int:
 
 
 def _cmd_alpha(args) -> int:
-    write_csv(args.out, alpha_sweep_table(runs_frame(args.runs)))
+    write_csv(args.out, alpha_sweep_table(runs_frame(args.runs), alpha_column=args.alpha_column))
     return 0
 
 
@@ -172,6 +172,8 @@ def register(subparsers) -> None:
 
     p = sub.add_parser("alpha-sweep", help="K_IC and crack counts against alpha_m")
     p.add_argument("--runs", nargs="+", required=True, help="results (JSON, or one runs CSV)")
+    p.add_argument("--alpha-column", default="alpha_m",
+                   help="column holding alpha_m: 'alpha_m' (from the model meta) or e.g. 'tag_alpha_m'")
     p.add_argument("--out", required=True, help="CSV to write")
     p.set_defaults(func=_cmd_alpha)
 
