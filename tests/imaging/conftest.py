@@ -16,7 +16,7 @@ MINERAL_LAB = {BIOTITE: (15.0, 1.0, 3.0), QUARTZ: (42.0, 0.0, 2.0), PLAGIOCLASE:
 THRESHOLDS = (28.0, 55.0, 10.5)
 
 
-def make_photo(shape=(240, 300), n_seeds=60, seed=0, noise_rgb=3.0, n_specks=40, speck_px=2):
+def make_photo(shape=(240, 300), n_seeds=60, seed=0, noise_rgb=10.0, n_specks=40, speck_px=2):
     """A noisy RGB 'photo' of a random Voronoi grain map.
 
     Returns (rgb uint8, truth labels uint8, truth grains int32 (4-connected regions of one mineral)).
