@@ -8,7 +8,7 @@ import pytest
 from egbm.specimen import make_packing
 
 PIXEL = 1e-4  # m
-H, W = 400, 700  # px: a 70 mm x 40 mm photo
+H, W = 600, 700  # px: a 70 mm x 60 mm photo
 CELL_W, CELL_H = 100, 200  # px: rectangular grains
 QUARTZ_PATTERN = np.array([1, 2, 1, 3, 4, 1, 2])  # mineral of each grain column
 

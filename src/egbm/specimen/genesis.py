@@ -12,9 +12,10 @@ The procedure is a frictionless quasi-static stand-in for PFC's genesis:
    stiffness) inside the rigid frictionless box: this is the compaction;
 3. isotropic stress: all radii are scaled uniformly (a radius servo) until the mean stress,
    evaluated with the reference contact modulus, is within tolerance of ``isotropic_stress``;
-4. floaters (fewer than ``min_contacts`` contacts, walls included) are grown until they touch
-   their third neighbour and the assembly is relaxed again, until fewer than
-   ``max_floater_fraction`` remain;
+4. floaters (fewer than ``min_contacts`` contacts, walls included) are grown in their cage
+   (neighbours fixed, see :func:`_seat_floaters`) until they rest on three contacts with the
+   target overlap; rattlers with no contact that no allowed growth seats are deleted (they
+   carry no load, so no other contact changes);
 5. the semicircle of radius R and the notch slot (flat edge at y = 0, centre at the origin,
    slot along +y up to y = a with a round tip of radius width/2) are carved by deleting the
    disks whose centres lie outside the semicircle or inside the slot.
@@ -176,6 +177,55 @@ class _Relaxer:
         return counts
 
 
+def _seat_floaters(relaxer: _Relaxer, floaters: np.ndarray, *, min_contacts: int, overlap: float,
+                   max_growth: float, k: int = 12, bisections: int = 30, descent: int = 60) -> None:
+    """Grow each floater in its cage, neighbours held fixed, until it rests on ``min_contacts``.
+
+    For a trial radius the floater is moved to the local minimum of its overlap energy with the
+    (fixed) neighbours and walls; a bisection finds the largest radius at which that minimum is
+    still overlap-free (the disk then touches its cage), and the floater gets that radius
+    times (1 + ``overlap``) so that the contacts carry about the target overlap. All floaters are
+    treated at once (vectorised); two neighbouring floaters are handled in later rounds.
+    """
+    pos, rad = relaxer.pos, relaxer.radius
+    m = min(k + 1, pos.shape[0])
+    _, idx = cKDTree(pos).query(pos[floaters], k=m)
+    nb = idx[:, 1:]
+    npos, nrad = pos[nb], rad[nb]  # (F, k, 2), (F, k)
+    xmin, xmax, ymin, ymax = relaxer.box
+
+    def settle(x, r, iters):
+        for _ in range(iters):
+            d = x[:, None, :] - npos
+            dist = np.sqrt(np.einsum("fkj,fkj->fk", d, d))
+            ov = np.maximum(r[:, None] + nrad - dist, 0.0)
+            push = np.einsum("fk,fkj->fj", ov / np.maximum(dist, 1e-30), d)
+            push[:, 0] += np.maximum(r - (x[:, 0] - xmin), 0) - np.maximum(r - (xmax - x[:, 0]), 0)
+            push[:, 1] += np.maximum(r - (x[:, 1] - ymin), 0) - np.maximum(r - (ymax - x[:, 1]), 0)
+            x = x + 0.3 * push
+        d = x[:, None, :] - npos
+        dist = np.sqrt(np.einsum("fkj,fkj->fk", d, d))
+        gaps = dist - r[:, None] - nrad
+        walls = np.column_stack([x[:, 0] - xmin - r, xmax - x[:, 0] - r, x[:, 1] - ymin - r, ymax - x[:, 1] - r])
+        return x, np.concatenate([gaps, walls], axis=1)
+
+    r0 = rad[floaters].copy()
+    lo, hi = r0.copy(), r0 * (1 + max_growth)
+    x_start = pos[floaters].copy()
+    for _ in range(bisections):
+        mid = 0.5 * (lo + hi)
+        _, gaps = settle(x_start.copy(), mid, descent)
+        enough = np.sum(gaps <= 0, axis=1) >= min_contacts
+        lo = np.where(enough, lo, mid)
+        hi = np.where(enough, mid, hi)
+    r_new = hi * (1 + overlap)
+    x_new, gaps = settle(x_start.copy(), r_new, 4 * descent)
+    seated = (np.sum(gaps <= 0, axis=1) >= min_contacts) & (gaps.min(axis=1) > -20 * overlap * r_new) \
+        & (hi < r0 * (1 + max_growth) * (1 - 1e-9))
+    relaxer.radius[floaters[seated]] = r_new[seated]
+    relaxer.pos[floaters[seated]] = x_new[seated]
+
+
 def _mean_stress(pos, radius, ci, cj, overlap_reduced, length_unit, area, modulus, thickness):
     """Mean stress [Pa] (compression positive) of ball-ball contacts with linear stiffness."""
     if ci.size == 0:
@@ -197,7 +247,7 @@ def make_packing(out: str | Path | None = None, *, r_min: float, r_max: float, r
                  reference_modulus: float = 64e9, stress_tolerance: float = 0.25,
                  min_contacts: int = 3, max_floater_fraction: float = 0.01,
                  gap_install: float = 0.0, thickness: float = 1.0,
-                 max_floater_rounds: int = 2, floater_growth: float = 0.03,
+                 max_floater_rounds: int = 3, floater_growth: float = 0.25,
                  max_steps: int = 200000) -> Packing:
     """Build (and optionally write) the carved SCB packing.
 
@@ -232,9 +282,9 @@ def make_packing(out: str | Path | None = None, *, r_min: float, r_max: float, r
     thickness : float
         Out-of-plane thickness t [m].
     max_floater_rounds : int
-        Rounds of floater growth (each followed by relaxation and the stress servo).
+        Rounds of floater seating (see :func:`_seat_floaters`).
     floater_growth : float
-        Largest relative radius growth of a floater per round.
+        Largest relative radius growth allowed for a floater; larger cages keep their floater.
     max_steps : int
         Limit of FIRE steps per relaxation.
 
@@ -311,26 +361,24 @@ def make_packing(out: str | Path | None = None, *, r_min: float, r_max: float, r
     steps += servo()
     phase_steps["servo"] = int(steps) - phase_steps["compaction"]
     floater_rounds = 0
-    for floater_rounds in range(1, max_floater_rounds + 1):
+    for _round in range(max_floater_rounds):
         counts = relaxer.contact_counts()
         floaters = np.flatnonzero(counts < min_contacts)
         if floaters.size <= max_floater_fraction * n:
             break
-        # grow floaters one at a time until each reaches its third-nearest surface, so that two
-        # neighbouring floaters do not both grow into the same gap
-        tree = cKDTree(relaxer.pos)
-        k = min(12, n)
-        _, idx = tree.query(relaxer.pos[floaters], k=k)
-        for row, f_id in enumerate(floaters):
-            nb = idx[row, 1:]
-            surface = np.linalg.norm(relaxer.pos[nb] - relaxer.pos[f_id], axis=1) - relaxer.radius[nb]
-            third = np.partition(surface, min_contacts - 1)[min_contacts - 1]
-            # small steps: a floater grown straight to its third neighbour would overlap the
-            # first two by the whole cage clearance and load the jammed skeleton
-            relaxer.radius[f_id] = min(max(third * (1 + target_overlap), relaxer.radius[f_id]),
-                                       (1 + floater_growth) * relaxer.radius[f_id])
-        steps += relaxer.relax(ftol=ftol, max_steps=max_steps)
-        steps += servo()
+        floater_rounds += 1
+        _seat_floaters(relaxer, floaters, min_contacts=min_contacts, overlap=target_overlap,
+                       max_growth=floater_growth)
+        if _round < max_floater_rounds - 1:
+            # seated floaters add contacts: bring the stress back to sigma_0 (which may free a few)
+            steps += servo()
+    # rattlers that no allowed growth seats carry no load: deleting them changes no other contact
+    counts = relaxer.contact_counts()
+    loose = counts == 0
+    n_deleted_rattlers = int(loose.sum())
+    if n_deleted_rattlers:
+        relaxer = _Relaxer(relaxer.pos[~loose], relaxer.radius[~loose], relaxer.box)
+        n = relaxer.pos.shape[0]
     counts = relaxer.contact_counts()
     floater_fraction = float(np.mean(counts < min_contacts))
     sigma = stress()
@@ -360,8 +408,9 @@ def make_packing(out: str | Path | None = None, *, r_min: float, r_max: float, r
         "reference_modulus_pa": float(reference_modulus),
         "mean_overlap_over_mean_radius": float(-gaps[gaps < 0].mean() / rad_m.mean()) if np.any(gaps < 0) else 0.0,
         "floater_fraction_before_carving": floater_fraction, "floater_rounds": int(floater_rounds),
+        "deleted_rattlers": n_deleted_rattlers,
         "max_radius_after_floater_growth_m": float(rad_m.max()),
-        "interior_disks_with_fewer_than_min_contacts": int(np.sum(n_contacts < min_contacts)),
+        "disks_with_fewer_than_min_contacts_after_carving": int(np.sum(n_contacts < min_contacts)),
         "fire_steps": int(steps), "fire_steps_by_phase": phase_steps, "servo_stress_history_pa": servo_log,
         "gap_install_m": float(gap_install), "thickness_m": float(thickness),
         "genesis_seconds": t_pack,
