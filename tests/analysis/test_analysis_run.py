@@ -84,3 +84,9 @@ def test_cli_path_distance_of_a_run_with_itself_is_zero(synthetic_case, tmp_path
     out = tmp_path / "d.json"
     assert egbm_cli(["analyse", "path-distance", str(res), str(res), "--out", str(out)]) == 0
     assert json.loads(out.read_text())["hausdorff_m"] == 0.0
+
+
+def test_synthetic_model_passes_the_model_file_validator(synthetic_case):
+    model_file = pytest.importorskip("egbm.dem.model_file")
+    model = model_file.load_model(synthetic_case[1])
+    assert model.n_particles == load_model_info(synthetic_case[1]).particle_pos.shape[0]

@@ -154,3 +154,9 @@ def test_runs_table_and_cli_study_commands(synthetic_case, tmp_path, egbm_cli):
     bad = tmp_path / "bad.csv"
     assert egbm_cli(["analyse", "classify", "--runs", str(tmp_path / "missing.json"), "--out", str(bad)]) == 2
     assert not bad.exists()
+
+
+def test_alpha_sweep_refuses_dfn_off_runs():
+    runs = frame([{"specimen": "A", "alpha_m": 0.8, "dfn_enabled": False}])
+    with pytest.raises(ValueError, match="DFN disabled"):
+        alpha_sweep_table(runs)

@@ -21,7 +21,7 @@ PAPER_TYPES = {1: 1, 6: 1, 10: 1, 3: 2, 7: 2, 9: 2, 15: 2, 2: 3, 12: 3, 13: 3, 1
 TYPE_NAMES = {1: "high K_IC / high CIT", 2: "high K_IC / low CIT", 3: "low K_IC / high CIT",
               4: "low K_IC / low CIT"}
 
-RUN_COLUMNS = ["specimen", "kind", "experiment", "alpha_m", "dfn_active", "peak_load_N", "disp_at_peak_m",
+RUN_COLUMNS = ["specimen", "kind", "variant", "experiment", "alpha_m", "dfn_enabled", "dfn_active", "peak_load_N", "disp_at_peak_m",
                "k_ic_Pa_sqrt_m", "k_ic_normalised", "crack_initiation_threshold", "first_crack_load_N",
                "first_crack_type", "first_crack_distance_m", "first_crack_angle_deg", "n_cracks",
                *[f"n_{t}" for t in CRACK_TYPES], *[f"share_{t}" for t in CRACK_TYPES],
@@ -145,6 +145,9 @@ def alpha_sweep_table(runs: pd.DataFrame, *, alpha_column: str = "alpha_m") -> p
     missing = [c for c in required if c not in runs.columns]
     if missing:
         raise ValueError(f"alpha sweep: runs table lacks {missing}")
+    if "dfn_enabled" in runs.columns and (runs["dfn_enabled"].astype(str).str.lower() == "false").any():
+        bad = runs.loc[runs["dfn_enabled"].astype(str).str.lower() == "false", "specimen"].tolist()
+        raise ValueError(f"alpha sweep: run(s) of {bad} have the DFN disabled; alpha_m means nothing there")
     if runs[alpha_column].isna().any():
         bad = runs.loc[runs[alpha_column].isna(), "specimen"].tolist()
         raise ValueError(f"alpha sweep: run(s) of {bad} have no {alpha_column!r}; the model meta "

@@ -69,16 +69,17 @@ def write_synthetic_model(path: str | Path, spec: SyntheticSpec, *, specimen: st
             "geometry": {"radius_m": spec.radius, "notch_length_m": spec.notch, "notch_width_m": 1.2 * r,
                          "span_m": spec.span},
             "dfn": {"alpha_m": spec.alpha_m, "trace_count": 3 if spec.dfn else 0}, "provenance": {"seed": seed}}
-    zeros = np.zeros(c)
     arrays = dict(
         format=np.array("egbm-model"), format_version=np.array(1), thickness=np.array(spec.thickness),
         meta_json=np.array(json.dumps(meta)), particle_pos=pos, particle_radius=np.full(n, r),
         particle_density=np.full(n, 2650.0), particle_mineral=mineral, particle_grain=grain,
         contact_i=ci, contact_j=cj, contact_model=model_code, contact_kn=np.full(c, 1e9),
-        contact_ks=np.full(c, 1e9), contact_mu=np.full(c, 1.2), pb_kn=zeros, pb_ks=zeros,
+        contact_ks=np.full(c, 1e9), contact_mu=np.full(c, 1.2), pb_kn=np.full(c, 1e14), pb_ks=np.full(c, 1e14),
         pb_radius=np.full(c, r), pb_ten=np.full(c, 39.1e6), pb_coh=np.full(c, 39.1e6), pb_fa_deg=np.full(c, 30.0),
-        pb_mcf=np.ones(c), sj_kn=zeros, sj_ks=zeros, sj_radius=np.full(c, r), sj_ten=np.full(c, 14e6),
+        pb_mcf=np.ones(c), sj_kn=np.full(c, 6e13), sj_ks=np.full(c, 8e13), sj_radius=np.full(c, r), sj_ten=np.full(c, 14e6),
         sj_coh=np.full(c, 13e6), sj_fa_deg=np.full(c, 30.0), sj_mu=np.full(c, 1.2), sj_normal=normal,
+        pb_ten_intact=np.full(c, 39.1e6 / spec.alpha_m) * np.where(weakened, 1.0, spec.alpha_m),
+        pb_coh_intact=np.full(c, 39.1e6 / spec.alpha_m) * np.where(weakened, 1.0, spec.alpha_m),
         dfn_weakened=weakened, mineral_emod=np.full(5, 5e10), mineral_kratio=np.ones(5), mineral_mu=np.full(5, 1.2),
         dfn_traces=np.array([[-1e-3, 3e-3, 1e-3, 3.5e-3], [-2e-3, 1e-3, -1e-3, 2e-3], [1e-3, 4e-3, 2e-3, 4.2e-3]]),
     )
