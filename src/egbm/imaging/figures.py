@@ -17,19 +17,28 @@ from egbm.minerals import COLOURS, LABELS, NAMES  # noqa: E402
 _LABEL_CMAP = ListedColormap(["#ffffff"] + [COLOURS[NAMES[c]] for c in sorted(NAMES)])
 
 
+def _thin(image: np.ndarray, max_px: int = 800) -> np.ndarray:
+    """Every k-th pixel so the longer side is at most ``max_px`` (display only: saving a figure
+    of a full-resolution float image costs seconds and the page cannot show more)."""
+    step = max(1, int(np.ceil(max(image.shape[:2]) / max_px)))
+    return image[::step, ::step]
+
+
 def _show_labels(ax, labels, extent=None):
-    ax.imshow(labels, cmap=_LABEL_CMAP, vmin=-0.5, vmax=4.5, interpolation="nearest", extent=extent)
+    if extent is None:
+        extent = (0, labels.shape[1], labels.shape[0], 0)
+    ax.imshow(_thin(labels), cmap=_LABEL_CMAP, vmin=-0.5, vmax=4.5, interpolation="nearest", extent=extent)
 
 
 def figure_lab_channels(rgb: np.ndarray, lab: np.ndarray):
     """Figure 2: the photo and its L*, a*, b* channels."""
     fig, axes = plt.subplots(2, 2, figsize=(9, 9))
-    axes[0, 0].imshow(rgb)
+    axes[0, 0].imshow(_thin(rgb))
     axes[0, 0].set_title("(a) original (sRGB)")
     for ax, k, title, cmap in ((axes[0, 1], 0, "(b) lightness L*", "gray"),
                                (axes[1, 0], 1, "(c) red-green a*", "RdYlGn_r"),
                                (axes[1, 1], 2, "(d) yellow-blue b*", "cividis")):
-        im = ax.imshow(lab[..., k], cmap=cmap)
+        im = ax.imshow(_thin(lab[..., k]), cmap=cmap)
         ax.set_title(title)
         fig.colorbar(im, ax=ax, fraction=0.046, pad=0.02)
     for ax in axes.ravel():
@@ -42,6 +51,9 @@ def figure_histograms(lab: np.ndarray, used: dict, configured: dict | None, auto
     """Figure 3: histograms of L* and b* with the thresholds marked."""
     fig, (ax_l, ax_b) = plt.subplots(1, 2, figsize=(11, 4))
     L, b = lab[..., 0].ravel(), lab[..., 2].ravel()
+    if L.size > 2_000_000:  # a regular subsample keeps the histogram shape and saves time
+        step = int(np.ceil(L.size / 2_000_000))
+        L, b = L[::step], b[::step]
     ax_l.hist(L, bins=200, range=(0, 100), color="0.35")
     ax_l.set_xlabel("L*")
     ax_l.set_ylabel("pixels")
@@ -80,7 +92,8 @@ def figure_processing(rgb, segmented, enhanced, polygons, grain_mineral):
     """Figure 5: original, segmented, zoom of the enhanced image and of the vectorised fabric."""
     r0, c0, size = _zoom_box(enhanced.shape)
     fig, axes = plt.subplots(2, 2, figsize=(10, 10))
-    axes[0, 0].imshow(rgb)
+    h, w = enhanced.shape
+    axes[0, 0].imshow(_thin(rgb), extent=(0, w, h, 0))
     axes[0, 0].set_title("(a) original image")
     _show_labels(axes[0, 1], segmented)
     axes[0, 1].add_patch(plt.Rectangle((c0, r0), size, size, fill=False, ec="red", lw=1.5))
