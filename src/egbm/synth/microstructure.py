@@ -253,10 +253,14 @@ def _fix_composition(grains, grain_mineral, target, tolerance, max_steps=5000):
     lo, hi, _ = grain_adjacency(grains)
     tgt = np.array([target[NAMES[c]] for c in MINERAL_CODES])
     mineral = grain_mineral.copy()
+    best, best_err = mineral.copy(), np.inf
     for _ in range(max_steps):
         frac = np.array([area[mineral == c].sum() for c in MINERAL_CODES]) / total
         err = frac - tgt
-        if np.abs(err).max() <= tolerance:
+        worst = np.abs(err).max()
+        if worst < best_err - 1e-12:
+            best, best_err = mineral.copy(), worst
+        if worst <= tolerance:
             break
         over = MINERAL_CODES[int(np.argmax(err))]
         under = MINERAL_CODES[int(np.argmin(err))]
@@ -271,9 +275,10 @@ def _fix_composition(grains, grain_mineral, target, tolerance, max_steps=5000):
             cand = np.flatnonzero(beside)
         if cand.size == 0:
             cand = np.flatnonzero((mineral == over) & (area > 0))
-        best = cand[np.argmin(np.abs(area[cand] - want))]
-        mineral[best] = under
-    return mineral
+        pick = cand[np.argmin(np.abs(area[cand] - want))]
+        mineral[pick] = under
+    # few big grains (a thin section) cannot always reach the tolerance: keep the closest state
+    return best
 
 
 def make_microstructure(*, shape: tuple[int, int], pixel_size_m: float,
@@ -322,7 +327,8 @@ def make_microstructure(*, shape: tuple[int, int], pixel_size_m: float,
         got = np.bincount(mineral[raw].ravel(), minlength=5)[1:5] / raw.size
         for code in MINERAL_CODES:
             name = NAMES[code]
-            zone_fractions[name] *= composition[name] / max(got[code - 1], 1e-3)
+            zone_fractions[name] *= float(np.clip(composition[name] / max(got[code - 1], 1e-6),
+                                                  0.5, 2.0))
         norm = sum(zone_fractions.values())
         zone_fractions = {k: v / norm for k, v in zone_fractions.items()}
     raw, mineral, angle = _layout(seed, shape, zone_fractions, shapes, pixel_size_m,

@@ -11,6 +11,7 @@ are added, in that order, as a camera would see them.
 from __future__ import annotations
 
 import json
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,6 +28,8 @@ from egbm.synth.microstructure import (
     make_microstructure,
 )
 from egbm.synth.noise import smooth_field
+
+logger = logging.getLogger(__name__)
 
 #: Table 1 of the paper: L* biotite/quartz, L* quartz/feldspars, b* others/K-feldspar
 TABLE1_THRESHOLDS: dict[int, tuple[float, float, float]] = {
@@ -59,9 +62,11 @@ class PhotoStyle:
     plagioclase_b_margin: float = 6.0
     grain_sd_l: float = 2.0
     grain_sd_b: float = 1.0
-    sensor_noise_sd: float = 0.030
-    luma_noise_sd: float = 0.020
+    sensor_noise_sd: float = 0.012
+    luma_noise_sd: float = 0.030
     illumination_gain: float = 0.08
+    impulse_fraction: float = 0.07
+    impulse_range: tuple[float, float] = (0.10, 0.30)
     speck_density_per_m2: float = 1.5e5
     speck_median_radius_px: float = 1.4
     speck_sigma_ln: float = 0.6
@@ -145,15 +150,19 @@ def render_photo(grains: np.ndarray, grain_mineral: np.ndarray, grain_orientatio
     g_l = np.clip(rng.normal(0, style.grain_sd_l, n + 1), -2 * style.grain_sd_l, 2 * style.grain_sd_l)
     g_a = np.clip(rng.normal(0, 1.0, n + 1), -2, 2)
     g_b = np.clip(rng.normal(0, style.grain_sd_b, n + 1), -2 * style.grain_sd_b, 2 * style.grain_sd_b)
-    g_l[grain_mineral == QUARTZ] *= 1.6  # smoky to clear quartz
+    # quartz spans the band between the two L* thresholds: its variation scales with the band
+    quartz_scale = np.float32((thresholds[1] - thresholds[0]) / 28.0)
+    g_l[grain_mineral == QUARTZ] *= 1.25 * quartz_scale  # smoky to clear quartz
     grain_lab = base[grain_mineral] + np.column_stack([g_l, g_a, g_b]).astype(np.float32)
     grain_lab[0] = 0
     lab = grain_lab[grains]
 
     # within-grain mottling at three scales, amplitude per mineral (L* units)
     amp_fine = np.array([0, 1.2, 0.8, 0.8, 1.0], np.float32)
-    amp_mid = np.array([0, 2.2, 1.2, 1.2, 1.0], np.float32)
-    amp_coarse = np.array([0, 1.8, 1.0, 1.0, 0.6], np.float32)
+    amp_mid = np.array([0, 1.6, 1.2, 1.2, 1.0], np.float32)
+    amp_coarse = np.array([0, 1.2, 1.0, 1.0, 0.6], np.float32)
+    amp_mid[QUARTZ] *= quartz_scale
+    amp_coarse[QUARTZ] *= quartz_scale
     lab[..., 0] += amp_fine[labels] * smooth_field(rng, (rows, cols), 1.5)
     lab[..., 0] += amp_mid[labels] * smooth_field(rng, (rows, cols), 10.0)
     coarse = smooth_field(rng, (rows, cols), 45.0)
@@ -183,21 +192,82 @@ def render_photo(grains: np.ndarray, grain_mineral: np.ndarray, grain_orientatio
     half = np.sign(along + 0.15 * across) * twinned[grains]
     lab[..., 0] += np.where(is_k | is_p, 1.5 * half, 0)
 
-    linear = lab_to_linear_rgb(lab)
-    del lab
     # mild illumination: a linear gradient plus a little vignetting, multiplicative in linear light
     ang = rng.uniform(0, 2 * np.pi)
     u = ((xx / cols - 0.5) * np.cos(ang) + (yy / rows - 0.5) * np.sin(ang))
     r2 = (xx / cols - 0.5) ** 2 + (yy / rows - 0.5) ** 2
-    gain = 1.0 + style.illumination_gain * u - 0.06 * r2
+    gain = (1.0 + style.illumination_gain * u - 0.06 * r2).astype(np.float32)
+    del xx, yy, u, r2, across, along, stripes, perthite, waviness
+
+    calib_rng = np.random.default_rng(rng.integers(2**63))
+    shift_l, shift_b = _valley_shifts(lab, labels, gain, thresholds, style, calib_rng)
+    lab[..., 0] += shift_l[labels]
+    lab[..., 2] += shift_b[labels]
+    img = _camera(lab, gain, rng, style)
+    _draw_specks(img, rng, style, rows, cols)
+    return img
+
+
+def _camera(lab: np.ndarray, gain: np.ndarray, rng: np.random.Generator,
+            style: PhotoStyle) -> np.ndarray:
+    """Lab scene to 8-bit sRGB: illumination in linear light, then sensor noise, quantisation."""
+    linear = lab_to_linear_rgb(lab)
     linear *= gain[..., None]
     srgb = linear_to_srgb(linear)
     del linear
     srgb += rng.normal(0, style.sensor_noise_sd, srgb.shape).astype(np.float32)
-    srgb += rng.normal(0, style.luma_noise_sd, (rows, cols, 1)).astype(np.float32)
-    img = np.clip(np.rint(srgb * 255.0), 0, 255).astype(np.uint8)
-    _draw_specks(img, rng, style, rows, cols)
-    return img
+    srgb += rng.normal(0, style.luma_noise_sd, srgb.shape[:-1] + (1,)).astype(np.float32)
+    # impulse noise: isolated pixels far off their grain's colour (cleavage glints, pits, hot
+    # pixels); a median filter removes them, plain thresholding does not
+    hit = rng.random(srgb.shape[:-1]) < style.impulse_fraction
+    n_hit = int(hit.sum())
+    jump = rng.uniform(*style.impulse_range, n_hit) * rng.choice([-1.0, 1.0], n_hit)
+    srgb[hit] += jump[:, None].astype(np.float32)
+    return np.clip(np.rint(srgb * 255.0), 0, 255).astype(np.uint8)
+
+
+def _valley_shifts(lab, labels, gain, thresholds, style, rng, n_sample=60000):
+    """Shift the biotite and feldspar L* means and the K-feldspar b* mean so that the valleys of
+    the photo's L* and b* histograms fall on its thresholds.
+
+    A sample of scene pixels is pushed through the same camera model (noise, quantisation) and
+    back to L*a*b*; the shifts are found on that sample (a rigid shift of each mineral's
+    distribution), then applied to the whole scene.
+    """
+    from skimage.color import rgb2lab
+
+    l1, l2, bthr = thresholds
+    flat = labels.ravel()
+    idx = np.sort(rng.choice(flat.size, min(n_sample, flat.size), replace=False))
+    sample_lab = lab.reshape(-1, 3)[idx][:, None, :]
+    sample_gain = gain.ravel()[idx][:, None]
+    seen = rgb2lab(_camera(sample_lab, sample_gain, rng, style).astype(np.float32) / 255.0)
+    seen = seen[:, 0, :]
+    code = flat[idx]
+    shift_l = np.zeros(5, np.float32)
+    shift_b = np.zeros(5, np.float32)
+
+    def valley(values, lo, hi):
+        hist, edges = np.histogram(values, bins=np.arange(lo - 12, hi + 12.01, 0.5))
+        from scipy.ndimage import gaussian_filter1d
+
+        smooth = gaussian_filter1d(hist.astype(float), 3.0)
+        centres = 0.5 * (edges[:-1] + edges[1:])
+        sel = (centres >= lo) & (centres <= hi)
+        return float(centres[sel][np.argmin(smooth[sel])])
+
+    for _ in range(12):
+        lum = seen[:, 0] + shift_l[code]
+        v1 = valley(lum, l1 - 8, l1 + 8)
+        v2 = valley(lum, l2 - 8, l2 + 8)
+        shift_l[BIOTITE] += 0.7 * (l1 - v1)
+        shift_l[KFELDSPAR] += 0.7 * (l2 - v2)
+        shift_l[PLAGIOCLASE] = shift_l[KFELDSPAR]
+        bb = seen[:, 2] + shift_b[code]
+        vb = valley(bb, bthr - 5, bthr + 5)
+        shift_b[KFELDSPAR] += 0.7 * (bthr - vb)
+    logger.debug("valley shifts L* %s b* %s", shift_l[1:], shift_b[1:])
+    return np.clip(shift_l, -8, 8), np.clip(shift_b, -5, 5)
 
 
 def _draw_specks(img, rng, style, rows, cols) -> None:
