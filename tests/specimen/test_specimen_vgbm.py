@@ -1,0 +1,67 @@
+"""Voronoi GBMs: Table A2 compositions, smooth joints and their power-diagram normals."""
+
+import numpy as np
+import pytest
+from conftest import stats_dict
+
+from egbm.specimen import build_vgbm_arrays, table_a1
+
+TABLE_A2 = {
+    "VGBM-1": {"quartz": 64.75, "kfeldspar": 18.17, "plagioclase": 11.54, "biotite": 5.54},
+    "VGBM-2": {"quartz": 37.38, "kfeldspar": 26.03, "plagioclase": 20.65, "biotite": 15.94},
+    "VGBM-3": {"quartz": 59.02, "kfeldspar": 27.91, "plagioclase": 6.12, "biotite": 6.95},
+}
+SIZES = {"quartz": {"mu": float(np.log(3.0e-3)), "sigma": 0.35}, "kfeldspar": {"mu": float(np.log(3.5e-3)), "sigma": 0.3},
+         "plagioclase": {"mu": float(np.log(2.5e-3)), "sigma": 0.3}, "biotite": {"mu": float(np.log(1.8e-3)), "sigma": 0.3}}
+
+
+@pytest.mark.parametrize("name", sorted(TABLE_A2))
+def test_composition_within_half_a_point(packing, name):
+    arrays, meta = build_vgbm_arrays(packing=packing, composition=TABLE_A2[name], grain_size_stats=SIZES,
+                                     params=table_a1(), dfn_stats=stats_dict(), dfn={"enabled": True}, seed=5,
+                                     specimen=name)
+    area = np.pi * packing.radius**2
+    m = arrays["particle_mineral"]
+    for code, mineral in enumerate(("quartz", "kfeldspar", "plagioclase", "biotite"), start=1):
+        achieved = 100 * area[m == code].sum() / area.sum()
+        assert abs(achieved - TABLE_A2[name][mineral]) <= 0.5, (mineral, achieved)
+        assert meta["voronoi"]["achieved_pct"][mineral] == pytest.approx(achieved)
+    # the same bonding rule as the EGBM: smooth joints exactly between different grains
+    ci, cj, g = arrays["contact_i"], arrays["contact_j"], arrays["particle_grain"]
+    np.testing.assert_array_equal(arrays["contact_model"] == 2, g[ci] != g[cj])
+    assert meta["dfn"]["n_weakened"] > 0
+    assert np.all(m[ci[arrays["dfn_weakened"]]] == 1)
+
+
+def test_grain_sizes_follow_the_input_roughly(packing):
+    _, meta = build_vgbm_arrays(packing=packing, composition=TABLE_A2["VGBM-1"], grain_size_stats=SIZES,
+                                params=table_a1(), dfn_stats=None, dfn={"enabled": False}, seed=6)
+    q = meta["voronoi"]["grain_sizes"]["quartz"]
+    # cells cut by the outline are smaller than drawn, so the achieved median may sit a little low
+    assert q["n_grains"] > 20
+    assert abs(q["achieved_mu"] - q["target_mu"]) < 0.35
+
+
+def test_joint_normals_are_the_power_diagram_normals(packing):
+    from egbm.specimen.vgbm import voronoi_grains
+
+    tess = voronoi_grains(pos=packing.pos, radius=packing.radius, geometry=packing.geometry,
+                          composition=TABLE_A2["VGBM-2"], grain_size_stats=SIZES, seed=3)
+    arrays, _ = build_vgbm_arrays(packing=packing, composition=TABLE_A2["VGBM-2"], grain_size_stats=SIZES,
+                                  params=table_a1(), dfn_stats=None, dfn={"enabled": False}, seed=3)
+    sj = arrays["contact_model"] == 2
+    ci, cj = arrays["contact_i"][sj], arrays["contact_j"][sj]
+    g = tess["grain"]
+    d = tess["seeds"][g[cj]] - tess["seeds"][g[ci]]
+    cross = d[:, 0] * arrays["sj_normal"][sj][:, 1] - d[:, 1] * arrays["sj_normal"][sj][:, 0]
+    np.testing.assert_allclose(cross / np.linalg.norm(d, axis=1), 0.0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(arrays["sj_normal"][sj], axis=1), 1.0)
+
+
+def test_bad_composition_is_refused(packing):
+    with pytest.raises(ValueError, match="sum"):
+        build_vgbm_arrays(packing=packing, composition={"quartz": 50, "kfeldspar": 10}, grain_size_stats=SIZES,
+                          params=table_a1(), dfn_stats=None, dfn={"enabled": False}, seed=1)
+    with pytest.raises(ValueError, match="grain_size_stats"):
+        build_vgbm_arrays(packing=packing, composition=TABLE_A2["VGBM-1"], grain_size_stats={"quartz": SIZES["quartz"]},
+                          params=table_a1(), dfn_stats=None, dfn={"enabled": False}, seed=1)
