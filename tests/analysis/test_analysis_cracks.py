@@ -19,22 +19,48 @@ def tiny_model():
     # four particles in a row: 0-1 a quartz parallel bond (weakened), 1-2 a quartz/K-feldspar
     # smooth joint, 2-3 an unbonded contact
     return ModelInfo(
-        path=None, meta={}, thickness=1.0,
+        path=None,
+        meta={},
+        thickness=1.0,
         particle_pos=np.array([[0.0, 0.0], [1e-3, 0.0], [2e-3, 0.0], [3e-3, 0.0]]),
-        particle_radius=np.full(4, 0.5e-3), particle_mineral=np.array([1, 1, 2, 2], dtype=np.int8),
-        contact_i=np.array([0, 1, 2]), contact_j=np.array([1, 2, 3]),
-        contact_model=np.array([1, 2, 0], dtype=np.int8), dfn_weakened=np.array([True, False, False]))
+        particle_radius=np.full(4, 0.5e-3),
+        particle_mineral=np.array([1, 1, 2, 2], dtype=np.int8),
+        contact_i=np.array([0, 1, 2]),
+        contact_j=np.array([1, 2, 3]),
+        contact_model=np.array([1, 2, 0], dtype=np.int8),
+        dfn_weakened=np.array([True, False, False]),
+    )
 
 
 def crack_row(i, j, kind, mode, mi, mj, step=10, load=1.0, weakened=False, x=0.0, y=0.0):
-    return {"step": step, "time_s": 0.0, "x_m": x, "y_m": y, "nx": 1.0, "ny": 0.0, "size_m": 1e-3,
-            "kind": kind, "mode": mode, "particle_i": i, "particle_j": j, "mineral_i": mi, "mineral_j": mj,
-            "grain_i": 0, "grain_j": 1, "dfn_weakened": weakened, "load_N": load}
+    return {
+        "step": step,
+        "time_s": 0.0,
+        "x_m": x,
+        "y_m": y,
+        "nx": 1.0,
+        "ny": 0.0,
+        "size_m": 1e-3,
+        "kind": kind,
+        "mode": mode,
+        "particle_i": i,
+        "particle_j": j,
+        "mineral_i": mi,
+        "mineral_j": mj,
+        "grain_i": 0,
+        "grain_j": 1,
+        "dfn_weakened": weakened,
+        "load_N": load,
+    }
 
 
 def test_known_breaks_are_classified_from_row_and_model_contact():
-    cracks = pd.DataFrame([crack_row(0, 1, "intragranular", "tensile", 1, 1),
-                           crack_row(2, 1, "intergranular", "shear", 2, 1)])  # pair given j, i
+    cracks = pd.DataFrame(
+        [
+            crack_row(0, 1, "intragranular", "tensile", 1, 1),
+            crack_row(2, 1, "intergranular", "shear", 2, 1),
+        ]
+    )  # pair given j, i
     out = classify_cracks(cracks, tiny_model())
     assert out["crack_type"].tolist() == ["intra_tensile", "inter_shear"]
     assert out["mineral"].tolist() == ["quartz", "kfeldspar-quartz"]
@@ -50,39 +76,66 @@ def test_kind_disagreeing_with_model_contact_is_an_error():
 
 def test_unbonded_or_unknown_pairs_cannot_break():
     with pytest.raises(ValueError, match="unbonded"):
-        classify_cracks(pd.DataFrame([crack_row(2, 3, "intergranular", "shear", 2, 2)]), tiny_model())
+        classify_cracks(
+            pd.DataFrame([crack_row(2, 3, "intergranular", "shear", 2, 2)]), tiny_model()
+        )
     with pytest.raises(ValueError, match=r"\(0, 3\) is not a contact"):
-        classify_cracks(pd.DataFrame([crack_row(0, 3, "intergranular", "shear", 1, 2)]), tiny_model())
+        classify_cracks(
+            pd.DataFrame([crack_row(0, 3, "intergranular", "shear", 1, 2)]), tiny_model()
+        )
 
 
 def test_counts_and_shares_by_type_and_mineral():
-    rows = ([crack_row(0, 1, "intragranular", "tensile", 1, 1)] * 6
-            + [crack_row(0, 1, "intragranular", "shear", 3, 3)]
-            + [crack_row(1, 2, "intergranular", "tensile", 1, 2)] * 2
-            + [crack_row(1, 2, "intergranular", "shear", 4, 1)])
+    rows = (
+        [crack_row(0, 1, "intragranular", "tensile", 1, 1)] * 6
+        + [crack_row(0, 1, "intragranular", "shear", 3, 3)]
+        + [crack_row(1, 2, "intergranular", "tensile", 1, 2)] * 2
+        + [crack_row(1, 2, "intergranular", "shear", 4, 1)]
+    )
     counts = crack_counts(classify_cracks(pd.DataFrame(rows)))
-    assert (counts["n_intra_tensile"], counts["n_intra_shear"], counts["n_inter_tensile"],
-            counts["n_inter_shear"]) == (6, 1, 2, 1)
+    assert (
+        counts["n_intra_tensile"],
+        counts["n_intra_shear"],
+        counts["n_inter_tensile"],
+        counts["n_inter_shear"],
+    ) == (6, 1, 2, 1)
     assert counts["inter_share"] == pytest.approx(0.3)
-    assert counts["by_mineral"] == {"quartz": {"intra_tensile": 6}, "plagioclase": {"intra_shear": 1},
-                                    "kfeldspar-quartz": {"inter_tensile": 2}, "biotite-quartz": {"inter_shear": 1}}
+    assert counts["by_mineral"] == {
+        "quartz": {"intra_tensile": 6},
+        "plagioclase": {"intra_shear": 1},
+        "kfeldspar-quartz": {"inter_tensile": 2},
+        "biotite-quartz": {"inter_shear": 1},
+    }
 
 
 def ramp_history(peak=1000.0, n=100, peak_step=60):
     steps = np.arange(n + 1)
-    load = np.where(steps <= peak_step, peak * steps / peak_step, peak * (1 - (steps - peak_step) / n))
-    return pd.DataFrame({"step": steps, "disp_m": steps * 1e-6, "load_N": load,
-                         "support_left_N": load / 2, "support_right_N": load / 2})
+    load = np.where(
+        steps <= peak_step, peak * steps / peak_step, peak * (1 - (steps - peak_step) / n)
+    )
+    return pd.DataFrame(
+        {
+            "step": steps,
+            "disp_m": steps * 1e-6,
+            "load_N": load,
+            "support_left_N": load / 2,
+            "support_right_N": load / 2,
+        }
+    )
 
 
 def test_crack_initiation_threshold_ignores_relaxation_breaks():
     history = ramp_history()
     tip = (0.0, 5e-3)
-    cracks = pd.DataFrame([
-        crack_row(0, 1, "intragranular", "tensile", 1, 1, step=1, load=1000 / 60 * 0.001, x=9e-3),  # relaxation
-        crack_row(1, 2, "intergranular", "shear", 1, 2, step=27, load=450.0, x=1e-3, y=6e-3),
-        crack_row(0, 1, "intragranular", "tensile", 1, 1, step=40, load=666.7, x=0.0, y=6e-3),
-    ])
+    cracks = pd.DataFrame(
+        [
+            crack_row(
+                0, 1, "intragranular", "tensile", 1, 1, step=1, load=1000 / 60 * 0.001, x=9e-3
+            ),  # relaxation
+            crack_row(1, 2, "intergranular", "shear", 1, 2, step=27, load=450.0, x=1e-3, y=6e-3),
+            crack_row(0, 1, "intragranular", "tensile", 1, 1, step=40, load=666.7, x=0.0, y=6e-3),
+        ]
+    )
     res = first_crack(classify_cracks(cracks), history, notch_tip=tip)
     assert res["crack_initiation_threshold"] == pytest.approx(0.45)
     assert res["first_crack_type"] == "inter_shear"
@@ -126,7 +179,9 @@ def test_main_crack_of_a_straight_chain_has_unit_tortuosity():
     a = 5e-3
     ys = a + 0.2e-3 * np.arange(1, 21)
     straight = chain(np.zeros(20), ys)
-    far = chain(8e-3 + 0.1e-3 * np.arange(40) % 1e-3, 1e-3 + 0.1e-3 * (np.arange(40) // 10))  # bigger, away
+    far = chain(
+        8e-3 + 0.1e-3 * np.arange(40) % 1e-3, 1e-3 + 0.1e-3 * (np.arange(40) // 10)
+    )  # bigger, away
     res = main_crack(pd.concat([straight, far], ignore_index=True), notch_tip=(0.0, a))
     assert res["touches_notch"]
     assert res["n_cracks"] == 20

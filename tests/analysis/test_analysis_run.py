@@ -16,15 +16,17 @@ def test_run_result_on_synthetic_run(synthetic_case):
     assert res["specimen"] == "EGBM-4" and res["kind"] == "image" and res["alpha_m"] == 0.8
     assert res["peak_load_N"] == pytest.approx(5.0e4)
     assert res["k_ic_Pa_sqrt_m"] == pytest.approx(
-        scb_fracture_toughness(5.0e4, radius=5e-3, thickness=1.0, notch=2.5e-3, span=6e-3))
+        scb_fracture_toughness(5.0e4, radius=5e-3, thickness=1.0, notch=2.5e-3, span=6e-3)
+    )
     # the relaxation break at step 1 (far from the notch) is skipped; loading breaks start at 0.6 P_max
     assert res["n_ignored_low_load"] == 1
     assert res["crack_initiation_threshold"] == pytest.approx(0.6, abs=0.01)
     assert res["first_crack_distance_m"] < 0.5e-3
     assert res["main_crack"]["touches_notch"]
     assert 1.0 <= res["main_crack"]["tortuosity"] < 1.3
-    assert res["n_cracks"] == sum(res[f"n_{t}"] for t in ("intra_tensile", "intra_shear", "inter_tensile",
-                                                          "inter_shear"))
+    assert res["n_cracks"] == sum(
+        res[f"n_{t}"] for t in ("intra_tensile", "intra_shear", "inter_tensile", "inter_shear")
+    )
     assert res["quasi_static"]["passed"] is True
     info = load_model_info(model)
     cracks = load_run(run_dir).cracks
@@ -43,8 +45,16 @@ def test_quasi_static_failure_is_reported(tmp_path):
 
 def test_circle_profiles_follow_load_levels(synthetic_case):
     run = load_run(synthetic_case[0])
-    prof = circle_stress_profiles(run.circles, run.circle_layout, run.history, load_fractions=(0.5, 1.0))
-    assert set(prof["column"]) == {"left_support", "notch_left", "notch", "notch_right", "right_support"}
+    prof = circle_stress_profiles(
+        run.circles, run.circle_layout, run.history, load_fractions=(0.5, 1.0)
+    )
+    assert set(prof["column"]) == {
+        "left_support",
+        "notch_left",
+        "notch",
+        "notch_right",
+        "right_support",
+    }
     half = prof[prof.load_fraction == 0.5].set_index("circle")["syy_Pa"]
     full = prof[prof.load_fraction == 1.0].set_index("circle")["syy_Pa"]
     # the synthetic stresses scale with the load: half the load, half the stress
@@ -55,25 +65,71 @@ def test_circle_profiles_follow_load_levels(synthetic_case):
 def test_cli_run_writes_json_and_rejects_bad_input(synthetic_case, tmp_path, capsys, egbm_cli):
     run_dir, model = synthetic_case
     out = tmp_path / "res.json"
-    assert egbm_cli(["analyse", "run", str(run_dir), "--model", str(model), "--out", str(out),
-                      "--tag", "variant=dfn_on", "--tag", "alpha_m=0.8"]) == 0
+    assert (
+        egbm_cli(
+            [
+                "analyse",
+                "run",
+                str(run_dir),
+                "--model",
+                str(model),
+                "--out",
+                str(out),
+                "--tag",
+                "variant=dfn_on",
+                "--tag",
+                "alpha_m=0.8",
+            ]
+        )
+        == 0
+    )
     data = json.loads(out.read_text())
     assert data["tags"] == {"variant": "dfn_on", "alpha_m": 0.8}
     # without a model the geometry must be given; then it matches the model's
     out2 = tmp_path / "res2.json"
     assert egbm_cli(["analyse", "run", str(run_dir), "--out", str(out2)]) == 2
     assert "geometry" in capsys.readouterr().err and not out2.exists()
-    assert egbm_cli(["analyse", "run", str(run_dir), "--out", str(out2), "--radius-mm", "5",
-                      "--notch-mm", "2.5", "--span-mm", "6", "--thickness-m", "1"]) == 0
+    assert (
+        egbm_cli(
+            [
+                "analyse",
+                "run",
+                str(run_dir),
+                "--out",
+                str(out2),
+                "--radius-mm",
+                "5",
+                "--notch-mm",
+                "2.5",
+                "--span-mm",
+                "6",
+                "--thickness-m",
+                "1",
+            ]
+        )
+        == 0
+    )
     assert json.loads(out2.read_text())["k_ic_Pa_sqrt_m"] == pytest.approx(data["k_ic_Pa_sqrt_m"])
 
 
 def test_wrong_model_format_is_refused(tmp_path):
     path = tmp_path / "m.npz"
-    np.savez(path, format=np.array("other"), format_version=np.array(2), thickness=np.array(1.0),
-             meta_json=np.array("{}"), particle_pos=np.zeros((1, 2)), particle_radius=np.ones(1),
-             particle_mineral=np.ones(1), contact_i=np.zeros(0), contact_j=np.zeros(0), contact_model=np.zeros(0))
-    with pytest.raises(ValueError, match="format 'other' version 2; expected 'egbm-model' version 1"):
+    np.savez(
+        path,
+        format=np.array("other"),
+        format_version=np.array(2),
+        thickness=np.array(1.0),
+        meta_json=np.array("{}"),
+        particle_pos=np.zeros((1, 2)),
+        particle_radius=np.ones(1),
+        particle_mineral=np.ones(1),
+        contact_i=np.zeros(0),
+        contact_j=np.zeros(0),
+        contact_model=np.zeros(0),
+    )
+    with pytest.raises(
+        ValueError, match="format 'other' version 2; expected 'egbm-model' version 1"
+    ):
         load_model_info(path)
 
 

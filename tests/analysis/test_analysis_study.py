@@ -19,25 +19,44 @@ LAB = 1.279e6
 
 
 def frame(rows):
-    base = {"kind": "image", "n_cracks": 10, "n_intra_tensile": 5, "n_intra_shear": 1, "n_inter_tensile": 2,
-            "n_inter_shear": 2, "peak_load_N": 7e4, "k_ic_Pa_sqrt_m": LAB, "crack_initiation_threshold": 0.5,
-            "inter_share": 0.4, "n_intra_quartz": 0, "n_intra_quartz_weakened": 0}
+    base = {
+        "kind": "image",
+        "n_cracks": 10,
+        "n_intra_tensile": 5,
+        "n_intra_shear": 1,
+        "n_inter_tensile": 2,
+        "n_inter_shear": 2,
+        "peak_load_N": 7e4,
+        "k_ic_Pa_sqrt_m": LAB,
+        "crack_initiation_threshold": 0.5,
+        "inter_share": 0.4,
+        "n_intra_quartz": 0,
+        "n_intra_quartz_weakened": 0,
+    }
     return pd.DataFrame([{**base, **r} for r in rows])
 
 
 def test_classification_with_known_cutoffs():
-    runs = frame([
-        {"specimen": "EGBM-1", "k_ic_Pa_sqrt_m": 1.2 * LAB, "crack_initiation_threshold": 0.8},
-        {"specimen": "EGBM-3", "k_ic_Pa_sqrt_m": 1.1 * LAB, "crack_initiation_threshold": 0.3},
-        {"specimen": "EGBM-2", "k_ic_Pa_sqrt_m": 0.8 * LAB, "crack_initiation_threshold": 0.7},
-        {"specimen": "EGBM-4", "k_ic_Pa_sqrt_m": 0.7 * LAB, "crack_initiation_threshold": 0.2},
-        {"specimen": "VGBM-1", "kind": "voronoi", "k_ic_Pa_sqrt_m": 2 * LAB, "crack_initiation_threshold": 0.9},
-    ])
+    runs = frame(
+        [
+            {"specimen": "EGBM-1", "k_ic_Pa_sqrt_m": 1.2 * LAB, "crack_initiation_threshold": 0.8},
+            {"specimen": "EGBM-3", "k_ic_Pa_sqrt_m": 1.1 * LAB, "crack_initiation_threshold": 0.3},
+            {"specimen": "EGBM-2", "k_ic_Pa_sqrt_m": 0.8 * LAB, "crack_initiation_threshold": 0.7},
+            {"specimen": "EGBM-4", "k_ic_Pa_sqrt_m": 0.7 * LAB, "crack_initiation_threshold": 0.2},
+            {
+                "specimen": "VGBM-1",
+                "kind": "voronoi",
+                "k_ic_Pa_sqrt_m": 2 * LAB,
+                "crack_initiation_threshold": 0.9,
+            },
+        ]
+    )
     table, cuts = classify_patterns(runs, k_cut=1.0, cit_cut=0.5)
     assert table["specimen"].tolist() == ["EGBM-1", "EGBM-3", "EGBM-2", "EGBM-4"]  # VGBM left out
     assert table["type"].tolist() == [1, 2, 3, 4]
     assert table["paper_type"].tolist() == [1, 2, 3, 4]  # these four sit where the paper put them
     assert cuts["k_rule"] == "fixed"
+    assert (cuts["n_with_paper_type"], cuts["n_agree_with_paper"]) == (4, 4)
     # a value on the cut-off counts as high
     on_cut, _ = classify_patterns(runs, k_cut=1.1, cit_cut=0.3)
     assert on_cut["type"].tolist()[1] == 1
@@ -45,8 +64,16 @@ def test_classification_with_known_cutoffs():
 
 def test_median_rule_splits_sixteen_into_halves():
     rng = np.random.default_rng(0)
-    runs = frame([{"specimen": f"EGBM-{n}", "k_ic_Pa_sqrt_m": LAB * rng.uniform(0.6, 1.2),
-                   "crack_initiation_threshold": rng.uniform(0.2, 0.9)} for n in range(1, 17)])
+    runs = frame(
+        [
+            {
+                "specimen": f"EGBM-{n}",
+                "k_ic_Pa_sqrt_m": LAB * rng.uniform(0.6, 1.2),
+                "crack_initiation_threshold": rng.uniform(0.2, 0.9),
+            }
+            for n in range(1, 17)
+        ]
+    )
     table, cuts = classify_patterns(runs)
     assert cuts["k_rule"] == cuts["cit_rule"] == "median"
     assert cuts["k_cut"] == pytest.approx(np.median(runs["k_ic_Pa_sqrt_m"] / LAB))
@@ -54,11 +81,21 @@ def test_median_rule_splits_sixteen_into_halves():
 
 
 def test_sensitivity_table_reports_the_specimens_that_move():
-    runs = frame([
-        {"specimen": "A", "k_ic_Pa_sqrt_m": 1.05 * LAB, "crack_initiation_threshold": 0.8},  # flips at k_cut*1.1
-        {"specimen": "B", "k_ic_Pa_sqrt_m": 1.5 * LAB, "crack_initiation_threshold": 0.46},  # flips at cit_cut*0.9
-        {"specimen": "C", "k_ic_Pa_sqrt_m": 0.5 * LAB, "crack_initiation_threshold": 0.1},
-    ])
+    runs = frame(
+        [
+            {
+                "specimen": "A",
+                "k_ic_Pa_sqrt_m": 1.05 * LAB,
+                "crack_initiation_threshold": 0.8,
+            },  # flips at k_cut*1.1
+            {
+                "specimen": "B",
+                "k_ic_Pa_sqrt_m": 1.5 * LAB,
+                "crack_initiation_threshold": 0.46,
+            },  # flips at cit_cut*0.9
+            {"specimen": "C", "k_ic_Pa_sqrt_m": 0.5 * LAB, "crack_initiation_threshold": 0.1},
+        ]
+    )
     sens = classification_sensitivity(runs, k_cut=1.0, cit_cut=0.5).set_index(["moved", "factor"])
     assert sens.loc[("base", 1.0), "n_changed"] == 0
     assert sens.loc[("k_cut", 1.1), "changes"] == "A:1->3"
@@ -76,9 +113,15 @@ def test_classification_without_cit_is_an_error():
 
 
 def test_ablation_deltas():
-    on = frame([{"specimen": "EGBM-5", "peak_load_N": 60e3, "n_cracks": 100, "n_inter_shear": 20},
-                {"specimen": "EGBM-6", "peak_load_N": 70e3}])
-    off = frame([{"specimen": "EGBM-5", "peak_load_N": 63.972e3, "n_cracks": 90, "n_inter_shear": 25}])
+    on = frame(
+        [
+            {"specimen": "EGBM-5", "peak_load_N": 60e3, "n_cracks": 100, "n_inter_shear": 20},
+            {"specimen": "EGBM-6", "peak_load_N": 70e3},
+        ]
+    )
+    off = frame(
+        [{"specimen": "EGBM-5", "peak_load_N": 63.972e3, "n_cracks": 90, "n_inter_shear": 25}]
+    )
     table = ablation_table(on, off)
     assert table["specimen"].tolist() == ["EGBM-5"]
     assert table["peak_load_change_pct"].iloc[0] == pytest.approx(6.62)
@@ -90,10 +133,19 @@ def test_ablation_deltas():
 
 
 def test_pooled_quartz_share_skips_runs_without_quartz_cracks():
-    on = frame([{"specimen": "A", "n_intra_quartz": 10, "n_intra_quartz_weakened": 3},
-                {"specimen": "B", "n_intra_quartz": 20, "n_intra_quartz_weakened": 7},
-                {"specimen": "C", "n_intra_quartz": 0, "n_intra_quartz_weakened": 0},
-                {"specimen": "V", "kind": "voronoi", "n_intra_quartz": 50, "n_intra_quartz_weakened": 50}])
+    on = frame(
+        [
+            {"specimen": "A", "n_intra_quartz": 10, "n_intra_quartz_weakened": 3},
+            {"specimen": "B", "n_intra_quartz": 20, "n_intra_quartz_weakened": 7},
+            {"specimen": "C", "n_intra_quartz": 0, "n_intra_quartz_weakened": 0},
+            {
+                "specimen": "V",
+                "kind": "voronoi",
+                "n_intra_quartz": 50,
+                "n_intra_quartz_weakened": 50,
+            },
+        ]
+    )
     share = dfn_quartz_share(on)
     assert share["share"] == pytest.approx(10 / 30)
     assert share["specimens"] == ["A", "B"] and share["excluded"] == ["C"]
@@ -101,9 +153,18 @@ def test_pooled_quartz_share_skips_runs_without_quartz_cracks():
 
 
 def test_alpha_sweep_change_is_relative_to_least_weakened():
-    runs = frame([{"specimen": "A", "alpha_m": a, "k_ic_Pa_sqrt_m": k, "crack_initiation_threshold": 0.5,
-                   "main_crack_tortuosity": 1.1}
-                  for a, k in ((0.0, 0.9e6), (0.4, 1.0e6), (0.8, 1.2e6))])
+    runs = frame(
+        [
+            {
+                "specimen": "A",
+                "alpha_m": a,
+                "k_ic_Pa_sqrt_m": k,
+                "crack_initiation_threshold": 0.5,
+                "main_crack_tortuosity": 1.1,
+            }
+            for a, k in ((0.0, 0.9e6), (0.4, 1.0e6), (0.8, 1.2e6))
+        ]
+    )
     table = alpha_sweep_table(runs)
     assert table["alpha_m"].tolist() == [0.0, 0.4, 0.8]
     assert table["k_ic_change_pct"].tolist() == pytest.approx([-25.0, -100 / 6, 0.0])
@@ -113,10 +174,14 @@ def test_alpha_sweep_change_is_relative_to_least_weakened():
 
 def test_group_comparison_is_reproducible_and_exact_for_separated_groups():
     rng = np.random.default_rng(1)
-    egbm = [{"specimen": f"E{n}", "k_ic_Pa_sqrt_m": v, "inter_share": 0.3} for n, v in
-            enumerate(rng.uniform(0.9e6, 1.4e6, 16))]
-    vgbm = [{"specimen": f"V{n}", "kind": "voronoi", "k_ic_Pa_sqrt_m": v, "inter_share": 0.7}
-            for n, v in enumerate((0.73e6, 0.78e6, 0.81e6))]
+    egbm = [
+        {"specimen": f"E{n}", "k_ic_Pa_sqrt_m": v, "inter_share": 0.3}
+        for n, v in enumerate(rng.uniform(0.9e6, 1.4e6, 16))
+    ]
+    vgbm = [
+        {"specimen": f"V{n}", "kind": "voronoi", "k_ic_Pa_sqrt_m": v, "inter_share": 0.7}
+        for n, v in enumerate((0.73e6, 0.78e6, 0.81e6))
+    ]
     runs = frame(egbm + vgbm)
     runs.loc[:15, "inter_share"] += rng.normal(0, 0.02, 16)
     runs.loc[16:, "inter_share"] += rng.normal(0, 0.02, 3)
@@ -137,22 +202,49 @@ def test_runs_table_and_cli_study_commands(synthetic_case, tmp_path, egbm_cli):
     results = []
     for name, extra in (("on", []), ("off", ["--tag", "variant=dfn_off"])):
         out = tmp_path / f"{name}.json"
-        assert egbm_cli(["analyse", "run", str(run_dir), "--model", str(model), "--out", str(out), *extra]) == 0
+        assert (
+            egbm_cli(
+                ["analyse", "run", str(run_dir), "--model", str(model), "--out", str(out), *extra]
+            )
+            == 0
+        )
         results.append(out)
     table_csv = tmp_path / "runs.csv"
-    assert egbm_cli(["analyse", "table", "--runs", *map(str, results), "--out", str(table_csv)]) == 0
+    assert (
+        egbm_cli(["analyse", "table", "--runs", *map(str, results), "--out", str(table_csv)]) == 0
+    )
     table = pd.read_csv(table_csv)
     assert len(table) == 2 and table["k_ic_Pa_sqrt_m"].notna().all()
     assert table["tag_variant"].tolist()[1] == "dfn_off"
     assert runs_table([json.loads(results[0].read_text())])["specimen"].tolist() == ["EGBM-4"]
     abl = tmp_path / "abl.csv"
     share = tmp_path / "share.json"
-    assert egbm_cli(["analyse", "ablation", "--with-dfn", str(results[0]), "--without-dfn", str(results[1]),
-                      "--out", str(abl), "--share-out", str(share)]) == 0
+    assert (
+        egbm_cli(
+            [
+                "analyse",
+                "ablation",
+                "--with-dfn",
+                str(results[0]),
+                "--without-dfn",
+                str(results[1]),
+                "--out",
+                str(abl),
+                "--share-out",
+                str(share),
+            ]
+        )
+        == 0
+    )
     assert pd.read_csv(abl)["peak_load_change_pct"].iloc[0] == 0.0
     assert json.loads(share.read_text())["specimens"] == ["EGBM-4"]
     bad = tmp_path / "bad.csv"
-    assert egbm_cli(["analyse", "classify", "--runs", str(tmp_path / "missing.json"), "--out", str(bad)]) == 2
+    assert (
+        egbm_cli(
+            ["analyse", "classify", "--runs", str(tmp_path / "missing.json"), "--out", str(bad)]
+        )
+        == 2
+    )
     assert not bad.exists()
 
 

@@ -10,10 +10,18 @@ from egbm.analysis.toughness import (
 
 # references.md, ISRM table: (s/2R, beta) -> Y'
 TABLE = {
-    (0.5, 0.4): 2.9050, (0.5, 0.5): 3.6796, (0.5, 0.6): 4.8196,
-    (0.6, 0.4): 3.7488, (0.6, 0.5): 4.6684, (0.6, 0.6): 6.0223,
-    (0.7, 0.4): 4.5925, (0.7, 0.5): 5.6572, (0.7, 0.6): 7.2249,
-    (0.8, 0.4): 5.4362, (0.8, 0.5): 6.6460, (0.8, 0.6): 8.4275,
+    (0.5, 0.4): 2.9050,
+    (0.5, 0.5): 3.6796,
+    (0.5, 0.6): 4.8196,
+    (0.6, 0.4): 3.7488,
+    (0.6, 0.5): 4.6684,
+    (0.6, 0.6): 6.0223,
+    (0.7, 0.4): 4.5925,
+    (0.7, 0.5): 5.6572,
+    (0.7, 0.6): 7.2249,
+    (0.8, 0.4): 5.4362,
+    (0.8, 0.5): 6.6460,
+    (0.8, 0.6): 8.4275,
 }
 
 NUMERICAL = dict(radius=25e-3, thickness=1.0, notch=12.5e-3, span=30e-3)  # paper Table 3
@@ -50,12 +58,15 @@ def test_array_input_is_linear_in_load():
     assert k[2] == pytest.approx(2 * k[1])
 
 
-@pytest.mark.parametrize(("kwargs", "message"), [
-    (dict(NUMERICAL, notch=5e-3), "a/R"),
-    (dict(NUMERICAL, span=45e-3), "s/2R"),
-    (dict(NUMERICAL, thickness=0.0), "thickness"),
-    (dict(NUMERICAL, radius=-1.0), "radius"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        (dict(NUMERICAL, notch=5e-3), "a/R"),
+        (dict(NUMERICAL, span=45e-3), "s/2R"),
+        (dict(NUMERICAL, thickness=0.0), "thickness"),
+        (dict(NUMERICAL, radius=-1.0), "radius"),
+    ],
+)
 def test_out_of_range_geometry_is_refused(kwargs, message):
     with pytest.raises(ValueError, match=message):
         scb_fracture_toughness(1e4, **kwargs)

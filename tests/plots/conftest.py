@@ -10,11 +10,24 @@ def study(tmp_path_factory):
     """Four small synthetic runs (two EGBMs, two VGBMs), their tables, written to CSV."""
     base = tmp_path_factory.mktemp("plots")
     cases = []
-    specs = [("EGBM-1", "image", 5.0e4, 0.7, 0.0), ("EGBM-2", "image", 3.5e4, 0.4, 0.4e-3),
-             ("VGBM-1", "voronoi", 3.0e4, 0.5, -0.4e-3), ("VGBM-2", "voronoi", 3.2e4, 0.6, 0.2e-3)]
+    specs = [
+        ("EGBM-1", "image", 5.0e4, 0.7, 0.0),
+        ("EGBM-2", "image", 3.5e4, 0.4, 0.4e-3),
+        ("VGBM-1", "voronoi", 3.0e4, 0.5, -0.4e-3),
+        ("VGBM-2", "voronoi", 3.2e4, 0.6, 0.2e-3),
+    ]
     for n, (name, kind, peak, cit, offset) in enumerate(specs):
-        cases.append(write_synthetic_case(base / name, specimen=name, seed=n, kind=kind, peak_load=peak,
-                                          crack_initiation_threshold=cit, crack_offset=offset))
+        cases.append(
+            write_synthetic_case(
+                base / name,
+                specimen=name,
+                seed=n,
+                kind=kind,
+                peak_load=peak,
+                crack_initiation_threshold=cit,
+                crack_offset=offset,
+            )
+        )
     table = runs_table([analyse_run(r, model=m) for r, m in cases])
     table_csv = base / "runs.csv"
     table.to_csv(table_csv, index=False)
@@ -23,8 +36,15 @@ def study(tmp_path_factory):
     classes.to_csv(classes_csv, index=False)
     stats_csv = base / "stats.csv"
     compare_groups(table, n_resamples=500).to_csv(stats_csv, index=False)
-    return {"cases": cases, "table": table, "table_csv": table_csv, "classes_csv": classes_csv,
-            "cuts": cuts, "stats_csv": stats_csv, "base": base}
+    return {
+        "cases": cases,
+        "table": table,
+        "table_csv": table_csv,
+        "classes_csv": classes_csv,
+        "cuts": cuts,
+        "stats_csv": stats_csv,
+        "base": base,
+    }
 
 
 @pytest.fixture

@@ -38,13 +38,44 @@ def test_crack_map_grids(study, tmp_path, figure, egbm_cli):
 def test_dfn_comparison(study, tmp_path, egbm_cli):
     on, off = study["cases"][:2], study["cases"][2:]
     out = tmp_path / "fig19.svg"
-    assert egbm_cli(["plot", "fig19", "--with-dfn", *[str(r) for r, _ in on], "--without-dfn",
-                      *[str(r) for r, _ in off], "--models-with", *[str(m) for _, m in on],
-                      "--labels", "EGBM-1", "EGBM-2", "--out", str(out)]) == 0
+    assert (
+        egbm_cli(
+            [
+                "plot",
+                "fig19",
+                "--with-dfn",
+                *[str(r) for r, _ in on],
+                "--without-dfn",
+                *[str(r) for r, _ in off],
+                "--models-with",
+                *[str(m) for _, m in on],
+                "--labels",
+                "EGBM-1",
+                "EGBM-2",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert out.stat().st_size > 15_000 and out.read_text().lstrip().startswith("<?xml")
     bad = tmp_path / "bad.png"
-    assert egbm_cli(["plot", "fig19", "--with-dfn", str(on[0][0]), "--without-dfn", str(off[0][0]),
-                      str(off[1][0]), "--out", str(bad)]) == 2
+    assert (
+        egbm_cli(
+            [
+                "plot",
+                "fig19",
+                "--with-dfn",
+                str(on[0][0]),
+                "--without-dfn",
+                str(off[0][0]),
+                str(off[1][0]),
+                "--out",
+                str(bad),
+            ]
+        )
+        == 2
+    )
     assert not bad.exists()
 
 
@@ -57,10 +88,15 @@ def test_table_figures(study, tmp_path, figure, egbm_cli):
 
 def test_classification_figure(study, tmp_path, egbm_cli):
     out = tmp_path / "fig20.png"
-    assert egbm_cli(["plot", "fig20", "--classes", str(study["classes_csv"]), "--out", str(out)]) == 0
+    assert (
+        egbm_cli(["plot", "fig20", "--classes", str(study["classes_csv"]), "--out", str(out)]) == 0
+    )
     assert_figure(out)
-    fig20_classification(pd.read_csv(study["classes_csv"]), tmp_path / "fig20b.png", cuts={"k_cut": 1.0,
-                                                                                             "cit_cut": 0.5})
+    fig20_classification(
+        pd.read_csv(study["classes_csv"]),
+        tmp_path / "fig20b.png",
+        cuts={"k_cut": 1.0, "cit_cut": 0.5},
+    )
     assert_figure(tmp_path / "fig20b.png")
 
 
@@ -74,17 +110,34 @@ def test_alpha_and_group_figures(study, tmp_path, egbm_cli):
     assert egbm_cli(["plot", "alpha-sweep", "--table", str(sweep_csv), "--out", str(out)]) == 0
     assert_figure(out)
     out = tmp_path / "groups.png"
-    assert egbm_cli(["plot", "groups", "--table", str(study["table_csv"]), "--stats", str(study["stats_csv"]),
-                      "--out", str(out)]) == 0
+    assert (
+        egbm_cli(
+            [
+                "plot",
+                "groups",
+                "--table",
+                str(study["table_csv"]),
+                "--stats",
+                str(study["stats_csv"]),
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert_figure(out)
 
 
 def test_wrong_number_of_models_is_an_error(study, tmp_path):
     with pytest.raises(ValueError, match="models: expected 4 entries"):
-        fig14_crack_maps([r for r, _ in study["cases"]], tmp_path / "x.png", models=[study["cases"][0][1]])
+        fig14_crack_maps(
+            [r for r, _ in study["cases"]], tmp_path / "x.png", models=[study["cases"][0][1]]
+        )
 
 
 def test_crack_trace_runs_perpendicular_to_normal():
-    cracks = pd.DataFrame({"x_m": [1e-3], "y_m": [2e-3], "nx": [1.0], "ny": [0.0], "size_m": [0.4e-3]})
+    cracks = pd.DataFrame(
+        {"x_m": [1e-3], "y_m": [2e-3], "nx": [1.0], "ny": [0.0], "size_m": [0.4e-3]}
+    )
     seg = crack_segments(cracks)[0]  # mm
     np.testing.assert_allclose(seg, [[1.0, 1.8], [1.0, 2.2]])

@@ -62,13 +62,25 @@ def _cmd_run(args) -> int:
         info = load_model_info(args.model) if args.model else None
         summary = load_run(args.run_dir, circles=False).summary
         mm = [None if v is None else v * 1e-3 for v in explicit]
-        geometry = resolve_geometry(model=info, summary=summary, radius=mm[0], notch=mm[1], span=mm[2],
-                                    thickness=args.thickness_m)
-    result = analyse_run(args.run_dir, model=args.model, geometry=geometry,
-                         min_load_fraction=args.min_load_fraction, quasi_static_tolerance=args.qs_tolerance,
-                         link_distance=None if args.link_distance_mm is None else args.link_distance_mm * 1e-3,
-                         load_fractions=args.load_levels, lab_k_ic=args.lab_kic_mpa * 1e6,
-                         tags=_tags(args.tag))
+        geometry = resolve_geometry(
+            model=info,
+            summary=summary,
+            radius=mm[0],
+            notch=mm[1],
+            span=mm[2],
+            thickness=args.thickness_m,
+        )
+    result = analyse_run(
+        args.run_dir,
+        model=args.model,
+        geometry=geometry,
+        min_load_fraction=args.min_load_fraction,
+        quasi_static_tolerance=args.qs_tolerance,
+        link_distance=None if args.link_distance_mm is None else args.link_distance_mm * 1e-3,
+        load_fractions=args.load_levels,
+        lab_k_ic=args.lab_kic_mpa * 1e6,
+        tags=_tags(args.tag),
+    )
     write_json(args.out, result)
     return 0
 
@@ -82,8 +94,9 @@ def _cmd_ablation(args) -> int:
     on = runs_frame(args.with_dfn)
     off = runs_frame(args.without_dfn)
     table = ablation_table(on, off)
-    share = dfn_quartz_share(on, min_quartz_cracks=args.min_quartz_cracks,
-                             kind=None if args.kind == "all" else args.kind)
+    share = dfn_quartz_share(
+        on, min_quartz_cracks=args.min_quartz_cracks, kind=None if args.kind == "all" else args.kind
+    )
     write_csv(args.out, table)
     if args.share_out:
         write_json(args.share_out, share)
@@ -99,11 +112,19 @@ def _cmd_classify(args) -> int:
     runs = runs_frame(args.runs)
     kind = None if args.kind == "all" else args.kind
     lab = args.lab_kic_mpa * 1e6
-    table, cuts = classify_patterns(runs, k_cut=args.k_cut, cit_cut=args.cit_cut, kind=kind, lab_k_ic=lab)
+    table, cuts = classify_patterns(
+        runs, k_cut=args.k_cut, cit_cut=args.cit_cut, kind=kind, lab_k_ic=lab
+    )
     sens = None
     if args.sensitivity_out:
-        sens = classification_sensitivity(runs, k_cut=args.k_cut, cit_cut=args.cit_cut, kind=kind, lab_k_ic=lab,
-                                          factors=(1 - args.step, 1 + args.step))
+        sens = classification_sensitivity(
+            runs,
+            k_cut=args.k_cut,
+            cit_cut=args.cit_cut,
+            kind=kind,
+            lab_k_ic=lab,
+            factors=(1 - args.step, 1 + args.step),
+        )
     write_csv(args.out, table)
     if sens is not None:
         write_csv(args.sensitivity_out, sens)
@@ -113,8 +134,14 @@ def _cmd_classify(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    table = compare_groups(runs_frame(args.runs), metrics=args.metrics, groups=tuple(args.groups),
-                           n_resamples=args.resamples, confidence=args.confidence, seed=args.seed)
+    table = compare_groups(
+        runs_frame(args.runs),
+        metrics=args.metrics,
+        groups=tuple(args.groups),
+        n_resamples=args.resamples,
+        confidence=args.confidence,
+        seed=args.seed,
+    )
     write_csv(args.out, table)
     return 0
 
@@ -132,27 +159,51 @@ def _cmd_path_distance(args) -> int:
 
 
 def register(subparsers) -> None:
-    parser = subparsers.add_parser("analyse", help="analyse SCB runs and build the study tables",
-                                   description=__doc__.splitlines()[0])
+    parser = subparsers.add_parser(
+        "analyse",
+        help="analyse SCB runs and build the study tables",
+        description=__doc__.splitlines()[0],
+    )
     sub = parser.add_subparsers(dest="analyse_command", metavar="WHAT", required=True)
 
     p = sub.add_parser("run", help="analyse one run directory into a JSON result")
     p.add_argument("run_dir", help="run directory (docs/run-format.md)")
-    p.add_argument("--model", help="model file the run used (geometry, kind, alpha_m, contact checks)")
+    p.add_argument(
+        "--model", help="model file the run used (geometry, kind, alpha_m, contact checks)"
+    )
     p.add_argument("--out", required=True, help="result JSON to write")
-    p.add_argument("--min-load-fraction", type=float, default=0.01,
-                   help="ignore breaks below this fraction of P_max when finding the first crack (0.01)")
-    p.add_argument("--qs-tolerance", type=float, default=0.02, help="quasi-static tolerance at peak (0.02)")
-    p.add_argument("--link-distance-mm", type=float, default=None,
-                   help="crack linking distance for the main crack [mm] (1.5 x median crack size)")
-    p.add_argument("--load-levels", type=float, nargs="+", default=[0.25, 0.5, 0.75, 1.0],
-                   help="load levels (fractions of P_max) for the circle profiles")
+    p.add_argument(
+        "--min-load-fraction",
+        type=float,
+        default=0.01,
+        help="ignore breaks below this fraction of P_max when finding the first crack (0.01)",
+    )
+    p.add_argument(
+        "--qs-tolerance", type=float, default=0.02, help="quasi-static tolerance at peak (0.02)"
+    )
+    p.add_argument(
+        "--link-distance-mm",
+        type=float,
+        default=None,
+        help="crack linking distance for the main crack [mm] (1.5 x median crack size)",
+    )
+    p.add_argument(
+        "--load-levels",
+        type=float,
+        nargs="+",
+        default=[0.25, 0.5, 0.75, 1.0],
+        help="load levels (fractions of P_max) for the circle profiles",
+    )
     p.add_argument("--radius-mm", type=float, help="override specimen radius [mm]")
     p.add_argument("--notch-mm", type=float, help="override notch length [mm]")
     p.add_argument("--span-mm", type=float, help="override support span [mm]")
     p.add_argument("--thickness-m", type=float, help="override thickness [m]")
-    p.add_argument("--lab-kic-mpa", type=float, default=LAB_K_IC / 1e6, help="normalising K_IC [MPa m^0.5]")
-    p.add_argument("--tag", action="append", metavar="KEY=VALUE", help="label copied into the result")
+    p.add_argument(
+        "--lab-kic-mpa", type=float, default=LAB_K_IC / 1e6, help="normalising K_IC [MPa m^0.5]"
+    )
+    p.add_argument(
+        "--tag", action="append", metavar="KEY=VALUE", help="label copied into the result"
+    )
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("table", help="all run results as one CSV")
@@ -161,31 +212,54 @@ def register(subparsers) -> None:
     p.set_defaults(func=_cmd_table)
 
     p = sub.add_parser("ablation", help="DFN on vs off: peak-load change and crack-count changes")
-    p.add_argument("--with-dfn", nargs="+", required=True, help="results (JSON, or one runs CSV) with DFN")
+    p.add_argument(
+        "--with-dfn", nargs="+", required=True, help="results (JSON, or one runs CSV) with DFN"
+    )
     p.add_argument("--without-dfn", nargs="+", required=True, help="results of the DFN-off reruns")
     p.add_argument("--out", required=True, help="CSV to write")
-    p.add_argument("--share-out", help="JSON: pooled share of intragranular quartz cracks in weakened bonds")
-    p.add_argument("--min-quartz-cracks", type=int, default=1,
-                   help="a run enters the pooled share with at least this many intragranular quartz cracks")
-    p.add_argument("--kind", default="image", help="specimen kind pooled for the share ('all' for every kind)")
+    p.add_argument(
+        "--share-out", help="JSON: pooled share of intragranular quartz cracks in weakened bonds"
+    )
+    p.add_argument(
+        "--min-quartz-cracks",
+        type=int,
+        default=1,
+        help="a run enters the pooled share with at least this many intragranular quartz cracks",
+    )
+    p.add_argument(
+        "--kind", default="image", help="specimen kind pooled for the share ('all' for every kind)"
+    )
     p.set_defaults(func=_cmd_ablation)
 
     p = sub.add_parser("alpha-sweep", help="K_IC and crack counts against alpha_m")
     p.add_argument("--runs", nargs="+", required=True, help="results (JSON, or one runs CSV)")
-    p.add_argument("--alpha-column", default="alpha_m",
-                   help="column holding alpha_m: 'alpha_m' (from the model meta) or e.g. 'tag_alpha_m'")
+    p.add_argument(
+        "--alpha-column",
+        default="alpha_m",
+        help="column holding alpha_m: 'alpha_m' (from the model meta) or e.g. 'tag_alpha_m'",
+    )
     p.add_argument("--out", required=True, help="CSV to write")
     p.set_defaults(func=_cmd_alpha)
 
     p = sub.add_parser("classify", help="cracking-pattern types by normalised K_IC and CIT")
     p.add_argument("--runs", nargs="+", required=True, help="results (JSON, or one runs CSV)")
     p.add_argument("--out", required=True, help="CSV of types")
-    p.add_argument("--k-cut", type=float, default=None, help="cut-off on K_IC/lab K_IC (default: median)")
-    p.add_argument("--cit-cut", type=float, default=None, help="cut-off on the CIT (default: median)")
-    p.add_argument("--kind", default="image", help="specimen kind classified ('all' for every kind)")
-    p.add_argument("--lab-kic-mpa", type=float, default=LAB_K_IC / 1e6, help="normalising K_IC [MPa m^0.5]")
+    p.add_argument(
+        "--k-cut", type=float, default=None, help="cut-off on K_IC/lab K_IC (default: median)"
+    )
+    p.add_argument(
+        "--cit-cut", type=float, default=None, help="cut-off on the CIT (default: median)"
+    )
+    p.add_argument(
+        "--kind", default="image", help="specimen kind classified ('all' for every kind)"
+    )
+    p.add_argument(
+        "--lab-kic-mpa", type=float, default=LAB_K_IC / 1e6, help="normalising K_IC [MPa m^0.5]"
+    )
     p.add_argument("--sensitivity-out", help="CSV: types when each cut-off moves by +-step")
-    p.add_argument("--step", type=float, default=0.1, help="relative cut-off move for the sensitivity (0.1)")
+    p.add_argument(
+        "--step", type=float, default=0.1, help="relative cut-off move for the sensitivity (0.1)"
+    )
     p.add_argument("--cuts-out", help="JSON with the cut-offs used")
     p.set_defaults(func=_cmd_classify)
 

@@ -62,26 +62,34 @@ def classify_cracks(cracks: pd.DataFrame, model: ModelInfo | None = None) -> pd.
         for i, j in zip(out["particle_i"].astype(int), out["particle_j"].astype(int)):
             key = (min(i, j), max(i, j))
             if key not in index:
-                raise ValueError(f"cracks.csv: broken pair ({i}, {j}) is not a contact of model {model.path}")
+                raise ValueError(
+                    f"cracks.csv: broken pair ({i}, {j}) is not a contact of model {model.path}"
+                )
             rows.append(index[key])
         rows = np.asarray(rows, dtype=np.int64)
         model_kind = [_CONTACT_MODEL_KIND.get(int(m)) for m in model.contact_model[rows]]
         if any(k is None for k in model_kind):
             bad = int(np.flatnonzero([k is None for k in model_kind])[0])
-            raise ValueError(f"cracks.csv row {bad}: contact {rows[bad]} is unbonded (contact_model 0) in "
-                             f"model {model.path}, so it cannot break")
+            raise ValueError(
+                f"cracks.csv row {bad}: contact {rows[bad]} is unbonded (contact_model 0) in "
+                f"model {model.path}, so it cannot break"
+            )
         logged = out["kind"].astype(str).to_numpy()
         disagree = np.flatnonzero(logged != np.asarray(model_kind))
         if disagree.size:
             n = int(disagree[0])
-            raise ValueError(f"cracks.csv row {n}: kind {logged[n]!r} disagrees with model contact "
-                             f"{rows[n]} (contact_model {int(model.contact_model[rows[n]])})")
+            raise ValueError(
+                f"cracks.csv row {n}: kind {logged[n]!r} disagrees with model contact "
+                f"{rows[n]} (contact_model {int(model.contact_model[rows[n]])})"
+            )
         out["contact"] = rows
         out["model_weakened"] = model.dfn_weakened[rows]
     prefix = np.where(out["kind"].astype(str) == "intragranular", "intra", "inter")
     out["crack_type"] = pd.Series(prefix, index=out.index).str.cat(out["mode"].astype(str), sep="_")
-    out["mineral"] = [_mineral_label(k, a, b) for k, a, b in
-                      zip(out["kind"], out["mineral_i"].astype(int), out["mineral_j"].astype(int))]
+    out["mineral"] = [
+        _mineral_label(k, a, b)
+        for k, a, b in zip(out["kind"], out["mineral_i"].astype(int), out["mineral_j"].astype(int))
+    ]
     return out
 
 
@@ -127,30 +135,47 @@ def dfn_coincidence(classified: pd.DataFrame) -> dict:
     Uses the model's flag (``model_weakened``) where present, else the logged ``dfn_weakened``.
     """
     flag = "model_weakened" if "model_weakened" in classified.columns else "dfn_weakened"
-    quartz = classified[(classified["kind"] == "intragranular") & (classified["mineral"] == "quartz")]
+    quartz = classified[
+        (classified["kind"] == "intragranular") & (classified["mineral"] == "quartz")
+    ]
     n_q = int(len(quartz))
     n_w = int(quartz[flag].astype(bool).sum()) if n_q else 0
     all_weak = int(classified[flag].astype(bool).sum()) if len(classified) else 0
-    return {"n_intra_quartz": n_q, "n_intra_quartz_weakened": n_w,
-            "share_intra_quartz_weakened": n_w / n_q if n_q else math.nan, "n_weakened": all_weak}
+    return {
+        "n_intra_quartz": n_q,
+        "n_intra_quartz_weakened": n_w,
+        "share_intra_quartz_weakened": n_w / n_q if n_q else math.nan,
+        "n_weakened": all_weak,
+    }
 
 
 def peak_of(history: pd.DataFrame) -> dict:
     """Peak load and where it occurs: ``peak_load_N``, ``disp_at_peak_m``, ``peak_step``, ``peak_row``."""
     row = int(np.argmax(history["load_N"].to_numpy()))
-    return {"peak_load_N": float(history["load_N"].iloc[row]),
-            "disp_at_peak_m": float(history["disp_m"].iloc[row]),
-            "peak_step": int(history["step"].iloc[row]), "peak_row": row}
+    return {
+        "peak_load_N": float(history["load_N"].iloc[row]),
+        "disp_at_peak_m": float(history["disp_m"].iloc[row]),
+        "peak_step": int(history["step"].iloc[row]),
+        "peak_row": row,
+    }
 
 
 def load_at_steps(history: pd.DataFrame, steps) -> np.ndarray:
     """Loading-roller load [N] at the given steps, linearly interpolated in the history."""
-    return np.interp(np.asarray(steps, dtype=float), history["step"].to_numpy(float),
-                     history["load_N"].to_numpy(float))
+    return np.interp(
+        np.asarray(steps, dtype=float),
+        history["step"].to_numpy(float),
+        history["load_N"].to_numpy(float),
+    )
 
 
-def first_crack(cracks: pd.DataFrame, history: pd.DataFrame, *, min_load_fraction: float = 0.01,
-                notch_tip: tuple[float, float] = (0.0, 0.0)) -> dict:
+def first_crack(
+    cracks: pd.DataFrame,
+    history: pd.DataFrame,
+    *,
+    min_load_fraction: float = 0.01,
+    notch_tip: tuple[float, float] = (0.0, 0.0),
+) -> dict:
     """The first crack due to loading and the crack initiation threshold (CIT).
 
     The first crack is the earliest break (smallest step, then row order) whose load is at least
@@ -180,10 +205,18 @@ def first_crack(cracks: pd.DataFrame, history: pd.DataFrame, *, min_load_fractio
     if not 0.0 <= min_load_fraction < 1.0:
         raise ValueError(f"min_load_fraction must be in [0, 1), got {min_load_fraction}")
     peak = peak_of(history)["peak_load_N"]
-    empty = {"first_crack_found": False, "crack_initiation_threshold": math.nan, "first_crack_load_N": math.nan,
-             "first_crack_step": None, "first_crack_x_m": math.nan, "first_crack_y_m": math.nan,
-             "first_crack_type": None, "first_crack_distance_m": math.nan,
-             "first_crack_angle_deg": math.nan, "n_ignored_low_load": 0}
+    empty = {
+        "first_crack_found": False,
+        "crack_initiation_threshold": math.nan,
+        "first_crack_load_N": math.nan,
+        "first_crack_step": None,
+        "first_crack_x_m": math.nan,
+        "first_crack_y_m": math.nan,
+        "first_crack_type": None,
+        "first_crack_distance_m": math.nan,
+        "first_crack_angle_deg": math.nan,
+        "n_ignored_low_load": 0,
+    }
     if cracks.empty or peak <= 0:
         return empty
     loads = cracks["load_N"].to_numpy(float) if "load_N" in cracks else np.full(len(cracks), np.nan)
@@ -198,13 +231,23 @@ def first_crack(cracks: pd.DataFrame, history: pd.DataFrame, *, min_load_fractio
     crack = cracks.iloc[row]
     dx = float(crack["x_m"]) - notch_tip[0]
     dy = float(crack["y_m"]) - notch_tip[1]
-    ctype = crack["crack_type"] if "crack_type" in cracks.columns else (
-        ("intra_" if crack["kind"] == "intragranular" else "inter_") + str(crack["mode"]))
-    return {"first_crack_found": True, "crack_initiation_threshold": float(loads[row] / peak),
-            "first_crack_load_N": float(loads[row]), "first_crack_step": int(crack["step"]),
-            "first_crack_x_m": float(crack["x_m"]), "first_crack_y_m": float(crack["y_m"]),
-            "first_crack_type": str(ctype), "first_crack_distance_m": math.hypot(dx, dy),
-            "first_crack_angle_deg": math.degrees(math.atan2(dx, dy)), "n_ignored_low_load": pos}
+    ctype = (
+        crack["crack_type"]
+        if "crack_type" in cracks.columns
+        else (("intra_" if crack["kind"] == "intragranular" else "inter_") + str(crack["mode"]))
+    )
+    return {
+        "first_crack_found": True,
+        "crack_initiation_threshold": float(loads[row] / peak),
+        "first_crack_load_N": float(loads[row]),
+        "first_crack_step": int(crack["step"]),
+        "first_crack_x_m": float(crack["x_m"]),
+        "first_crack_y_m": float(crack["y_m"]),
+        "first_crack_type": str(ctype),
+        "first_crack_distance_m": math.hypot(dx, dy),
+        "first_crack_angle_deg": math.degrees(math.atan2(dx, dy)),
+        "n_ignored_low_load": pos,
+    }
 
 
 def quasi_static_check(history: pd.DataFrame, *, tolerance: float = 0.02) -> dict:
@@ -222,13 +265,25 @@ def quasi_static_check(history: pd.DataFrame, *, tolerance: float = 0.02) -> dic
     peak = peak_of(history)
     row = history.iloc[peak["peak_row"]]
     if not {"support_left_N", "support_right_N"} <= set(history.columns):
-        return {"load_N": peak["peak_load_N"], "support_sum_N": math.nan, "rel_diff": math.nan,
-                "tolerance": tolerance, "passed": None, "step": peak["peak_step"]}
+        return {
+            "load_N": peak["peak_load_N"],
+            "support_sum_N": math.nan,
+            "rel_diff": math.nan,
+            "tolerance": tolerance,
+            "passed": None,
+            "step": peak["peak_step"],
+        }
     support = float(row["support_left_N"] + row["support_right_N"])
     load = float(row["load_N"])
     rel = abs(load - support) / abs(load) if load != 0 else math.inf
-    return {"load_N": load, "support_sum_N": support, "rel_diff": rel, "tolerance": tolerance,
-            "passed": bool(rel <= tolerance), "step": int(row["step"])}
+    return {
+        "load_N": load,
+        "support_sum_N": support,
+        "rel_diff": rel,
+        "tolerance": tolerance,
+        "passed": bool(rel <= tolerance),
+        "step": int(row["step"]),
+    }
 
 
 # --- main crack ---------------------------------------------------------------------------------
@@ -245,8 +300,13 @@ def crack_clusters(x: np.ndarray, y: np.ndarray, link_distance: float) -> np.nda
     return labels.astype(np.int64)
 
 
-def main_crack(cracks: pd.DataFrame, *, notch_tip: tuple[float, float], link_distance: float | None = None,
-               tip_radius: float | None = None) -> dict:
+def main_crack(
+    cracks: pd.DataFrame,
+    *,
+    notch_tip: tuple[float, float],
+    link_distance: float | None = None,
+    tip_radius: float | None = None,
+) -> dict:
     """The main crack: its cracks, a path through it, its length and tortuosity.
 
     Method: cracks closer than ``link_distance`` are linked; of the clusters with a crack within
@@ -275,9 +335,18 @@ def main_crack(cracks: pd.DataFrame, *, notch_tip: tuple[float, float], link_dis
         ``length_m``, ``straight_m``, ``tortuosity``, ``touches_notch``, ``link_distance_m``,
         ``end_x_m``, ``end_y_m``.
     """
-    empty = {"n_cracks": 0, "members": [], "path_xy": [], "length_m": 0.0, "straight_m": 0.0,
-             "tortuosity": math.nan, "touches_notch": False, "link_distance_m": link_distance,
-             "end_x_m": math.nan, "end_y_m": math.nan}
+    empty = {
+        "n_cracks": 0,
+        "members": [],
+        "path_xy": [],
+        "length_m": 0.0,
+        "straight_m": 0.0,
+        "tortuosity": math.nan,
+        "touches_notch": False,
+        "link_distance_m": link_distance,
+        "end_x_m": math.nan,
+        "end_y_m": math.nan,
+    }
     if cracks.empty:
         return empty
     x = cracks["x_m"].to_numpy(float)
@@ -305,11 +374,18 @@ def main_crack(cracks: pd.DataFrame, *, notch_tip: tuple[float, float], link_dis
     seg = np.diff(path, axis=0)
     length = float(np.hypot(seg[:, 0], seg[:, 1]).sum()) if len(path) > 1 else 0.0
     straight = float(np.hypot(*(path[-1] - path[0])))
-    return {"n_cracks": int(members.size), "members": members.tolist(), "path_xy": path.tolist(),
-            "length_m": length, "straight_m": straight,
-            "tortuosity": length / straight if straight > 0 else math.nan, "touches_notch": bool(touches),
-            "link_distance_m": float(link_distance), "end_x_m": float(path[-1, 0]),
-            "end_y_m": float(path[-1, 1])}
+    return {
+        "n_cracks": int(members.size),
+        "members": members.tolist(),
+        "path_xy": path.tolist(),
+        "length_m": length,
+        "straight_m": straight,
+        "tortuosity": length / straight if straight > 0 else math.nan,
+        "touches_notch": bool(touches),
+        "link_distance_m": float(link_distance),
+        "end_x_m": float(path[-1, 0]),
+        "end_y_m": float(path[-1, 1]),
+    }
 
 
 def _longest_shortest_path(pts: np.ndarray, start: int, link_distance: float) -> np.ndarray:
@@ -383,6 +459,8 @@ def crack_orientation(classified: pd.DataFrame, *, subvertical_deg: float = 30.0
         if sub.empty:
             out[f"{short}_subvertical_share"] = math.nan
             continue
-        angle = np.degrees(np.arctan2(np.abs(sub["ny"].to_numpy(float)), np.abs(sub["nx"].to_numpy(float))))
+        angle = np.degrees(
+            np.arctan2(np.abs(sub["ny"].to_numpy(float)), np.abs(sub["nx"].to_numpy(float)))
+        )
         out[f"{short}_subvertical_share"] = float(np.mean(angle <= subvertical_deg))
     return out

@@ -22,11 +22,18 @@ from .stress import circle_stress_profiles
 from .toughness import LAB_K_IC, scb_fracture_toughness
 
 
-def analyse_run(run_dir: str | Path, *, model: str | Path | None = None,
-                geometry: ScbGeometry | None = None, min_load_fraction: float = 0.01,
-                quasi_static_tolerance: float = 0.02, link_distance: float | None = None,
-                load_fractions=(0.25, 0.5, 0.75, 1.0), lab_k_ic: float = LAB_K_IC,
-                tags: dict | None = None) -> dict:
+def analyse_run(
+    run_dir: str | Path,
+    *,
+    model: str | Path | None = None,
+    geometry: ScbGeometry | None = None,
+    min_load_fraction: float = 0.01,
+    quasi_static_tolerance: float = 0.02,
+    link_distance: float | None = None,
+    load_fractions=(0.25, 0.5, 0.75, 1.0),
+    lab_k_ic: float = LAB_K_IC,
+    tags: dict | None = None,
+) -> dict:
     """Analyse one SCB run directory.
 
     Parameters
@@ -62,8 +69,13 @@ def analyse_run(run_dir: str | Path, *, model: str | Path | None = None,
     geo = geometry or resolve_geometry(model=info, summary=run.summary)
     cracks = classify_cracks(run.cracks, info)
     peak = peak_of(run.history)
-    k_ic = scb_fracture_toughness(peak["peak_load_N"], radius=geo.radius, thickness=geo.thickness,
-                                  notch=geo.notch, span=geo.span)
+    k_ic = scb_fracture_toughness(
+        peak["peak_load_N"],
+        radius=geo.radius,
+        thickness=geo.thickness,
+        notch=geo.notch,
+        span=geo.span,
+    )
     meta = info.meta if info is not None else {}
     result: dict = {
         "run_dir": str(run.path),
@@ -73,14 +85,23 @@ def analyse_run(run_dir: str | Path, *, model: str | Path | None = None,
         "experiment": run.summary.get("experiment"),
         "alpha_m": info.alpha_m if info is not None else None,
         "dfn_active": bool(info.dfn_weakened.any()) if info is not None else None,
-        "dfn_enabled": (meta.get("dfn") or {}).get("enabled") if isinstance(meta.get("dfn"), dict) else None,
+        "dfn_enabled": (meta.get("dfn") or {}).get("enabled")
+        if isinstance(meta.get("dfn"), dict)
+        else None,
         "variant": meta.get("variant"),
         "tags": dict(tags or {}),
-        "geometry": {"radius_m": geo.radius, "notch_length_m": geo.notch, "span_m": geo.span,
-                     "thickness_m": geo.thickness},
-        "peak_load_N": peak["peak_load_N"], "disp_at_peak_m": peak["disp_at_peak_m"],
+        "geometry": {
+            "radius_m": geo.radius,
+            "notch_length_m": geo.notch,
+            "span_m": geo.span,
+            "thickness_m": geo.thickness,
+        },
+        "peak_load_N": peak["peak_load_N"],
+        "disp_at_peak_m": peak["disp_at_peak_m"],
         "peak_step": peak["peak_step"],
-        "k_ic_Pa_sqrt_m": k_ic, "k_ic_normalised": k_ic / lab_k_ic, "lab_k_ic_Pa_sqrt_m": lab_k_ic,
+        "k_ic_Pa_sqrt_m": k_ic,
+        "k_ic_normalised": k_ic / lab_k_ic,
+        "lab_k_ic_Pa_sqrt_m": lab_k_ic,
         "stop_reason": run.summary.get("stop_reason"),
     }
     counts = crack_counts(cracks)
@@ -88,8 +109,11 @@ def analyse_run(run_dir: str | Path, *, model: str | Path | None = None,
     result.update(counts)
     result.update(crack_orientation(cracks))
     result.update(dfn_coincidence(cracks))
-    result.update(first_crack(cracks, run.history, min_load_fraction=min_load_fraction,
-                              notch_tip=geo.notch_tip))
+    result.update(
+        first_crack(
+            cracks, run.history, min_load_fraction=min_load_fraction, notch_tip=geo.notch_tip
+        )
+    )
     result["min_load_fraction"] = min_load_fraction
     main = main_crack(cracks, notch_tip=geo.notch_tip, link_distance=link_distance)
     members = main.pop("members")
@@ -100,8 +124,9 @@ def analyse_run(run_dir: str | Path, *, model: str | Path | None = None,
     reported = run.summary.get("quasi_static")
     result["quasi_static_reported"] = reported if isinstance(reported, dict) else None
     if run.circles is not None and run.circle_layout is not None and len(run.circles):
-        profiles = circle_stress_profiles(run.circles, run.circle_layout, run.history,
-                                          load_fractions=load_fractions)
+        profiles = circle_stress_profiles(
+            run.circles, run.circle_layout, run.history, load_fractions=load_fractions
+        )
         result["circle_profiles"] = profiles.to_dict(orient="records")
     else:
         result["circle_profiles"] = []

@@ -15,8 +15,20 @@ import pandas as pd
 
 HISTORY_COLUMNS = ("step", "disp_m", "load_N")
 SCB_SUPPORT_COLUMNS = ("support_left_N", "support_right_N")
-CRACK_COLUMNS = ("step", "x_m", "y_m", "nx", "ny", "size_m", "kind", "mode", "particle_i",
-                 "particle_j", "mineral_i", "mineral_j")
+CRACK_COLUMNS = (
+    "step",
+    "x_m",
+    "y_m",
+    "nx",
+    "ny",
+    "size_m",
+    "kind",
+    "mode",
+    "particle_i",
+    "particle_j",
+    "mineral_i",
+    "mineral_j",
+)
 CIRCLE_COLUMNS = ("step", "circle", "sxx_Pa", "syy_Pa", "sxy_Pa")
 CIRCLE_LAYOUT_KEYS = ("id", "column", "x_m", "y_m", "radius_m")
 KINDS = ("intragranular", "intergranular")
@@ -89,7 +101,9 @@ def read_circles(csv_path: str | Path, json_path: str | Path) -> tuple[pd.DataFr
     if isinstance(layout_raw, dict) and "circles" in layout_raw:
         layout_raw = layout_raw["circles"]
     if not isinstance(layout_raw, list):
-        raise ValueError(f"{json_path}: expected a list of circles {{id, column, x_m, y_m, radius_m}}")
+        raise ValueError(
+            f"{json_path}: expected a list of circles {{id, column, x_m, y_m, radius_m}}"
+        )
     for n, item in enumerate(layout_raw):
         missing = [k for k in CIRCLE_LAYOUT_KEYS if k not in item]
         if missing:
@@ -132,8 +146,14 @@ def load_run(run_dir: str | Path, *, circles: bool = True) -> Run:
     records = layout = None
     if circles and (run_dir / "circles.csv").is_file() and (run_dir / "circles.json").is_file():
         records, layout = read_circles(run_dir / "circles.csv", run_dir / "circles.json")
-    return Run(path=run_dir, history=history, cracks=cracks, summary=summary, circles=records,
-               circle_layout=layout)
+    return Run(
+        path=run_dir,
+        history=history,
+        cracks=cracks,
+        summary=summary,
+        circles=records,
+        circle_layout=layout,
+    )
 
 
 @dataclass
@@ -174,8 +194,18 @@ class ModelInfo:
         return {(int(a), int(b)): n for n, (a, b) in enumerate(zip(lo, hi))}
 
 
-MODEL_REQUIRED = ("format", "format_version", "thickness", "meta_json", "particle_pos", "particle_radius",
-                  "particle_mineral", "contact_i", "contact_j", "contact_model")
+MODEL_REQUIRED = (
+    "format",
+    "format_version",
+    "thickness",
+    "meta_json",
+    "particle_pos",
+    "particle_radius",
+    "particle_mineral",
+    "contact_i",
+    "contact_j",
+    "contact_model",
+)
 
 
 def load_model_info(path: str | Path) -> ModelInfo:
@@ -193,16 +223,23 @@ def load_model_info(path: str | Path) -> ModelInfo:
             raise ValueError(f"{path}: model file lacks {missing}")
         fmt, version = str(data["format"]), int(data["format_version"])
         if fmt != "egbm-model" or version != 1:
-            raise ValueError(f"{path}: format {fmt!r} version {version}; expected 'egbm-model' version 1")
+            raise ValueError(
+                f"{path}: format {fmt!r} version {version}; expected 'egbm-model' version 1"
+            )
         try:
             meta = json.loads(str(data["meta_json"]))
         except json.JSONDecodeError as exc:
             raise ValueError(f"{path}: meta_json is not valid JSON ({exc})") from exc
         n_contacts = data["contact_i"].shape[0]
-        weakened = (data["dfn_weakened"].astype(bool) if "dfn_weakened" in data.files
-                    else np.zeros(n_contacts, dtype=bool))
+        weakened = (
+            data["dfn_weakened"].astype(bool)
+            if "dfn_weakened" in data.files
+            else np.zeros(n_contacts, dtype=bool)
+        )
         return ModelInfo(
-            path=path, meta=meta, thickness=float(data["thickness"]),
+            path=path,
+            meta=meta,
+            thickness=float(data["thickness"]),
             particle_pos=np.asarray(data["particle_pos"], dtype=float),
             particle_radius=np.asarray(data["particle_radius"], dtype=float),
             particle_mineral=np.asarray(data["particle_mineral"]).astype(np.int8),
@@ -210,8 +247,12 @@ def load_model_info(path: str | Path) -> ModelInfo:
             contact_j=np.asarray(data["contact_j"]).astype(np.int64),
             contact_model=np.asarray(data["contact_model"]).astype(np.int8),
             dfn_weakened=weakened,
-            dfn_traces=np.asarray(data["dfn_traces"], dtype=float) if "dfn_traces" in data.files else None,
-            grain_edges=np.asarray(data["grain_edges"], dtype=float) if "grain_edges" in data.files else None,
+            dfn_traces=np.asarray(data["dfn_traces"], dtype=float)
+            if "dfn_traces" in data.files
+            else None,
+            grain_edges=np.asarray(data["grain_edges"], dtype=float)
+            if "grain_edges" in data.files
+            else None,
         )
 
 
@@ -229,9 +270,15 @@ class ScbGeometry:
         return (0.0, self.notch)
 
 
-def resolve_geometry(*, model: ModelInfo | None = None, summary: dict | None = None,
-                     radius: float | None = None, notch: float | None = None, span: float | None = None,
-                     thickness: float | None = None) -> ScbGeometry:
+def resolve_geometry(
+    *,
+    model: ModelInfo | None = None,
+    summary: dict | None = None,
+    radius: float | None = None,
+    notch: float | None = None,
+    span: float | None = None,
+    thickness: float | None = None,
+) -> ScbGeometry:
     """SCB geometry from explicit values, else the model's meta, else ``summary['geometry']``.
 
     Raises ValueError naming the missing quantity and where it was looked for.
@@ -249,7 +296,9 @@ def resolve_geometry(*, model: ModelInfo | None = None, summary: dict | None = N
             if geo.get(key) is not None:
                 return float(geo[key])
         where = ", ".join(name for name, _ in sources) or "no model or summary geometry given"
-        raise ValueError(f"SCB geometry: {key} not found ({where}); pass --model or the geometry options")
+        raise ValueError(
+            f"SCB geometry: {key} not found ({where}); pass --model or the geometry options"
+        )
 
     if thickness is None:
         if model is not None:
@@ -258,5 +307,9 @@ def resolve_geometry(*, model: ModelInfo | None = None, summary: dict | None = N
             thickness = float(summary["thickness_m"])
         else:
             raise ValueError("SCB geometry: thickness not found; pass --model or --thickness-m")
-    return ScbGeometry(radius=pick(radius, "radius_m"), notch=pick(notch, "notch_length_m"),
-                       span=pick(span, "span_m"), thickness=float(thickness))
+    return ScbGeometry(
+        radius=pick(radius, "radius_m"),
+        notch=pick(notch, "notch_length_m"),
+        span=pick(span, "span_m"),
+        thickness=float(thickness),
+    )

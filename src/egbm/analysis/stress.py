@@ -6,8 +6,13 @@ import numpy as np
 import pandas as pd
 
 
-def circle_stress_profiles(circles: pd.DataFrame, layout: pd.DataFrame, history: pd.DataFrame, *,
-                           load_fractions=(0.25, 0.5, 0.75, 1.0)) -> pd.DataFrame:
+def circle_stress_profiles(
+    circles: pd.DataFrame,
+    layout: pd.DataFrame,
+    history: pd.DataFrame,
+    *,
+    load_fractions=(0.25, 0.5, 0.75, 1.0),
+) -> pd.DataFrame:
     """y-stress of every measurement circle at selected pre-peak load levels.
 
     For a load fraction f the level is the first history step at which the load reaches
@@ -46,11 +51,32 @@ def circle_stress_profiles(circles: pd.DataFrame, layout: pd.DataFrame, history:
         row = int(reached[0]) if reached.size else peak_row
         level_step = steps[row]
         record = record_steps[int(np.argmin(np.abs(record_steps - level_step)))]
-        snap = circles[circles["step"] == record].merge(layout, left_on="circle", right_on="id", how="left")
-        snap = snap.assign(load_fraction=f, level_step=int(level_step), record_step=int(record),
-                           load_N=float(load[row]))
+        snap = circles[circles["step"] == record].merge(
+            layout, left_on="circle", right_on="id", how="left"
+        )
+        snap = snap.assign(
+            load_fraction=f,
+            level_step=int(level_step),
+            record_step=int(record),
+            load_N=float(load[row]),
+        )
         frames.append(snap)
     out = pd.concat(frames, ignore_index=True)
-    cols = ["load_fraction", "level_step", "record_step", "load_N", "circle", "column", "x_m", "y_m",
-            "syy_Pa", "sxx_Pa", "sxy_Pa"]
-    return out[cols].sort_values(["load_fraction", "column", "y_m"], kind="stable").reset_index(drop=True)
+    cols = [
+        "load_fraction",
+        "level_step",
+        "record_step",
+        "load_N",
+        "circle",
+        "column",
+        "x_m",
+        "y_m",
+        "syy_Pa",
+        "sxx_Pa",
+        "sxy_Pa",
+    ]
+    return (
+        out[cols]
+        .sort_values(["load_fraction", "column", "y_m"], kind="stable")
+        .reset_index(drop=True)
+    )

@@ -16,20 +16,68 @@ from .cracks import CRACK_TYPES
 from .toughness import LAB_K_IC
 
 #: cracking-pattern types of the paper (section 5.4), by EGBM number
-PAPER_TYPES = {1: 1, 6: 1, 10: 1, 3: 2, 7: 2, 9: 2, 15: 2, 2: 3, 12: 3, 13: 3, 14: 3,
-               4: 4, 5: 4, 8: 4, 11: 4, 16: 4}
-TYPE_NAMES = {1: "high K_IC / high CIT", 2: "high K_IC / low CIT", 3: "low K_IC / high CIT",
-              4: "low K_IC / low CIT"}
+PAPER_TYPES = {
+    1: 1,
+    6: 1,
+    10: 1,
+    3: 2,
+    7: 2,
+    9: 2,
+    15: 2,
+    2: 3,
+    12: 3,
+    13: 3,
+    14: 3,
+    4: 4,
+    5: 4,
+    8: 4,
+    11: 4,
+    16: 4,
+}
+TYPE_NAMES = {
+    1: "high K_IC / high CIT",
+    2: "high K_IC / low CIT",
+    3: "low K_IC / high CIT",
+    4: "low K_IC / low CIT",
+}
 
-RUN_COLUMNS = ["specimen", "kind", "variant", "experiment", "alpha_m", "dfn_enabled", "dfn_active", "peak_load_N", "disp_at_peak_m",
-               "k_ic_Pa_sqrt_m", "k_ic_normalised", "crack_initiation_threshold", "first_crack_load_N",
-               "first_crack_type", "first_crack_distance_m", "first_crack_angle_deg", "n_cracks",
-               *[f"n_{t}" for t in CRACK_TYPES], *[f"share_{t}" for t in CRACK_TYPES],
-               "n_intragranular", "n_intergranular", "inter_share", "intra_subvertical_share",
-               "inter_subvertical_share", "n_intra_quartz", "n_intra_quartz_weakened",
-               "share_intra_quartz_weakened", "main_crack_length_m", "main_crack_tortuosity",
-               "main_crack_n_cracks", "main_crack_touches_notch", "qs_rel_diff", "qs_passed",
-               "stop_reason", "run_dir"]
+RUN_COLUMNS = [
+    "specimen",
+    "kind",
+    "variant",
+    "experiment",
+    "alpha_m",
+    "dfn_enabled",
+    "dfn_active",
+    "peak_load_N",
+    "disp_at_peak_m",
+    "k_ic_Pa_sqrt_m",
+    "k_ic_normalised",
+    "crack_initiation_threshold",
+    "first_crack_load_N",
+    "first_crack_type",
+    "first_crack_distance_m",
+    "first_crack_angle_deg",
+    "n_cracks",
+    *[f"n_{t}" for t in CRACK_TYPES],
+    *[f"share_{t}" for t in CRACK_TYPES],
+    "n_intragranular",
+    "n_intergranular",
+    "inter_share",
+    "intra_subvertical_share",
+    "inter_subvertical_share",
+    "n_intra_quartz",
+    "n_intra_quartz_weakened",
+    "share_intra_quartz_weakened",
+    "main_crack_length_m",
+    "main_crack_tortuosity",
+    "main_crack_n_cracks",
+    "main_crack_touches_notch",
+    "qs_rel_diff",
+    "qs_passed",
+    "stop_reason",
+    "run_dir",
+]
 
 
 def read_results(paths: Iterable[str | Path]) -> list[dict]:
@@ -42,7 +90,9 @@ def read_results(paths: Iterable[str | Path]) -> list[dict]:
         data = json.loads(p.read_text())
         for key in ("specimen", "peak_load_N", "k_ic_Pa_sqrt_m"):
             if key not in data:
-                raise ValueError(f"{p}: not a run result (no {key!r}); write it with `egbm analyse run`")
+                raise ValueError(
+                    f"{p}: not a run result (no {key!r}); write it with `egbm analyse run`"
+                )
         out.append(data)
     return out
 
@@ -67,10 +117,30 @@ def runs_table(results: Sequence[dict]) -> pd.DataFrame:
     for col in RUN_COLUMNS:
         if col not in frame.columns:
             frame[col] = None
-    numeric = [c for c in RUN_COLUMNS if c.startswith(("n_", "share_", "k_ic", "peak", "disp", "main_crack_l",
-                                                        "main_crack_t", "qs_rel", "first_crack_l",
-                                                        "first_crack_d", "first_crack_a", "crack_init",
-                                                        "inter_share", "intra_sub", "inter_sub", "alpha"))]
+    numeric = [
+        c
+        for c in RUN_COLUMNS
+        if c.startswith(
+            (
+                "n_",
+                "share_",
+                "k_ic",
+                "peak",
+                "disp",
+                "main_crack_l",
+                "main_crack_t",
+                "qs_rel",
+                "first_crack_l",
+                "first_crack_d",
+                "first_crack_a",
+                "crack_init",
+                "inter_share",
+                "intra_sub",
+                "inter_sub",
+                "alpha",
+            )
+        )
+    ]
     for col in numeric:
         frame[col] = pd.to_numeric(frame[col], errors="coerce")
     return frame
@@ -97,9 +167,16 @@ def ablation_table(with_dfn: pd.DataFrame, without_dfn: pd.DataFrame) -> pd.Data
     count_cols = ["n_cracks", *[f"n_{t}" for t in CRACK_TYPES]]
     keep = ["specimen", "peak_load_N", "k_ic_Pa_sqrt_m", *count_cols]
     merged = with_dfn[keep].merge(without_dfn[keep], on="specimen", suffixes=("_on", "_off"))
-    out = pd.DataFrame({"specimen": merged["specimen"],
-                        "peak_load_on_N": merged["peak_load_N_on"], "peak_load_off_N": merged["peak_load_N_off"]})
-    out["peak_load_change_pct"] = 100.0 * (merged["peak_load_N_off"] - merged["peak_load_N_on"]) / merged["peak_load_N_on"]
+    out = pd.DataFrame(
+        {
+            "specimen": merged["specimen"],
+            "peak_load_on_N": merged["peak_load_N_on"],
+            "peak_load_off_N": merged["peak_load_N_off"],
+        }
+    )
+    out["peak_load_change_pct"] = (
+        100.0 * (merged["peak_load_N_off"] - merged["peak_load_N_on"]) / merged["peak_load_N_on"]
+    )
     out["k_ic_on_Pa_sqrt_m"] = merged["k_ic_Pa_sqrt_m_on"]
     out["k_ic_off_Pa_sqrt_m"] = merged["k_ic_Pa_sqrt_m_off"]
     for col in count_cols:
@@ -109,8 +186,9 @@ def ablation_table(with_dfn: pd.DataFrame, without_dfn: pd.DataFrame) -> pd.Data
     return out.reset_index(drop=True)
 
 
-def dfn_quartz_share(with_dfn: pd.DataFrame, *, min_quartz_cracks: int = 1,
-                     kind: str | None = "image") -> dict:
+def dfn_quartz_share(
+    with_dfn: pd.DataFrame, *, min_quartz_cracks: int = 1, kind: str | None = "image"
+) -> dict:
     """Share of intragranular quartz cracks that broke a DFN-weakened bond, pooled.
 
     Pooled over the runs whose cracks cross quartz, i.e. with at least ``min_quartz_cracks``
@@ -128,11 +206,20 @@ def dfn_quartz_share(with_dfn: pd.DataFrame, *, min_quartz_cracks: int = 1,
     pooled = frame[n_q >= min_quartz_cracks]
     total = int(pooled["n_intra_quartz"].sum())
     weak = int(pooled["n_intra_quartz_weakened"].sum())
-    return {"share": weak / total if total else math.nan, "n_intra_quartz": total, "n_weakened": weak,
-            "min_quartz_cracks": min_quartz_cracks, "specimens": pooled["specimen"].tolist(),
-            "excluded": frame.loc[n_q < min_quartz_cracks, "specimen"].tolist(),
-            "per_specimen": {s: (w / q if q else None) for s, w, q in
-                             zip(frame["specimen"], frame["n_intra_quartz_weakened"], frame["n_intra_quartz"])}}
+    return {
+        "share": weak / total if total else math.nan,
+        "n_intra_quartz": total,
+        "n_weakened": weak,
+        "min_quartz_cracks": min_quartz_cracks,
+        "specimens": pooled["specimen"].tolist(),
+        "excluded": frame.loc[n_q < min_quartz_cracks, "specimen"].tolist(),
+        "per_specimen": {
+            s: (w / q if q else None)
+            for s, w, q in zip(
+                frame["specimen"], frame["n_intra_quartz_weakened"], frame["n_intra_quartz"]
+            )
+        },
+    }
 
 
 def alpha_sweep_table(runs: pd.DataFrame, *, alpha_column: str = "alpha_m") -> pd.DataFrame:
@@ -145,20 +232,44 @@ def alpha_sweep_table(runs: pd.DataFrame, *, alpha_column: str = "alpha_m") -> p
     missing = [c for c in required if c not in runs.columns]
     if missing:
         raise ValueError(f"alpha sweep: runs table lacks {missing}")
-    if "dfn_enabled" in runs.columns and (runs["dfn_enabled"].astype(str).str.lower() == "false").any():
+    if (
+        "dfn_enabled" in runs.columns
+        and (runs["dfn_enabled"].astype(str).str.lower() == "false").any()
+    ):
         bad = runs.loc[runs["dfn_enabled"].astype(str).str.lower() == "false", "specimen"].tolist()
-        raise ValueError(f"alpha sweep: run(s) of {bad} have the DFN disabled; alpha_m means nothing there")
+        raise ValueError(
+            f"alpha sweep: run(s) of {bad} have the DFN disabled; alpha_m means nothing there"
+        )
     if runs[alpha_column].isna().any():
         bad = runs.loc[runs[alpha_column].isna(), "specimen"].tolist()
-        raise ValueError(f"alpha sweep: run(s) of {bad} have no {alpha_column!r}; the model meta "
-                         "must give dfn.alpha_m, or tag the run with alpha_m")
-    cols = ["specimen", alpha_column, "peak_load_N", "k_ic_Pa_sqrt_m", "k_ic_normalised", "n_cracks",
-            *[f"n_{t}" for t in CRACK_TYPES], "inter_share", "n_intra_quartz", "n_intra_quartz_weakened",
-            "crack_initiation_threshold", "main_crack_tortuosity"]
-    out = runs[[c for c in cols if c in runs.columns]].copy().rename(columns={alpha_column: "alpha_m"})
+        raise ValueError(
+            f"alpha sweep: run(s) of {bad} have no {alpha_column!r}; the model meta "
+            "must give dfn.alpha_m, or tag the run with alpha_m"
+        )
+    cols = [
+        "specimen",
+        alpha_column,
+        "peak_load_N",
+        "k_ic_Pa_sqrt_m",
+        "k_ic_normalised",
+        "n_cracks",
+        *[f"n_{t}" for t in CRACK_TYPES],
+        "inter_share",
+        "n_intra_quartz",
+        "n_intra_quartz_weakened",
+        "crack_initiation_threshold",
+        "main_crack_tortuosity",
+    ]
+    out = (
+        runs[[c for c in cols if c in runs.columns]]
+        .copy()
+        .rename(columns={alpha_column: "alpha_m"})
+    )
     dup = out.duplicated(["specimen", "alpha_m"])
     if dup.any():
-        raise ValueError(f"alpha sweep: duplicate (specimen, alpha_m) rows {out.loc[dup, ['specimen', 'alpha_m']].values.tolist()}")
+        raise ValueError(
+            f"alpha sweep: duplicate (specimen, alpha_m) rows {out.loc[dup, ['specimen', 'alpha_m']].values.tolist()}"
+        )
     out = out.sort_values(["specimen", "alpha_m"]).reset_index(drop=True)
     ref = out.loc[out.groupby("specimen")["alpha_m"].idxmax(), ["specimen", "k_ic_Pa_sqrt_m"]]
     ref = ref.rename(columns={"k_ic_Pa_sqrt_m": "_ref"})
@@ -174,15 +285,23 @@ def pattern_type(k_norm: float, cit: float, *, k_cut: float, cit_cut: float) -> 
     """Type 1 high/high, 2 high K / low CIT, 3 low K / high CIT, 4 low/low; 'high' means >= cut."""
     high_k = k_norm >= k_cut
     high_c = cit >= cit_cut
-    return {(True, True): 1, (True, False): 2, (False, True): 3, (False, False): 4}[(high_k, high_c)]
+    return {(True, True): 1, (True, False): 2, (False, True): 3, (False, False): 4}[
+        (high_k, high_c)
+    ]
 
 
-def cutoffs(frame: pd.DataFrame, *, k_cut: float | None = None, cit_cut: float | None = None) -> dict:
+def cutoffs(
+    frame: pd.DataFrame, *, k_cut: float | None = None, cit_cut: float | None = None
+) -> dict:
     """Cut-offs on normalised K_IC and CIT: given numbers, else the median of each axis."""
-    return {"k_cut": float(frame["k_ic_normalised"].median()) if k_cut is None else float(k_cut),
-            "cit_cut": float(frame["crack_initiation_threshold"].median()) if cit_cut is None else float(cit_cut),
-            "k_rule": "median" if k_cut is None else "fixed",
-            "cit_rule": "median" if cit_cut is None else "fixed"}
+    return {
+        "k_cut": float(frame["k_ic_normalised"].median()) if k_cut is None else float(k_cut),
+        "cit_cut": float(frame["crack_initiation_threshold"].median())
+        if cit_cut is None
+        else float(cit_cut),
+        "k_rule": "median" if k_cut is None else "fixed",
+        "cit_rule": "median" if cit_cut is None else "fixed",
+    }
 
 
 def _paper_number(specimen: str) -> int | None:
@@ -198,13 +317,21 @@ def _prepare_classification(runs: pd.DataFrame, kind: str | None, lab_k_ic: floa
     frame["k_ic_normalised"] = frame["k_ic_Pa_sqrt_m"] / lab_k_ic
     bad = frame.loc[frame["crack_initiation_threshold"].isna(), "specimen"].tolist()
     if bad:
-        raise ValueError(f"classification: run(s) {bad} have no crack initiation threshold (no crack)")
+        raise ValueError(
+            f"classification: run(s) {bad} have no crack initiation threshold (no crack)"
+        )
     _check_unique(frame, "classification")
     return frame
 
 
-def classify_patterns(runs: pd.DataFrame, *, k_cut: float | None = None, cit_cut: float | None = None,
-                      kind: str | None = "image", lab_k_ic: float = LAB_K_IC) -> tuple[pd.DataFrame, dict]:
+def classify_patterns(
+    runs: pd.DataFrame,
+    *,
+    k_cut: float | None = None,
+    cit_cut: float | None = None,
+    kind: str | None = "image",
+    lab_k_ic: float = LAB_K_IC,
+) -> tuple[pd.DataFrame, dict]:
     """Classify runs into the four cracking-pattern types of paper section 5.4.
 
     Parameters
@@ -224,23 +351,35 @@ def classify_patterns(runs: pd.DataFrame, *, k_cut: float | None = None, cit_cut
         ``specimen``, ``k_ic_normalised``, ``crack_initiation_threshold``, ``type``, ``type_name``,
         ``paper_type`` (where the id reads EGBM-n).
     cuts : dict
-        The cut-offs used and their rule.
+        The cut-offs used and their rule, and how many specimens with a paper type
+        (``n_with_paper_type``) got the same type (``n_agree_with_paper``).
     """
     frame = _prepare_classification(runs, kind, lab_k_ic)
     cuts = cutoffs(frame, k_cut=k_cut, cit_cut=cit_cut)
-    types = [pattern_type(k, c, k_cut=cuts["k_cut"], cit_cut=cuts["cit_cut"])
-             for k, c in zip(frame["k_ic_normalised"], frame["crack_initiation_threshold"])]
+    types = [
+        pattern_type(k, c, k_cut=cuts["k_cut"], cit_cut=cuts["cit_cut"])
+        for k, c in zip(frame["k_ic_normalised"], frame["crack_initiation_threshold"])
+    ]
     out = frame[["specimen", "k_ic_normalised", "crack_initiation_threshold"]].copy()
     out["type"] = types
     out["type_name"] = out["type"].map(TYPE_NAMES)
     out["paper_type"] = [PAPER_TYPES.get(_paper_number(s)) for s in out["specimen"]]
     out["paper_type"] = out["paper_type"].astype("Int64")
+    known = out["paper_type"].notna()
+    cuts["n_with_paper_type"] = int(known.sum())
+    cuts["n_agree_with_paper"] = int((out.loc[known, "type"] == out.loc[known, "paper_type"]).sum())
     return out.reset_index(drop=True), cuts
 
 
-def classification_sensitivity(runs: pd.DataFrame, *, k_cut: float | None = None,
-                               cit_cut: float | None = None, kind: str | None = "image",
-                               lab_k_ic: float = LAB_K_IC, factors=(0.9, 1.1)) -> pd.DataFrame:
+def classification_sensitivity(
+    runs: pd.DataFrame,
+    *,
+    k_cut: float | None = None,
+    cit_cut: float | None = None,
+    kind: str | None = "image",
+    lab_k_ic: float = LAB_K_IC,
+    factors=(0.9, 1.1),
+) -> pd.DataFrame:
     """How the types change when each cut-off moves by the given factors (default +-10 %).
 
     Returns one row per scenario (``base``, then each axis x factor): the cut-offs, the count of
@@ -255,7 +394,11 @@ def classification_sensitivity(runs: pd.DataFrame, *, k_cut: float | None = None
     rows = []
     for axis, factor, kc, cc in scenarios:
         table, _ = classify_patterns(runs, k_cut=kc, cit_cut=cc, kind=kind, lab_k_ic=lab_k_ic)
-        changed = [(s, int(a), int(b)) for s, a, b in zip(base["specimen"], base["type"], table["type"]) if a != b]
+        changed = [
+            (s, int(a), int(b))
+            for s, a, b in zip(base["specimen"], base["type"], table["type"])
+            if a != b
+        ]
         row = {"moved": axis, "factor": factor, "k_cut": kc, "cit_cut": cc}
         for t in (1, 2, 3, 4):
             row[f"n_type{t}"] = int((table["type"] == t).sum())
@@ -268,9 +411,16 @@ def classification_sensitivity(runs: pd.DataFrame, *, k_cut: float | None = None
 # --- EGBM vs VGBM --------------------------------------------------------------------------------
 
 
-def compare_groups(runs: pd.DataFrame, *, metrics=("k_ic_Pa_sqrt_m", "inter_share"), group_column: str = "kind",
-                   groups=("image", "voronoi"), n_resamples: int = 10000, confidence: float = 0.95,
-                   seed: int = 0) -> pd.DataFrame:
+def compare_groups(
+    runs: pd.DataFrame,
+    *,
+    metrics=("k_ic_Pa_sqrt_m", "inter_share"),
+    group_column: str = "kind",
+    groups=("image", "voronoi"),
+    n_resamples: int = 10000,
+    confidence: float = 0.95,
+    seed: int = 0,
+) -> pd.DataFrame:
     """Group means with percentile-bootstrap CIs and a two-sided Mann-Whitney U test.
 
     For each metric: mean and CI of each group, the difference of means (first - second) with
@@ -287,26 +437,57 @@ def compare_groups(runs: pd.DataFrame, *, metrics=("k_ic_Pa_sqrt_m", "inter_shar
         a = runs.loc[runs[group_column] == first, metric].dropna().to_numpy(float)
         b = runs.loc[runs[group_column] == second, metric].dropna().to_numpy(float)
         if len(a) < 2 or len(b) < 2:
-            raise ValueError(f"compare_groups: {metric}: need >= 2 values per group, got "
-                             f"{first}={len(a)}, {second}={len(b)}")
+            raise ValueError(
+                f"compare_groups: {metric}: need >= 2 values per group, got "
+                f"{first}={len(a)}, {second}={len(b)}"
+            )
         rng = np.random.default_rng(seed)
         ci_a = _boot_ci((a,), np.mean, n_resamples, confidence, rng)
         ci_b = _boot_ci((b,), np.mean, n_resamples, confidence, rng)
-        ci_d = _boot_ci((a, b), lambda x, y, axis=-1: np.mean(x, axis=axis) - np.mean(y, axis=axis),
-                        n_resamples, confidence, rng)
+        ci_d = _boot_ci(
+            (a, b),
+            lambda x, y, axis=-1: np.mean(x, axis=axis) - np.mean(y, axis=axis),
+            n_resamples,
+            confidence,
+            rng,
+        )
         test = stats.mannwhitneyu(a, b, alternative="two-sided")
-        rows.append({"metric": metric, "group_first": first, "group_second": second,
-                     "n_first": len(a), "n_second": len(b),
-                     "mean_first": a.mean(), "ci_low_first": ci_a[0], "ci_high_first": ci_a[1],
-                     "mean_second": b.mean(), "ci_low_second": ci_b[0], "ci_high_second": ci_b[1],
-                     "mean_diff": a.mean() - b.mean(), "ci_low_diff": ci_d[0], "ci_high_diff": ci_d[1],
-                     "mannwhitney_u": float(test.statistic), "p_value": float(test.pvalue),
-                     "rank_biserial": 2.0 * float(test.statistic) / (len(a) * len(b)) - 1.0,
-                     "confidence": confidence, "n_resamples": n_resamples, "seed": seed})
+        rows.append(
+            {
+                "metric": metric,
+                "group_first": first,
+                "group_second": second,
+                "n_first": len(a),
+                "n_second": len(b),
+                "mean_first": a.mean(),
+                "ci_low_first": ci_a[0],
+                "ci_high_first": ci_a[1],
+                "mean_second": b.mean(),
+                "ci_low_second": ci_b[0],
+                "ci_high_second": ci_b[1],
+                "mean_diff": a.mean() - b.mean(),
+                "ci_low_diff": ci_d[0],
+                "ci_high_diff": ci_d[1],
+                "mannwhitney_u": float(test.statistic),
+                "p_value": float(test.pvalue),
+                "rank_biserial": 2.0 * float(test.statistic) / (len(a) * len(b)) - 1.0,
+                "confidence": confidence,
+                "n_resamples": n_resamples,
+                "seed": seed,
+            }
+        )
     return pd.DataFrame(rows)
 
 
 def _boot_ci(samples, statistic, n_resamples, confidence, rng) -> tuple[float, float]:
-    res = stats.bootstrap(samples, statistic, n_resamples=n_resamples, confidence_level=confidence,
-                          method="percentile", vectorized=True, paired=False, rng=rng)
+    res = stats.bootstrap(
+        samples,
+        statistic,
+        n_resamples=n_resamples,
+        confidence_level=confidence,
+        method="percentile",
+        vectorized=True,
+        paired=False,
+        rng=rng,
+    )
     return float(res.confidence_interval.low), float(res.confidence_interval.high)

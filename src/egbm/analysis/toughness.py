@@ -24,8 +24,10 @@ _TOL = 1e-9
 def _check_range(name: str, value: float, bounds: tuple[float, float]) -> None:
     lo, hi = bounds
     if not (lo - _TOL <= value <= hi + _TOL):
-        raise ValueError(f"SCB geometry: {name} = {value:.4g} is outside the range {lo} <= {name} <= {hi} "
-                         "where the ISRM formula for Y' holds")
+        raise ValueError(
+            f"SCB geometry: {name} = {value:.4g} is outside the range {lo} <= {name} <= {hi} "
+            "where the ISRM formula for Y' holds"
+        )
 
 
 def scb_geometry_factor(span_ratio: float, beta: float) -> float:
@@ -52,11 +54,17 @@ def scb_geometry_factor(span_ratio: float, beta: float) -> float:
     beta = float(beta)
     _check_range("s/2R", span_ratio, SPAN_RATIO_RANGE)
     _check_range("a/R", beta, BETA_RANGE)
-    return (-1.297 + 9.516 * span_ratio - (0.47 + 16.457 * span_ratio) * beta
-            + (1.071 + 34.401 * span_ratio) * beta**2)
+    return (
+        -1.297
+        + 9.516 * span_ratio
+        - (0.47 + 16.457 * span_ratio) * beta
+        + (1.071 + 34.401 * span_ratio) * beta**2
+    )
 
 
-def scb_fracture_toughness(peak_load, *, radius: float, thickness: float, notch: float, span: float):
+def scb_fracture_toughness(
+    peak_load, *, radius: float, thickness: float, notch: float, span: float
+):
     """Mode-I fracture toughness from a semi-circular bend test (paper equation 4).
 
     Parameters
@@ -80,7 +88,12 @@ def scb_fracture_toughness(peak_load, *, radius: float, thickness: float, notch:
     ValueError
         If a length is not positive, a load is negative or not finite, or a ratio is out of range.
     """
-    for name, value in (("radius", radius), ("thickness", thickness), ("notch", notch), ("span", span)):
+    for name, value in (
+        ("radius", radius),
+        ("thickness", thickness),
+        ("notch", notch),
+        ("span", span),
+    ):
         if not np.isfinite(value) or value <= 0:
             raise ValueError(f"SCB geometry: {name} must be a positive length in m, got {value!r}")
     y_prime = scb_geometry_factor(span / (2.0 * radius), notch / radius)
@@ -91,8 +104,9 @@ def scb_fracture_toughness(peak_load, *, radius: float, thickness: float, notch:
     return float(k_ic) if k_ic.ndim == 0 else k_ic
 
 
-def scb_peak_load_for_toughness(k_ic: float, *, radius: float, thickness: float, notch: float,
-                                span: float) -> float:
+def scb_peak_load_for_toughness(
+    k_ic: float, *, radius: float, thickness: float, notch: float, span: float
+) -> float:
     """The peak load [N] that equation 4 maps to a given K_IC [Pa m^0.5] (inverse of the above)."""
     unit = scb_fracture_toughness(1.0, radius=radius, thickness=thickness, notch=notch, span=span)
     return float(k_ic) / unit

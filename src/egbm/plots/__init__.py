@@ -14,7 +14,14 @@ from .figures import (
 )
 
 __all__ = [
-    "fig12_load_displacement", "fig14_crack_maps", "fig15_crack_type_shares", "fig16_circle_stress",
-    "fig17_toughness", "fig18_dfn_cracks", "fig19_dfn_comparison", "fig20_classification", "fig_alpha_sweep",
+    "fig12_load_displacement",
+    "fig14_crack_maps",
+    "fig15_crack_type_shares",
+    "fig16_circle_stress",
+    "fig17_toughness",
+    "fig18_dfn_cracks",
+    "fig19_dfn_comparison",
+    "fig20_classification",
+    "fig_alpha_sweep",
     "fig_group_comparison",
 ]

@@ -11,9 +11,13 @@ def _zoom(args):
 
 def _maps(p, *, runs_name="--runs"):
     p.add_argument(runs_name, nargs="+", required=True, dest="runs", help="run directories")
-    p.add_argument("--models", nargs="+", help="model files, one per run (mineral background, checks)")
+    p.add_argument(
+        "--models", nargs="+", help="model files, one per run (mineral background, checks)"
+    )
     p.add_argument("--labels", nargs="+", help="panel labels, one per run (default: specimen id)")
-    p.add_argument("--zoom", type=float, default=0.6, help="half-width of the view as a fraction of R (0.6)")
+    p.add_argument(
+        "--zoom", type=float, default=0.6, help="half-width of the view as a fraction of R (0.6)"
+    )
     p.add_argument("--full", action="store_true", help="show the whole specimen")
     p.add_argument("--ncols", type=int, default=5)
     p.add_argument("--out", required=True, help="figure file (.png, .svg, .pdf)")
@@ -23,23 +27,46 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser("plot", help="draw the study's figures", description=__doc__)
     sub = parser.add_subparsers(dest="figure", metavar="FIGURE", required=True)
 
-    p = sub.add_parser("fig12", help="load-displacement and crack pattern of the calibration specimen")
+    p = sub.add_parser(
+        "fig12", help="load-displacement and crack pattern of the calibration specimen"
+    )
     p.add_argument("run_dir")
     p.add_argument("--model")
     p.add_argument("--label")
     p.add_argument("--lab-curve", help="CSV with disp_m, load_N of a laboratory test (optional)")
     p.add_argument("--min-load-fraction", type=float, default=0.01)
     p.add_argument("--out", required=True)
-    p.set_defaults(func=lambda a: F.fig12_load_displacement(
-        a.run_dir, a.out, model=a.model, label=a.label, lab_curve=a.lab_curve,
-        min_load_fraction=a.min_load_fraction) or 0)
+    p.set_defaults(
+        func=lambda a: (
+            F.fig12_load_displacement(
+                a.run_dir,
+                a.out,
+                model=a.model,
+                label=a.label,
+                lab_curve=a.lab_curve,
+                min_load_fraction=a.min_load_fraction,
+            )
+            or 0
+        )
+    )
 
     p = sub.add_parser("fig14", help="crack maps of all models, four crack types")
     _maps(p)
     p.add_argument("--no-background", action="store_true", help="do not draw the minerals")
-    p.set_defaults(func=lambda a: F.fig14_crack_maps(a.runs, a.out, models=a.models, labels=a.labels,
-                                                     zoom=_zoom(a), ncols=a.ncols,
-                                                     background=not a.no_background) or 0)
+    p.set_defaults(
+        func=lambda a: (
+            F.fig14_crack_maps(
+                a.runs,
+                a.out,
+                models=a.models,
+                labels=a.labels,
+                zoom=_zoom(a),
+                ncols=a.ncols,
+                background=not a.no_background,
+            )
+            or 0
+        )
+    )
 
     p = sub.add_parser("fig15", help="stacked percentages of crack types per model")
     p.add_argument("--table", required=True, help="runs CSV from `egbm analyse table`")
@@ -52,8 +79,14 @@ def register(subparsers) -> None:
     p.add_argument("--label")
     p.add_argument("--load-levels", type=float, nargs="+", default=[0.25, 0.5, 0.75, 1.0])
     p.add_argument("--out", required=True)
-    p.set_defaults(func=lambda a: F.fig16_circle_stress(a.run_dir, a.out, model=a.model, label=a.label,
-                                                        load_fractions=a.load_levels) or 0)
+    p.set_defaults(
+        func=lambda a: (
+            F.fig16_circle_stress(
+                a.run_dir, a.out, model=a.model, label=a.label, load_fractions=a.load_levels
+            )
+            or 0
+        )
+    )
 
     p = sub.add_parser("fig17", help="K_IC of EGBMs and VGBMs with the paper's range")
     p.add_argument("--table", required=True, help="runs CSV")
@@ -62,8 +95,14 @@ def register(subparsers) -> None:
 
     p = sub.add_parser("fig18", help="cracks in DFN-weakened bonds in a second colour")
     _maps(p)
-    p.set_defaults(func=lambda a: F.fig18_dfn_cracks(a.runs, a.out, models=a.models, labels=a.labels,
-                                                     zoom=_zoom(a), ncols=a.ncols) or 0)
+    p.set_defaults(
+        func=lambda a: (
+            F.fig18_dfn_cracks(
+                a.runs, a.out, models=a.models, labels=a.labels, zoom=_zoom(a), ncols=a.ncols
+            )
+            or 0
+        )
+    )
 
     p = sub.add_parser("fig19", help="with and without DFN side by side")
     p.add_argument("--with-dfn", nargs="+", required=True, help="run directories with the DFN")
@@ -75,9 +114,21 @@ def register(subparsers) -> None:
     p.add_argument("--full", action="store_true")
     p.add_argument("--pairs-per-row", type=int, default=5)
     p.add_argument("--out", required=True)
-    p.set_defaults(func=lambda a: F.fig19_dfn_comparison(
-        a.with_dfn, a.without_dfn, a.out, models_with=a.models_with, models_without=a.models_without,
-        labels=a.labels, zoom=_zoom(a), pairs_per_row=a.pairs_per_row) or 0)
+    p.set_defaults(
+        func=lambda a: (
+            F.fig19_dfn_comparison(
+                a.with_dfn,
+                a.without_dfn,
+                a.out,
+                models_with=a.models_with,
+                models_without=a.models_without,
+                labels=a.labels,
+                zoom=_zoom(a),
+                pairs_per_row=a.pairs_per_row,
+            )
+            or 0
+        )
+    )
 
     p = sub.add_parser("fig20", help="normalised K_IC vs crack initiation threshold, four types")
     p.add_argument("--classes", required=True, help="CSV from `egbm analyse classify`")

@@ -91,7 +91,9 @@ class _Panel:
             geo_meta = self.model.geometry if self.model else {}
             self.notch_width = float(geo_meta.get("notch_width_m") or 0.02 * self.geo.radius)
         self.cracks = classify_cracks(self.run.cracks, self.model)
-        self.label = label or (self.model.meta.get("specimen") if self.model else None) or self.run.specimen
+        self.label = (
+            label or (self.model.meta.get("specimen") if self.model else None) or self.run.specimen
+        )
 
     def base(self, ax, window, *, background=True, supports=False):
         if background and self.model is not None:
@@ -122,8 +124,13 @@ def _window_aspect(window) -> float:
 def _grid(n, ncols, aspect=1.0, panel_size=2.2):
     """A grid of panels whose boxes match the drawing's aspect ratio, so no space is wasted."""
     nrows, ncols = grid_shape(n, ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(panel_size * ncols, (panel_size * aspect + 0.4) * nrows + 0.8),
-                             squeeze=False, layout="compressed")
+    fig, axes = plt.subplots(
+        nrows,
+        ncols,
+        figsize=(panel_size * ncols, (panel_size * aspect + 0.4) * nrows + 0.8),
+        squeeze=False,
+        layout="compressed",
+    )
     for ax in axes.flat[n:]:
         ax.set_visible(False)
     return fig, axes.flat
@@ -140,8 +147,14 @@ def _centre_on_axes(fig, title: str, legend=None) -> None:
     x0, x1 = min(b.x0 for b in boxes), max(b.x1 for b in boxes)
     y1, y0 = max(b.y1 for b in boxes), min(b.y0 for b in boxes)
     fig.set_layout_engine("none")
-    fig.text(0.5 * (x0 + x1), min(0.995, y1 + 0.12 / fig.get_figheight() + 0.04), title, ha="center", va="bottom",
-             fontsize=11)
+    fig.text(
+        0.5 * (x0 + x1),
+        min(0.995, y1 + 0.12 / fig.get_figheight() + 0.04),
+        title,
+        ha="center",
+        va="bottom",
+        fontsize=11,
+    )
     if legend is not None:
         legend.set_loc("upper center")
         legend.set_bbox_to_anchor((0.5 * (x0 + x1), y0 - 0.02), transform=fig.transFigure)
@@ -150,8 +163,9 @@ def _centre_on_axes(fig, title: str, legend=None) -> None:
 # --- Figure 12 ----------------------------------------------------------------------------------
 
 
-def fig12_load_displacement(run_dir, out, *, model=None, label=None, min_load_fraction: float = 0.01,
-                            lab_curve=None) -> None:
+def fig12_load_displacement(
+    run_dir, out, *, model=None, label=None, min_load_fraction: float = 0.01, lab_curve=None
+) -> None:
     """Figure 12: load-displacement curve of the calibration specimen and its crack pattern.
 
     ``lab_curve``: optional CSV or DataFrame with ``disp_m`` and ``load_N`` (a laboratory record),
@@ -161,21 +175,40 @@ def fig12_load_displacement(run_dir, out, *, model=None, label=None, min_load_fr
     p = _Panel(run_dir, model, label)
     h = p.run.history
     peak = int(np.argmax(h["load_N"].to_numpy()))
-    k_ic = scb_fracture_toughness(float(h["load_N"].iloc[peak]), radius=p.geo.radius, thickness=p.geo.thickness,
-                                  notch=p.geo.notch, span=p.geo.span)
+    k_ic = scb_fracture_toughness(
+        float(h["load_N"].iloc[peak]),
+        radius=p.geo.radius,
+        thickness=p.geo.thickness,
+        notch=p.geo.notch,
+        span=p.geo.span,
+    )
     first = first_crack(p.cracks, h, min_load_fraction=min_load_fraction, notch_tip=p.geo.notch_tip)
-    fig, (ax, ax_map) = plt.subplots(1, 2, figsize=(9.5, 4.0), gridspec_kw={"width_ratios": [1.1, 1]})
+    fig, (ax, ax_map) = plt.subplots(
+        1, 2, figsize=(9.5, 4.0), gridspec_kw={"width_ratios": [1.1, 1]}
+    )
     ax.plot(h["disp_m"] * MM, h["load_N"] / 1e3, color="black", lw=1.4, label=f"{p.label} (DEM)")
-    ax.plot(h["disp_m"].iloc[peak] * MM, h["load_N"].iloc[peak] / 1e3, "o", color=EGBM_COLOUR,
-            label=f"peak {h['load_N'].iloc[peak] / 1e3:.1f} kN, $K_{{IC}}$ = {k_ic / 1e6:.3f} MPa m$^{{0.5}}$")
+    ax.plot(
+        h["disp_m"].iloc[peak] * MM,
+        h["load_N"].iloc[peak] / 1e3,
+        "o",
+        color=EGBM_COLOUR,
+        label=f"peak {h['load_N'].iloc[peak] / 1e3:.1f} kN, $K_{{IC}}$ = {k_ic / 1e6:.3f} MPa m$^{{0.5}}$",
+    )
     if first["first_crack_found"]:
         d_first = np.interp(first["first_crack_step"], h["step"], h["disp_m"])
-        ax.plot(d_first * MM, first["first_crack_load_N"] / 1e3, "s", color=CRACK_COLOURS["inter_tensile"],
-                label=f"first crack (CIT = {first['crack_initiation_threshold']:.2f})")
+        ax.plot(
+            d_first * MM,
+            first["first_crack_load_N"] / 1e3,
+            "s",
+            color=CRACK_COLOURS["inter_tensile"],
+            label=f"first crack (CIT = {first['crack_initiation_threshold']:.2f})",
+        )
     if lab_curve is not None:
         lab = _table(lab_curve, "laboratory curve")
         ax_lab = ax.twinx()
-        ax_lab.plot(lab["disp_m"] * MM, lab["load_N"] / 1e3, color="#888888", ls="--", label="laboratory")
+        ax_lab.plot(
+            lab["disp_m"] * MM, lab["load_N"] / 1e3, color="#888888", ls="--", label="laboratory"
+        )
         ax_lab.set_ylabel("Laboratory load (kN)")
         ax_lab.spines["right"].set_visible(True)
         ax_lab.legend(loc="upper right", frameon=False)
@@ -198,8 +231,16 @@ def fig12_load_displacement(run_dir, out, *, model=None, label=None, min_load_fr
 # --- Figures 14, 18, 19 --------------------------------------------------------------------------
 
 
-def fig14_crack_maps(run_dirs: Sequence, out, *, models: Sequence | None = None, labels: Sequence | None = None,
-                     zoom: float | None = 0.6, ncols: int | None = 5, background: bool = True) -> None:
+def fig14_crack_maps(
+    run_dirs: Sequence,
+    out,
+    *,
+    models: Sequence | None = None,
+    labels: Sequence | None = None,
+    zoom: float | None = 0.6,
+    ncols: int | None = 5,
+    background: bool = True,
+) -> None:
     """Figure 14: crack maps of all models, one colour per crack type, notch and outline drawn."""
     apply_style()
     panels = _panels(run_dirs, models, labels)
@@ -214,8 +255,15 @@ def fig14_crack_maps(run_dirs: Sequence, out, *, models: Sequence | None = None,
     save_figure(out, fig)
 
 
-def fig18_dfn_cracks(run_dirs: Sequence, out, *, models: Sequence | None = None, labels: Sequence | None = None,
-                     zoom: float | None = 0.6, ncols: int | None = 5) -> None:
+def fig18_dfn_cracks(
+    run_dirs: Sequence,
+    out,
+    *,
+    models: Sequence | None = None,
+    labels: Sequence | None = None,
+    zoom: float | None = 0.6,
+    ncols: int | None = 5,
+) -> None:
     """Figure 18: cracks in DFN-weakened bonds in green, all other cracks dark grey."""
     apply_style()
     panels = _panels(run_dirs, models, labels)
@@ -227,17 +275,29 @@ def fig18_dfn_cracks(run_dirs: Sequence, out, *, models: Sequence | None = None,
         weak = p.cracks[flag].astype(bool).to_numpy() if len(p.cracks) else np.zeros(0, bool)
         draw_cracks(ax, p.cracks[~weak], PLAIN_CRACK_COLOUR, linewidth=1.1)
         draw_cracks(ax, p.cracks[weak], WEAKENED_COLOUR, linewidth=1.8, zorder=6)
-        ax.set_title(f"{p.label}\n{int(weak.sum())} of {len(p.cracks)} cracks in weakened bonds", fontsize=8)
-    handles = [Line2D([], [], color=WEAKENED_COLOUR, lw=2.5, label="crack in a DFN-weakened bond"),
-               Line2D([], [], color=PLAIN_CRACK_COLOUR, lw=2.5, label="other crack")]
+        ax.set_title(
+            f"{p.label}\n{int(weak.sum())} of {len(p.cracks)} cracks in weakened bonds", fontsize=8
+        )
+    handles = [
+        Line2D([], [], color=WEAKENED_COLOUR, lw=2.5, label="crack in a DFN-weakened bond"),
+        Line2D([], [], color=PLAIN_CRACK_COLOUR, lw=2.5, label="other crack"),
+    ]
     legend = fig.legend(handles=handles, loc="outside lower center", ncol=2, frameon=False)
     _centre_on_axes(fig, "Figure 18: microcracks coinciding with the installed DFN", legend)
     save_figure(out, fig)
 
 
-def fig19_dfn_comparison(with_dfn: Sequence, without_dfn: Sequence, out, *, models_with: Sequence | None = None,
-                         models_without: Sequence | None = None, labels: Sequence | None = None,
-                         zoom: float | None = 0.6, pairs_per_row: int = 5) -> None:
+def fig19_dfn_comparison(
+    with_dfn: Sequence,
+    without_dfn: Sequence,
+    out,
+    *,
+    models_with: Sequence | None = None,
+    models_without: Sequence | None = None,
+    labels: Sequence | None = None,
+    zoom: float | None = 0.6,
+    pairs_per_row: int = 5,
+) -> None:
     """Figure 19: each specimen with (Y) and without (N) the DFN, side by side.
 
     Crack colours as in Figure 14; the weakened bonds of the DFN model are drawn in purple in the
@@ -246,7 +306,9 @@ def fig19_dfn_comparison(with_dfn: Sequence, without_dfn: Sequence, out, *, mode
     apply_style()
     with_dfn, without_dfn = list(with_dfn), list(without_dfn)
     if len(with_dfn) != len(without_dfn):
-        raise ValueError(f"fig19: {len(with_dfn)} runs with DFN but {len(without_dfn)} without; give them in pairs")
+        raise ValueError(
+            f"fig19: {len(with_dfn)} runs with DFN but {len(without_dfn)} without; give them in pairs"
+        )
     on = _panels(with_dfn, models_with, labels)
     # a DFN-off run without its model is drawn in the geometry of its DFN-on partner
     off = _panels(without_dfn, models_without, labels, fallbacks=on)
@@ -254,9 +316,14 @@ def fig19_dfn_comparison(with_dfn: Sequence, without_dfn: Sequence, out, *, mode
     nrows = int(np.ceil(n / pairs_per_row))
     ncols = 2 * min(n, pairs_per_row)
     aspect = _window_aspect(default_window(on[0].geo, zoom))
-    fig, axes = plt.subplots(nrows, ncols, figsize=(1.8 * ncols, (1.8 * aspect + 0.4) * nrows + 0.8),
-                             squeeze=False, layout="compressed")
-    for ax in axes.flat[2 * n:]:
+    fig, axes = plt.subplots(
+        nrows,
+        ncols,
+        figsize=(1.8 * ncols, (1.8 * aspect + 0.4) * nrows + 0.8),
+        squeeze=False,
+        layout="compressed",
+    )
+    for ax in axes.flat[2 * n :]:
         ax.set_visible(False)
     for k, (p_on, p_off) in enumerate(zip(on, off)):
         ax_y, ax_n = axes.flat[2 * k], axes.flat[2 * k + 1]
@@ -268,8 +335,13 @@ def fig19_dfn_comparison(with_dfn: Sequence, without_dfn: Sequence, out, *, mode
                 draw_dfn(ax, p.model, colour=DFN_TRACE_COLOUR, linewidth=0.8)
             draw_cracks_by_type(ax, p.cracks, linewidth=1.1)
             ax.set_title(f"{short}-{tag}")
-    handles = [Line2D([], [], color=CRACK_COLOURS[t], lw=2.5, label=CRACK_TYPE_LABELS[t]) for t in CRACK_TYPES]
-    handles.append(Line2D([], [], color=DFN_TRACE_COLOUR, lw=2.0, label="DFN-weakened bond (quartz)"))
+    handles = [
+        Line2D([], [], color=CRACK_COLOURS[t], lw=2.5, label=CRACK_TYPE_LABELS[t])
+        for t in CRACK_TYPES
+    ]
+    handles.append(
+        Line2D([], [], color=DFN_TRACE_COLOUR, lw=2.0, label="DFN-weakened bond (quartz)")
+    )
     legend = fig.legend(handles=handles, loc="outside lower center", ncol=3, frameon=False)
     _centre_on_axes(fig, "Figure 19: microcracking with (Y) and without (N) the DFN", legend)
     save_figure(out, fig)
@@ -282,18 +354,31 @@ def fig15_crack_type_shares(runs, out) -> None:
     """Figure 15: stacked percentages of the four crack types per model."""
     apply_style()
     frame = _specimen_order(_table(runs, "runs table"))
-    shares = np.column_stack([frame[f"share_{t}"].fillna(0).to_numpy(float) * 100 for t in CRACK_TYPES])
+    shares = np.column_stack(
+        [frame[f"share_{t}"].fillna(0).to_numpy(float) * 100 for t in CRACK_TYPES]
+    )
     x = np.arange(len(frame))
     fig, ax = plt.subplots(figsize=(max(6.0, 0.42 * len(frame) + 1.5), 3.8))
     bottom = np.zeros(len(frame))
     for k, t in enumerate(CRACK_TYPES):
-        ax.bar(x, shares[:, k], bottom=bottom, color=CRACK_COLOURS[t], width=0.75, label=CRACK_TYPE_LABELS[t],
-               edgecolor="white", linewidth=0.4)
+        ax.bar(
+            x,
+            shares[:, k],
+            bottom=bottom,
+            color=CRACK_COLOURS[t],
+            width=0.75,
+            label=CRACK_TYPE_LABELS[t],
+            edgecolor="white",
+            linewidth=0.4,
+        )
         bottom += shares[:, k]
+    for xi, n in zip(x, frame["n_cracks"].fillna(0).astype(int)):
+        ax.text(xi, 101, str(n), ha="center", va="bottom", fontsize=6.5, color="#444444")
+    ax.text(x[-1] + 0.6, 101, "cracks", ha="left", va="bottom", fontsize=6.5, color="#444444")
     ax.set_xticks(x, frame["specimen"], rotation=60, ha="right")
     ax.set_ylabel("Share of microcracks (%)")
     ax.set_ylim(0, 100)
-    ax.set_title("Figure 15: percentages of the four microcrack types per model")
+    ax.set_title("Figure 15: percentages of the four microcrack types per model", pad=14)
     if "kind" in frame and (frame["kind"] == "voronoi").any() and (frame["kind"] == "image").any():
         split = int((frame["kind"] == "image").sum()) - 0.5
         ax.axvline(split, color="black", lw=0.8, ls=":")
@@ -304,14 +389,22 @@ def fig15_crack_type_shares(runs, out) -> None:
 # --- Figure 16 ---------------------------------------------------------------------------------
 
 
-def fig16_circle_stress(run_dir, out, *, model=None, label=None, load_fractions=(0.25, 0.5, 0.75, 1.0)) -> None:
+def fig16_circle_stress(
+    run_dir, out, *, model=None, label=None, load_fractions=(0.25, 0.5, 0.75, 1.0)
+) -> None:
     """Figure 16: y-stress in the measurement circles, layout at peak and profiles along each column."""
     apply_style()
     p = _Panel(run_dir, model, label)
     if p.run.circles is None or p.run.circle_layout is None:
-        raise ValueError(f"{p.run.path}: no circles.csv / circles.json; Figure 16 needs the measurement circles")
-    prof = circle_stress_profiles(p.run.circles, p.run.circle_layout, p.run.history, load_fractions=load_fractions)
-    columns = sorted(prof["column"].unique(), key=lambda c: prof.loc[prof.column == c, "x_m"].mean())
+        raise ValueError(
+            f"{p.run.path}: no circles.csv / circles.json; Figure 16 needs the measurement circles"
+        )
+    prof = circle_stress_profiles(
+        p.run.circles, p.run.circle_layout, p.run.history, load_fractions=load_fractions
+    )
+    columns = sorted(
+        prof["column"].unique(), key=lambda c: prof.loc[prof.column == c, "x_m"].mean()
+    )
     ncol = len(columns)
     fig = plt.figure(figsize=(max(8.0, 2.0 * ncol), 7.6))
     grid = fig.add_gridspec(2, ncol, height_ratios=[1.15, 1.0], hspace=0.45, wspace=0.35)
@@ -323,62 +416,119 @@ def fig16_circle_stress(run_dir, out, *, model=None, label=None, load_fractions=
     lim = max(float(np.nanmax(np.abs(syy))), 1e-9)
     radius_mm = float(p.run.circle_layout["radius_m"].iloc[0]) * MM
     for (_, c), value in zip(at_peak.iterrows(), syy):
-        ax.add_patch(plt.Circle((c["x_m"] * MM, c["y_m"] * MM), radius_mm, facecolor=plt.cm.RdBu_r(
-            TwoSlopeNorm(0.0, -lim, lim)(value)), edgecolor="black", linewidth=0.3, zorder=6))
+        ax.add_patch(
+            plt.Circle(
+                (c["x_m"] * MM, c["y_m"] * MM),
+                radius_mm,
+                facecolor=plt.cm.RdBu_r(TwoSlopeNorm(0.0, -lim, lim)(value)),
+                edgecolor="black",
+                linewidth=0.3,
+                zorder=6,
+            )
+        )
     if len(p.cracks):
         main = main_crack(p.cracks, notch_tip=p.geo.notch_tip)
         draw_cracks(ax, p.cracks.iloc[main["members"]], "#e00000", linewidth=1.4, zorder=7)
     mappable = plt.cm.ScalarMappable(norm=TwoSlopeNorm(0.0, -lim, lim), cmap="RdBu_r")
     fig.colorbar(mappable, ax=ax, shrink=0.8, pad=0.01, label=r"$\sigma_{yy}$ at peak (MPa)")
-    ax.set_title(f"(a) Measurement circles ({2 * radius_mm:.2f} mm) coloured by y-stress at peak; main crack in red")
+    ax.set_title(
+        f"(a) Measurement circles ({2 * radius_mm:.2f} mm) coloured by y-stress at peak; main crack in red"
+    )
     colours = plt.cm.viridis(np.linspace(0.1, 0.9, len(load_fractions)))
     for k, col in enumerate(columns):
         axc = fig.add_subplot(grid[1, k])
         sub = prof[prof.column == col]
         for f, colour in zip(load_fractions, colours):
             level = sub[sub.load_fraction == f].sort_values("y_m")
-            axc.plot(level["syy_Pa"] / 1e6, level["y_m"] * MM, "-o", ms=2.5, color=colour,
-                     label=f"{f:.0%} of P$_{{max}}$")
+            axc.plot(
+                level["syy_Pa"] / 1e6,
+                level["y_m"] * MM,
+                "-o",
+                ms=2.5,
+                color=colour,
+                label=f"{f:.0%} of P$_{{max}}$",
+            )
         axc.axvline(0, color="grey", lw=0.6)
-        axc.set_title(f"({chr(98 + k)}) {str(col).replace('_', ' ')}\nx = {sub['x_m'].mean() * MM:.1f} mm",
-                      fontsize=8)
+        axc.set_title(
+            f"({chr(98 + k)}) {str(col).replace('_', ' ')}\nx = {sub['x_m'].mean() * MM:.1f} mm",
+            fontsize=8,
+        )
         axc.set_xlabel(r"$\sigma_{yy}$ (MPa)")
         axc.xaxis.set_major_locator(MaxNLocator(3))
         if k == 0:
             axc.set_ylabel("y (mm)")
     handles, names = axc.get_legend_handles_labels()
-    fig.legend(handles, names, loc="lower center", ncol=len(load_fractions), frameon=False,
-               bbox_to_anchor=(0.5, -0.01))
-    fig.suptitle(f"Figure 16: y-stress along the measurement columns of {p.label} "
-                 "(tension positive)", fontsize=11)
+    fig.legend(
+        handles,
+        names,
+        loc="lower center",
+        ncol=len(load_fractions),
+        frameon=False,
+        bbox_to_anchor=(0.5, -0.01),
+    )
+    fig.suptitle(
+        f"Figure 16: y-stress along the measurement columns of {p.label} (tension positive)",
+        fontsize=11,
+    )
     save_figure(out, fig)
 
 
 # --- Figure 17 ---------------------------------------------------------------------------------
 
 
-def fig17_toughness(runs, out, *, lab_k_ic: float = LAB_K_IC, paper_egbm_range=(0.75e6, 1.43e6),
-                    paper_vgbm=(0.73e6, 0.78e6, 0.81e6)) -> None:
+def fig17_toughness(
+    runs,
+    out,
+    *,
+    lab_k_ic: float = LAB_K_IC,
+    paper_egbm_range=(0.75e6, 1.43e6),
+    paper_vgbm=(0.73e6, 0.78e6, 0.81e6),
+) -> None:
     """Figure 17: K_IC of every EGBM and VGBM, with the paper's ranges and the laboratory value."""
     apply_style()
     frame = _specimen_order(_table(runs, "runs table"))
     x = np.arange(len(frame))
-    colours = [VGBM_COLOUR if k == "voronoi" else EGBM_COLOUR for k in frame.get("kind", ["image"] * len(frame))]
+    colours = [
+        VGBM_COLOUR if k == "voronoi" else EGBM_COLOUR
+        for k in frame.get("kind", ["image"] * len(frame))
+    ]
     fig, ax = plt.subplots(figsize=(max(6.0, 0.42 * len(frame) + 1.5), 3.8))
     ax.bar(x, frame["k_ic_Pa_sqrt_m"] / 1e6, color=colours, width=0.7)
-    ax.axhspan(paper_egbm_range[0] / 1e6, paper_egbm_range[1] / 1e6, color=EGBM_COLOUR, alpha=0.10,
-               label=f"paper EGBM range {paper_egbm_range[0] / 1e6:.2f}-{paper_egbm_range[1] / 1e6:.2f}")
+    ax.axhspan(
+        paper_egbm_range[0] / 1e6,
+        paper_egbm_range[1] / 1e6,
+        color=EGBM_COLOUR,
+        alpha=0.10,
+        label=f"paper EGBM range {paper_egbm_range[0] / 1e6:.2f}-{paper_egbm_range[1] / 1e6:.2f}",
+    )
     for k, v in enumerate(paper_vgbm):
-        ax.axhline(v / 1e6, color=VGBM_COLOUR, lw=0.8, ls=":", label="paper VGBM values" if k == 0 else None)
-    ax.axhline(lab_k_ic / 1e6, color="black", lw=1.0, ls="--", label=f"laboratory {lab_k_ic / 1e6:.3f}")
+        ax.axhline(
+            v / 1e6,
+            color=VGBM_COLOUR,
+            lw=0.8,
+            ls=":",
+            label="paper VGBM values" if k == 0 else None,
+        )
+    ax.axhline(
+        lab_k_ic / 1e6, color="black", lw=1.0, ls="--", label=f"laboratory {lab_k_ic / 1e6:.3f}"
+    )
     ax.set_xticks(x, frame["specimen"], rotation=60, ha="right")
     ax.set_ylabel(r"$K_{IC}$ (MPa m$^{0.5}$)")
     ax.set_title("Figure 17: fracture toughness of the EGBMs and VGBMs")
     handles, names = ax.get_legend_handles_labels()
-    handles = [plt.Rectangle((0, 0), 1, 1, color=EGBM_COLOUR), plt.Rectangle((0, 0), 1, 1, color=VGBM_COLOUR),
-               *handles]
-    ax.legend(handles, ["EGBM (this study)", "VGBM (this study)", *names], loc="upper center",
-              bbox_to_anchor=(0.5, -0.28), ncol=3, frameon=False)
+    handles = [
+        plt.Rectangle((0, 0), 1, 1, color=EGBM_COLOUR),
+        plt.Rectangle((0, 0), 1, 1, color=VGBM_COLOUR),
+        *handles,
+    ]
+    ax.legend(
+        handles,
+        ["EGBM (this study)", "VGBM (this study)", *names],
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.28),
+        ncol=3,
+        frameon=False,
+    )
     save_figure(out, fig)
 
 
@@ -394,31 +544,72 @@ def fig20_classification(classes, out, *, cuts=None) -> None:
     apply_style()
     frame = _table(classes, "classification table")
     if cuts is None:
-        cuts = {"k_cut": frame["k_ic_normalised"].median(), "cit_cut": frame["crack_initiation_threshold"].median()}
+        cuts = {
+            "k_cut": frame["k_ic_normalised"].median(),
+            "cit_cut": frame["crack_initiation_threshold"].median(),
+        }
     elif not isinstance(cuts, dict):
         cuts = json.loads(Path(cuts).read_text())
     fig, ax = plt.subplots(figsize=(5.6, 4.6))
     for t in (1, 2, 3, 4):
         sub = frame[frame["type"] == t]
-        ax.scatter(sub["crack_initiation_threshold"], sub["k_ic_normalised"], marker=TYPE_MARKERS[t],
-                   color=TYPE_COLOURS[t], s=45, edgecolors="black", linewidths=0.4, zorder=3,
-                   label=f"Type {t}: {TYPE_NAMES[t]} (n = {len(sub)})")
+        ax.scatter(
+            sub["crack_initiation_threshold"],
+            sub["k_ic_normalised"],
+            marker=TYPE_MARKERS[t],
+            color=TYPE_COLOURS[t],
+            s=45,
+            edgecolors="black",
+            linewidths=0.4,
+            zorder=3,
+            label=f"Type {t}: {TYPE_NAMES[t]} (n = {len(sub)})",
+        )
     for _, row in frame.iterrows():
-        ax.annotate(re.sub(r"(?i)^egbm[-_ ]?", "", str(row["specimen"])),
-                    (row["crack_initiation_threshold"], row["k_ic_normalised"]), textcoords="offset points",
-                    xytext=(4, 3), fontsize=7)
+        ax.annotate(
+            re.sub(r"(?i)^egbm[-_ ]?", "", str(row["specimen"])),
+            (row["crack_initiation_threshold"], row["k_ic_normalised"]),
+            textcoords="offset points",
+            xytext=(4, 3),
+            fontsize=7,
+        )
     ax.axvline(cuts["cit_cut"], color="grey", ls="--", lw=0.9)
     ax.axhline(cuts["k_cut"], color="grey", ls="--", lw=0.9)
-    ax.text(cuts["cit_cut"], ax.get_ylim()[1], f" CIT cut {cuts['cit_cut']:.2f}", va="top", fontsize=7,
-            color="grey")
-    ax.text(ax.get_xlim()[1], cuts["k_cut"], f"K cut {cuts['k_cut']:.2f} ", ha="right", va="bottom", fontsize=7,
-            color="grey")
+    ax.text(
+        cuts["cit_cut"],
+        ax.get_ylim()[1],
+        f" CIT cut {cuts['cit_cut']:.2f}",
+        va="top",
+        fontsize=7,
+        color="grey",
+    )
+    ax.text(
+        ax.get_xlim()[1],
+        cuts["k_cut"],
+        f"K cut {cuts['k_cut']:.2f} ",
+        ha="right",
+        va="bottom",
+        fontsize=7,
+        color="grey",
+    )
     x0, x1 = ax.get_xlim()
     y0, y1 = ax.get_ylim()
-    for t, (qx, qy, ha, va) in {1: (x1, y1, "right", "top"), 2: (x0, y1, "left", "top"),
-                                3: (x1, y0, "right", "bottom"), 4: (x0, y0, "left", "bottom")}.items():
-        ax.text(qx, qy, f"Type {t}", ha=ha, va=va, fontsize=9, color=TYPE_COLOURS[t], alpha=0.6,
-                fontweight="bold")
+    for t, (qx, qy, ha, va) in {
+        1: (x1, y1, "right", "top"),
+        2: (x0, y1, "left", "top"),
+        3: (x1, y0, "right", "bottom"),
+        4: (x0, y0, "left", "bottom"),
+    }.items():
+        ax.text(
+            qx,
+            qy,
+            f"Type {t}",
+            ha=ha,
+            va=va,
+            fontsize=9,
+            color=TYPE_COLOURS[t],
+            alpha=0.6,
+            fontweight="bold",
+        )
     ax.set_xlabel("Crack initiation threshold (load at first crack / peak load)")
     ax.set_ylabel(r"Normalised $K_{IC}$ ($K_{IC}$ / 1.279 MPa m$^{0.5}$)")
     ax.set_title("Figure 20: cracking-pattern types of the EGBMs")
@@ -451,9 +642,15 @@ def fig_alpha_sweep(sweep, out) -> None:
     ax_c.set_xlabel(r"Weakening factor $\alpha_m$ (-)")
     ax_c.set_ylabel("Number of microcracks")
     ax_c.set_title(r"(b) Crack counts against $\alpha_m$")
-    ax_c.legend([Line2D([], [], color="black", ls="-", marker="o"),
-                 Line2D([], [], color="black", ls="--", marker="s", mfc="white")],
-                ["intragranular", "intergranular"], frameon=False, fontsize=7)
+    ax_c.legend(
+        [
+            Line2D([], [], color="black", ls="-", marker="o"),
+            Line2D([], [], color="black", ls="--", marker="s", mfc="white"),
+        ],
+        ["intragranular", "intergranular"],
+        frameon=False,
+        fontsize=7,
+    )
     fig.suptitle(r"DFN weakening-factor sweep ($\alpha_m$ = 1 would be no weakening)", fontsize=11)
     fig.tight_layout()
     save_figure(out, fig)
@@ -465,24 +662,55 @@ def fig_group_comparison(runs, stats_table, out) -> None:
     frame = _table(runs, "runs table")
     st = _table(stats_table, "group statistics table").set_index("metric")
     metrics = [m for m in ("k_ic_Pa_sqrt_m", "inter_share") if m in st.index] or list(st.index)
-    labels = {"k_ic_Pa_sqrt_m": (r"$K_{IC}$ (MPa m$^{0.5}$)", 1e-6), "inter_share": ("Intergranular share (%)", 100)}
+    labels = {
+        "k_ic_Pa_sqrt_m": (r"$K_{IC}$ (MPa m$^{0.5}$)", 1e-6),
+        "inter_share": ("Intergranular share (%)", 100),
+    }
     fig, axes = plt.subplots(1, len(metrics), figsize=(3.6 * len(metrics), 3.8), squeeze=False)
     rng = np.random.default_rng(0)  # horizontal jitter only
     for ax, metric in zip(axes.flat, metrics):
         row = st.loc[metric]
         name, scale = labels.get(metric, (metric, 1.0))
-        for pos, (group, colour, suffix) in enumerate(((row["group_first"], EGBM_COLOUR, "first"),
-                                                       (row["group_second"], VGBM_COLOUR, "second"))):
+        for pos, (group, colour, suffix) in enumerate(
+            (
+                (row["group_first"], EGBM_COLOUR, "first"),
+                (row["group_second"], VGBM_COLOUR, "second"),
+            )
+        ):
             vals = frame.loc[frame["kind"] == group, metric].dropna().to_numpy(float) * scale
-            ax.scatter(pos + rng.uniform(-0.12, 0.12, len(vals)), vals, color=colour, alpha=0.7, s=22, zorder=3)
+            ax.scatter(
+                pos + rng.uniform(-0.12, 0.12, len(vals)),
+                vals,
+                color=colour,
+                alpha=0.7,
+                s=22,
+                zorder=3,
+            )
             mean = row[f"mean_{suffix}"] * scale
             lo, hi = row[f"ci_low_{suffix}"] * scale, row[f"ci_high_{suffix}"] * scale
-            ax.errorbar(pos + 0.3, mean, yerr=[[mean - lo], [hi - mean]], fmt="D", color="black", capsize=4, zorder=4)
-        ax.set_xticks([0, 1], [f"{KIND_LABELS.get(row['group_first'], row['group_first'])} (n={int(row['n_first'])})",
-                               f"{KIND_LABELS.get(row['group_second'], row['group_second'])} (n={int(row['n_second'])})"])
+            ax.errorbar(
+                pos + 0.3,
+                mean,
+                yerr=[[mean - lo], [hi - mean]],
+                fmt="D",
+                color="black",
+                capsize=4,
+                zorder=4,
+            )
+        ax.set_xticks(
+            [0, 1],
+            [
+                f"{KIND_LABELS.get(row['group_first'], row['group_first'])} (n={int(row['n_first'])})",
+                f"{KIND_LABELS.get(row['group_second'], row['group_second'])} (n={int(row['n_second'])})",
+            ],
+        )
         ax.set_xlim(-0.5, 1.7)
         ax.set_ylabel(name)
-        ax.set_title(f"Mann-Whitney U = {row['mannwhitney_u']:.0f}, p = {row['p_value']:.3g}", fontsize=9)
-    fig.suptitle(f"EGBM vs VGBM: group means with {row['confidence']:.0%} bootstrap CIs (black)", fontsize=11)
+        ax.set_title(
+            f"Mann-Whitney U = {row['mannwhitney_u']:.0f}, p = {row['p_value']:.3g}", fontsize=9
+        )
+    fig.suptitle(
+        f"EGBM vs VGBM: group means with {row['confidence']:.0%} bootstrap CIs (black)", fontsize=11
+    )
     fig.tight_layout()
     save_figure(out, fig)

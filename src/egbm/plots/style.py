@@ -20,9 +20,13 @@ from egbm.minerals import COLOURS, NAMES  # noqa: E402
 
 #: crack-type colours as in the paper's Figures 14 and 15: intragranular tensile red,
 #: intergranular tensile green, intergranular shear blue; intragranular shear (rare) black
-CRACK_COLOURS = {"intra_tensile": "#d62728", "intra_shear": "#111111", "inter_tensile": "#2ca02c",
-                 "inter_shear": "#1f4fd6"}
-WEAKENED_COLOUR = "#00b050"   # Figure 18: cracks in DFN-weakened bonds (green)
+CRACK_COLOURS = {
+    "intra_tensile": "#d62728",
+    "intra_shear": "#111111",
+    "inter_tensile": "#2ca02c",
+    "inter_shear": "#1f4fd6",
+}
+WEAKENED_COLOUR = "#00b050"  # Figure 18: cracks in DFN-weakened bonds (green)
 PLAIN_CRACK_COLOUR = "#303030"
 DFN_TRACE_COLOUR = "#8e44ad"  # Figure 19: weakened bonds / DFN traces (purple)
 EGBM_COLOUR = "#c0504d"
@@ -34,9 +38,18 @@ MM = 1e3
 
 def apply_style() -> None:
     """A clean, readable default look for every figure."""
-    plt.rcParams.update({"font.size": 9, "axes.titlesize": 10, "axes.labelsize": 9, "legend.fontsize": 8,
-                         "axes.spines.top": False, "axes.spines.right": False, "figure.dpi": 100,
-                         "savefig.dpi": 150})
+    plt.rcParams.update(
+        {
+            "font.size": 9,
+            "axes.titlesize": 10,
+            "axes.labelsize": 9,
+            "legend.fontsize": 8,
+            "axes.spines.top": False,
+            "axes.spines.right": False,
+            "figure.dpi": 100,
+            "savefig.dpi": 150,
+        }
+    )
 
 
 def outline_xy(geo: ScbGeometry, notch_width: float, n: int = 200) -> np.ndarray:
@@ -44,22 +57,43 @@ def outline_xy(geo: ScbGeometry, notch_width: float, n: int = 200) -> np.ndarray
     t = np.linspace(0.0, np.pi, n)
     arc = np.column_stack([geo.radius * np.cos(t), geo.radius * np.sin(t)])
     w = notch_width / 2
-    base = np.array([[-geo.radius, 0.0], [-w, 0.0], [-w, geo.notch], [w, geo.notch], [w, 0.0],
-                     [geo.radius, 0.0]])
+    base = np.array(
+        [
+            [-geo.radius, 0.0],
+            [-w, 0.0],
+            [-w, geo.notch],
+            [w, geo.notch],
+            [w, 0.0],
+            [geo.radius, 0.0],
+        ]
+    )
     return np.vstack([arc, base])
 
 
-def draw_specimen(ax, geo: ScbGeometry, *, notch_width: float = 1e-3, supports: bool = True) -> None:
+def draw_specimen(
+    ax, geo: ScbGeometry, *, notch_width: float = 1e-3, supports: bool = True
+) -> None:
     """Outline, notch and rollers of an SCB specimen, in mm."""
     poly = outline_xy(geo, notch_width) * MM
     ax.add_patch(Polygon(poly, closed=True, fill=False, edgecolor="black", linewidth=0.9, zorder=4))
     if supports:
         size = 0.06 * geo.radius * MM
         for x in (-geo.span / 2, geo.span / 2):
-            ax.add_patch(Polygon([[x * MM, 0], [x * MM - size / 2, -size], [x * MM + size / 2, -size]],
-                                 closed=True, color="#555555", zorder=4))
-        ax.annotate("", xy=(0, geo.radius * MM), xytext=(0, geo.radius * MM * 1.12),
-                    arrowprops={"arrowstyle": "-|>", "color": "#555555", "lw": 1.2}, zorder=4)
+            ax.add_patch(
+                Polygon(
+                    [[x * MM, 0], [x * MM - size / 2, -size], [x * MM + size / 2, -size]],
+                    closed=True,
+                    color="#555555",
+                    zorder=4,
+                )
+            )
+        ax.annotate(
+            "",
+            xy=(0, geo.radius * MM),
+            xytext=(0, geo.radius * MM * 1.12),
+            arrowprops={"arrowstyle": "-|>", "color": "#555555", "lw": 1.2},
+            zorder=4,
+        )
     ax.set_aspect("equal")
 
 
@@ -75,12 +109,21 @@ def crack_segments(cracks: pd.DataFrame) -> np.ndarray:
     return np.stack([c - half, c + half], axis=1) * MM
 
 
-def draw_cracks(ax, cracks: pd.DataFrame, colours, *, linewidth: float = 1.3, zorder: int = 5) -> None:
+def draw_cracks(
+    ax, cracks: pd.DataFrame, colours, *, linewidth: float = 1.3, zorder: int = 5
+) -> None:
     """Draw crack traces; ``colours`` is one colour or a per-row sequence."""
     if cracks.empty:
         return
-    ax.add_collection(LineCollection(crack_segments(cracks), colors=colours, linewidths=linewidth,
-                                     zorder=zorder, capstyle="round"))
+    ax.add_collection(
+        LineCollection(
+            crack_segments(cracks),
+            colors=colours,
+            linewidths=linewidth,
+            zorder=zorder,
+            capstyle="round",
+        )
+    )
 
 
 def draw_cracks_by_type(ax, cracks: pd.DataFrame, **kwargs) -> None:
@@ -94,23 +137,47 @@ def draw_minerals(ax, model: ModelInfo, *, window=None, alpha: float = 0.35) -> 
     pos, rad, mineral = model.particle_pos, model.particle_radius, model.particle_mineral
     if window is not None:
         (x0, x1), (y0, y1) = window
-        keep = (pos[:, 0] >= x0 - rad) & (pos[:, 0] <= x1 + rad) & (pos[:, 1] >= y0 - rad) & (pos[:, 1] <= y1 + rad)
+        keep = (
+            (pos[:, 0] >= x0 - rad)
+            & (pos[:, 0] <= x1 + rad)
+            & (pos[:, 1] >= y0 - rad)
+            & (pos[:, 1] <= y1 + rad)
+        )
         pos, rad, mineral = pos[keep], rad[keep], mineral[keep]
     colours = [COLOURS.get(NAMES.get(int(m), ""), "#ffffff") for m in mineral]
-    ax.add_collection(EllipseCollection(2 * rad * MM, 2 * rad * MM, np.zeros(len(rad)), units="xy",
-                                        offsets=pos * MM, offset_transform=ax.transData, facecolors=colours,
-                                        edgecolors="none", alpha=alpha, zorder=1))
+    ax.add_collection(
+        EllipseCollection(
+            2 * rad * MM,
+            2 * rad * MM,
+            np.zeros(len(rad)),
+            units="xy",
+            offsets=pos * MM,
+            offset_transform=ax.transData,
+            facecolors=colours,
+            edgecolors="none",
+            alpha=alpha,
+            zorder=1,
+        )
+    )
 
 
-def draw_dfn(ax, model: ModelInfo, *, colour: str = DFN_TRACE_COLOUR, linewidth: float = 1.0) -> None:
+def draw_dfn(
+    ax, model: ModelInfo, *, colour: str = DFN_TRACE_COLOUR, linewidth: float = 1.0
+) -> None:
     """The weakened bonds of a model (their contact traces), or its DFN traces where no bond is flagged."""
     if model.dfn_weakened.any():
         i, j = model.contact_i[model.dfn_weakened], model.contact_j[model.dfn_weakened]
         pi, pj = model.particle_pos[i], model.particle_pos[j]
         normal = pj - pi
-        frame = pd.DataFrame({"x_m": 0.5 * (pi[:, 0] + pj[:, 0]), "y_m": 0.5 * (pi[:, 1] + pj[:, 1]),
-                              "nx": normal[:, 0], "ny": normal[:, 1],
-                              "size_m": 2 * np.minimum(model.particle_radius[i], model.particle_radius[j])})
+        frame = pd.DataFrame(
+            {
+                "x_m": 0.5 * (pi[:, 0] + pj[:, 0]),
+                "y_m": 0.5 * (pi[:, 1] + pj[:, 1]),
+                "nx": normal[:, 0],
+                "ny": normal[:, 1],
+                "size_m": 2 * np.minimum(model.particle_radius[i], model.particle_radius[j]),
+            }
+        )
         draw_cracks(ax, frame, colour, linewidth=linewidth, zorder=3)
     elif model.dfn_traces is not None and len(model.dfn_traces):
         seg = model.dfn_traces.reshape(-1, 2, 2) * MM
@@ -118,11 +185,16 @@ def draw_dfn(ax, model: ModelInfo, *, colour: str = DFN_TRACE_COLOUR, linewidth:
 
 
 def crack_type_legend(ax_or_fig, *, loc="lower center", ncol=4, **kwargs):
-    handles = [Line2D([], [], color=CRACK_COLOURS[t], lw=2.5, label=CRACK_TYPE_LABELS[t]) for t in CRACK_TYPES]
+    handles = [
+        Line2D([], [], color=CRACK_COLOURS[t], lw=2.5, label=CRACK_TYPE_LABELS[t])
+        for t in CRACK_TYPES
+    ]
     return ax_or_fig.legend(handles=handles, loc=loc, ncol=ncol, frameon=False, **kwargs)
 
 
-def default_window(geo: ScbGeometry, zoom: float | None) -> tuple[tuple[float, float], tuple[float, float]]:
+def default_window(
+    geo: ScbGeometry, zoom: float | None
+) -> tuple[tuple[float, float], tuple[float, float]]:
     """Viewing window [m]: the whole specimen (zoom None) or the ligament, |x| <= zoom R."""
     if zoom is None:
         return ((-1.05 * geo.radius, 1.05 * geo.radius), (-0.12 * geo.radius, 1.15 * geo.radius))
