@@ -155,9 +155,9 @@ def _finish(args, meta) -> int:
     p21 = ", ".join(f"{k} {v['achieved_p21_per_m'] / 1e3:.3f}/mm (target {v['target_p21_per_m'] / 1e3:.3f})"
                     for k, v in d.get("per_mineral", {}).items())
     c = meta["counts"]
+    dfn_text = "off" if not d["enabled"] else f"{p21}, {d['n_weakened']} bonds weakened"
     print(f"{args.out}: {c['n_particles']} particles, {c['n_parallel_bonds']} parallel bonds, "
-          f"{c['n_smooth_joints']} smooth joints, {c['n_grains']} grains; DFN "
-          f"{'off' if not d['enabled'] else p21 + f', {d['n_weakened']} bonds weakened'}; "
+          f"{c['n_smooth_joints']} smooth joints, {c['n_grains']} grains; DFN {dfn_text}; "
           f"{meta['build_seconds']:.1f} s")
     return 0
 
