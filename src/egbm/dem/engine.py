@@ -130,11 +130,14 @@ class Simulation:
         A non-bonded overlap above this fraction of the smaller radius is an error.
     speed_limit : float
         A particle travelling more than this fraction of its radius in one step is an error.
+    parallel : bool, optional
+        Force the threaded (True) or serial (False) kernels; default: threaded when numba has
+        more than one thread and N >= 4000. Both give bitwise the same results.
     """
 
     def __init__(self, model: Model, boundaries=(), *, damping=0.7, dt_safety=0.4,
                  density_scale=1.0, skin=None, fixed=None, velocity=None, spin=None,
-                 overlap_limit=0.5, speed_limit=0.05):
+                 overlap_limit=0.5, speed_limit=0.05, parallel=None):
         if not 0.0 <= damping < 1.0:
             raise ValueError(f"damping must lie in [0, 1), got {damping}")
         if not (0.0 < dt_safety <= MAX_SAFETY):
@@ -196,6 +199,7 @@ class Simulation:
         self.rebuilds = 0
         self.dt = None
         self.fresh = True
+        self.parallel = parallel
         self._pending = None
         self._no_pending = (np.zeros(0, np.bool_), np.zeros((0, 2)), np.zeros(0))
         self.rebuild()
@@ -393,7 +397,7 @@ class Simulation:
                 self.bdisp, self.force, self.moment, self.pos0, 0.5 * self.skin,
                 self.damp_work, self.fixed_work, speed_limit, spin_limit, self.overlap_limit,
                 log[done:], self.vel_prev, self.omg_prev, self.fresh and done == 0,
-                *self._pending_velocity())
+                *self._pending_velocity(), self._use_parallel())
             self.fresh = False
             self._pending = None
             self.step += ndone
@@ -513,6 +517,14 @@ class Simulation:
             vel[index] = velocity
         if spin is not None:
             omg[index] = spin
+
+    def _use_parallel(self) -> bool:
+        """Threads only pay off on large systems; both paths give the same bits."""
+        import numba
+
+        if self.parallel is not None:
+            return bool(self.parallel)
+        return numba.get_num_threads() > 1 and self.n >= 4000
 
     def _pending_velocity(self):
         if self._pending is None:

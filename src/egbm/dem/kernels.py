@@ -19,6 +19,7 @@ applied) and can not trigger another break in the same step.
 from __future__ import annotations
 
 import math
+from types import FunctionType
 
 import numpy as np
 from numba import prange
@@ -56,8 +57,7 @@ def _cross(rx, ry, fx, fy):
     return rx * fy - ry * fx
 
 
-@kernel(parallel=True)
-def contact_pass(step, dt, dt_inc, thick, pos, vel, omg, radius, ci, cj, cmodel, cstate, cpar, chist,
+def _contact_pass(step, dt, dt_inc, thick, pos, vel, omg, radius, ci, cj, cmodel, cstate, cpar, chist,
                  cout, brk_step, brk, overlap_limit):
     """Evaluate every contact once (see module docstring). Returns the first contact whose
     overlap exceeds ``overlap_limit`` times the smaller radius (not smooth joints), or -1."""
@@ -117,8 +117,10 @@ def contact_pass(step, dt, dt_inc, thick, pos, vel, omg, radius, ci, cj, cmodel,
                 brk[B_NY, c] = sny
                 brk[B_FN, c] = chist[H_SFN, c] + cpar[P_SKN, c] * area * dn
                 brk[B_FS, c] = chist[H_SFS, c] - cpar[P_SKS, c] * area * ds
-                brk[B_ENERGY, c] = 0.5 * (brk[B_FN, c] ** 2 / (cpar[P_SKN, c] * area)
-                                          + brk[B_FS, c] ** 2 / (cpar[P_SKS, c] * area))
+                # energy released: what the joint held before this step's increment (the
+                # trial force of the breaking step never acted on the particles)
+                brk[B_ENERGY, c] = 0.5 * (chist[H_SFN, c] ** 2 / (cpar[P_SKN, c] * area)
+                                          + chist[H_SFS, c] ** 2 / (cpar[P_SKS, c] * area))
                 brk[B_X, c] = pos[i, 0] + (ri + 0.5 * gap) * nx
                 brk[B_Y, c] = pos[i, 1] + (ri + 0.5 * gap) * ny
                 cstate[c] = state
@@ -149,15 +151,17 @@ def contact_pass(step, dt, dt_inc, thick, pos, vel, omg, radius, ci, cj, cmodel,
                     inert = (2.0 / 3.0) * rb * rb * rb * thick
                     efn = chist[H_PFN, c] + cpar[P_PKN, c] * area * dn
                     efs = chist[H_PFS, c] - cpar[P_PKS, c] * area * ds
-                    em = chist[H_PM, c] - cpar[P_PKN, c] * inert * (wj - wi) * dt_inc
                     brk_step[c] = step
                     brk[B_NX, c] = nx
                     brk[B_NY, c] = ny
                     brk[B_FN, c] = efn
                     brk[B_FS, c] = efs
-                    brk[B_ENERGY, c] = 0.5 * (efn * efn / (cpar[P_PKN, c] * area)
-                                              + efs * efs / (cpar[P_PKS, c] * area)
-                                              + em * em / (cpar[P_PKN, c] * inert))
+                    ofn = chist[H_PFN, c]
+                    ofs = chist[H_PFS, c]
+                    om = chist[H_PM, c]
+                    brk[B_ENERGY, c] = 0.5 * (ofn * ofn / (cpar[P_PKN, c] * area)
+                                              + ofs * ofs / (cpar[P_PKS, c] * area)
+                                              + om * om / (cpar[P_PKN, c] * inert))
                     brk[B_X, c] = pos[i, 0] + (ri + 0.5 * gap) * nx
                     brk[B_Y, c] = pos[i, 1] + (ri + 0.5 * gap) * ny
                     cstate[c] = state
@@ -191,8 +195,7 @@ def contact_pass(step, dt, dt_inc, thick, pos, vel, omg, radius, ci, cj, cmodel,
     return -1
 
 
-@kernel(parallel=True)
-def gather(adj_ptr, adj_idx, cout, force, moment):
+def _gather(adj_ptr, adj_idx, cout, force, moment):
     """Sum the contact forces onto particles in CSR order (entries: 2 * contact + side)."""
     n = force.shape[0]
     for p in prange(n):
@@ -260,8 +263,7 @@ def boundary_pass(dt, pos, vel, omg, radius, bpar, bc_p, bc_b, bc_fs, bc_fn, for
         breact[b, 1] += fy
 
 
-@kernel(parallel=True)
-def integrate(dt, alpha, pos, vel, rot, omg, mass, inertia, fixed, force, moment, pos0,
+def _integrate(dt, alpha, pos, vel, rot, omg, mass, inertia, fixed, force, moment, pos0,
               half_skin2, damp_work, fixed_work, speed_limit, spin_limit):
     """Leapfrog with local damping. Returns (particles beyond half the skin, first bad particle
     or -1). Fixed particles keep their prescribed velocity; their work is accumulated."""
@@ -305,6 +307,23 @@ def integrate(dt, alpha, pos, vel, rot, omg, mass, inertia, fixed, force, moment
     return far, -1
 
 
+def _twin(func, name, parallel):
+    """Compile ``func`` under its own name, serial or parallel (prange), with its own cache."""
+    twin = FunctionType(func.__code__, func.__globals__, name, func.__defaults__,
+                        func.__closure__)
+    twin.__qualname__ = name
+    twin.__doc__ = func.__doc__
+    return kernel(twin, parallel=parallel)
+
+
+contact_pass_ser = _twin(_contact_pass, "contact_pass_ser", False)
+contact_pass_par = _twin(_contact_pass, "contact_pass_par", True)
+gather_ser = _twin(_gather, "gather_ser", False)
+gather_par = _twin(_gather, "gather_par", True)
+integrate_ser = _twin(_integrate, "integrate_ser", False)
+integrate_par = _twin(_integrate, "integrate_par", True)
+
+
 @kernel
 def move_boundaries(dt, bpar, breact, bwork, bdisp):
     for b in range(bpar.shape[0]):
@@ -319,7 +338,7 @@ def run_steps(nsteps, step0, dt, alpha, thick, pos, vel, rot, omg, radius, mass,
               fixed, ci, cj, cmodel, cstate, cpar, chist, cout, brk_step, brk, adj_ptr, adj_idx,
               bpar, bc_p, bc_b, bc_fs, bc_fn, breact, bfric, bwork, bdisp, force, moment, pos0,
               half_skin, damp_work, fixed_work, speed_limit, spin_limit, overlap_limit,
-              react_log, vel_prev, omg_prev, fresh, new_mask, new_vel, new_omg):
+              react_log, vel_prev, omg_prev, fresh, new_mask, new_vel, new_omg, parallel):
     """Advance up to ``nsteps`` steps inside one compiled call.
 
     Returns (code, steps_done, index): code OK, NEEDS_REBUILD (some particle or boundary moved
@@ -337,8 +356,14 @@ def run_steps(nsteps, step0, dt, alpha, thick, pos, vel, rot, omg, radius, mass,
     for s in range(nsteps):
         step = step0 + s
         dt_inc = 0.0 if (fresh and s == 0) else dt
-        bad_c = contact_pass(step, dt, dt_inc, thick, pos, vel, omg, radius, ci, cj, cmodel, cstate,
-                             cpar, chist, cout, brk_step, brk, overlap_limit)
+        if parallel:
+            bad_c = contact_pass_par(step, dt, dt_inc, thick, pos, vel, omg, radius, ci, cj,
+                                     cmodel, cstate, cpar, chist, cout, brk_step, brk,
+                                     overlap_limit)
+        else:
+            bad_c = contact_pass_ser(step, dt, dt_inc, thick, pos, vel, omg, radius, ci, cj,
+                                     cmodel, cstate, cpar, chist, cout, brk_step, brk,
+                                     overlap_limit)
         if bad_c >= 0:
             return BAD_OVERLAP, s, bad_c
         if s == 0 and new_mask.shape[0] > 0:
@@ -347,7 +372,10 @@ def run_steps(nsteps, step0, dt, alpha, thick, pos, vel, rot, omg, radius, mass,
                     vel[p, 0] = new_vel[p, 0]
                     vel[p, 1] = new_vel[p, 1]
                     omg[p] = new_omg[p]
-        gather(adj_ptr, adj_idx, cout, force, moment)
+        if parallel:
+            gather_par(adj_ptr, adj_idx, cout, force, moment)
+        else:
+            gather_ser(adj_ptr, adj_idx, cout, force, moment)
         boundary_pass(dt, pos, vel, omg, radius, bpar, bc_p, bc_b, bc_fs, bc_fn, force, moment,
                       breact, bfric)
         for b in range(nb):
@@ -355,9 +383,14 @@ def run_steps(nsteps, step0, dt, alpha, thick, pos, vel, rot, omg, radius, mass,
             react_log[s, b, 1] = breact[b, 1]
         vel_prev[:, :] = vel
         omg_prev[:] = omg
-        far, bad_p = integrate(dt, alpha, pos, vel, rot, omg, mass, inertia, fixed, force,
-                               moment, pos0, half_skin2, damp_work, fixed_work, speed_limit,
-                               spin_limit)
+        if parallel:
+            far, bad_p = integrate_par(dt, alpha, pos, vel, rot, omg, mass, inertia, fixed,
+                                       force, moment, pos0, half_skin2, damp_work, fixed_work,
+                                       speed_limit, spin_limit)
+        else:
+            far, bad_p = integrate_ser(dt, alpha, pos, vel, rot, omg, mass, inertia, fixed,
+                                       force, moment, pos0, half_skin2, damp_work, fixed_work,
+                                       speed_limit, spin_limit)
         if bad_p >= 0:
             return BAD_PARTICLE, s + 1, bad_p
         move_boundaries(dt, bpar, breact, bwork, bdisp)
