@@ -27,6 +27,7 @@ def register(sub) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip Figures 2, 3, 5, A2")
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_run)
+    register_pool(sub)
 
 
 def _run(args) -> int:
@@ -43,4 +44,20 @@ def _run(args) -> int:
                             figures=not args.no_figures)
     comp = ", ".join(f"{k} {100 * v:.2f} %" for k, v in summary["composition"].items())
     print(f"{args.photo}: {summary['grain_counts']['all']} grains; {comp}; outputs in {args.out}")
+    return 0
+
+
+def register_pool(sub) -> None:
+    p = sub.add_parser("grain-sizes", help="per-mineral grain-size fits pooled over photographs (VGBM input)")
+    p.add_argument("tables", nargs="+", help="grains.csv files written by egbm segment")
+    p.add_argument("--out", required=True, help="JSON to write")
+    p.set_defaults(func=_pool)
+
+
+def _pool(args) -> int:
+    from egbm.imaging.pool import pool_grain_sizes
+
+    data = pool_grain_sizes(grain_tables=args.tables, out=args.out)
+    counts = ", ".join(f"{k} {v['n_grains']}" for k, v in data["minerals"].items())
+    print(f"{args.out}: grains pooled from {len(args.tables)} photos ({counts})")
     return 0

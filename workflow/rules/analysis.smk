@@ -1,0 +1,124 @@
+# Analysis (paper sections 5.2-5.4): per-run results, study tables, ablation, classification.
+
+
+def run_dir(specimen, variant):
+    return f"results/runs/{specimen}/{variant}"
+
+
+# K_IC, crack initiation threshold, crack counts by type, main crack, first crack, circles of one run.
+rule analyse_run:
+    input:
+        summary="results/runs/{specimen}/{variant}/summary.json",
+        model="results/models/{specimen}/{variant}.npz",
+    output:
+        "results/runs/{specimen}/{variant}/analysis.json",
+    log:
+        "logs/analysis/analyse_run/{specimen}-{variant}.log",
+    params:
+        run_dir="results/runs/{specimen}/{variant}",
+        lab=config["classification"]["k_ic_lab_mpa_sqrt_m"],
+    threads: 1
+    message:
+        "Analysing the SCB run {wildcards.specimen} ({wildcards.variant})"
+    shell:
+        "egbm analyse run {params.run_dir} --model {input.model} --lab-kic-mpa {params.lab}"
+        " --tag variant={wildcards.variant} --out {output} > {log} 2>&1"
+
+
+def main_analyses():
+    return [f"results/runs/{s}/dfn-on/analysis.json" for s in ALL_IDS]
+
+
+def ablation_ids():
+    return [s for s in config["ablation"]["dfn_off"] if s in ALL_IDS]
+
+
+def sweep_analyses():
+    out = []
+    for s in config["ablation"]["alpha_sweep"]["specimens"]:
+        if s not in ALL_IDS:
+            continue
+        out.append(f"results/runs/{s}/dfn-on/analysis.json")
+        out += [f"results/runs/{s}/{v}/analysis.json" for v in alpha_variants(s)]
+    return out
+
+
+# All per-run results of the main study (16 EGBMs, 3 VGBMs) as one table.
+rule table_runs:
+    input:
+        main_analyses(),
+    output:
+        report("results/tables/scb_runs.csv", caption="../report/scb_runs.rst", category="Tables"),
+    log:
+        "logs/analysis/table_runs.log",
+    shell:
+        "egbm analyse table --runs {input} --out {output} > {log} 2>&1"
+
+
+# DFN on vs off (section 5.3): peak-load change and crack-count changes; quartz share in weakened bonds.
+rule table_ablation:
+    input:
+        with_dfn=lambda w: [f"results/runs/{s}/dfn-on/analysis.json" for s in ablation_ids()],
+        without_dfn=lambda w: [f"results/runs/{s}/dfn-off/analysis.json" for s in ablation_ids()],
+        all_with=main_analyses(),
+    output:
+        table=report("results/tables/dfn_ablation.csv", caption="../report/dfn_ablation.rst", category="Tables"),
+        share="results/tables/dfn_quartz_share.json",
+    log:
+        "logs/analysis/table_ablation.log",
+    shell:
+        "egbm analyse ablation --with-dfn {input.with_dfn} --without-dfn {input.without_dfn}"
+        " --out {output.table} --share-out {output.share} > {log} 2>&1"
+
+
+# K_IC and crack counts against the weakening factor alpha_m (beyond the paper).
+rule table_alpha_sweep:
+    input:
+        sweep_analyses(),
+    output:
+        report("results/tables/alpha_sweep.csv", caption="../report/alpha_sweep.rst", category="Tables"),
+    log:
+        "logs/analysis/table_alpha_sweep.log",
+    shell:
+        "egbm analyse alpha-sweep --runs {input} --out {output} > {log} 2>&1"
+
+
+def classify_cut_args():
+    c = config["classification"]
+    if c["cutoff_rule"] == "fixed":
+        return f"--k-cut {c['k_norm_cutoff']} --cit-cut {c['cit_cutoff']}"
+    return ""
+
+
+# Cracking-pattern types (section 5.4) and their sensitivity to the cut-offs.
+rule table_classification:
+    input:
+        rules.table_runs.output,
+    output:
+        classes=report("results/tables/classification.csv", caption="../report/classification.rst",
+                       category="Tables"),
+        sensitivity="results/tables/classification_sensitivity.csv",
+        cuts="results/tables/classification_cuts.json",
+    log:
+        "logs/analysis/table_classification.log",
+    params:
+        cuts=classify_cut_args(),
+        lab=config["classification"]["k_ic_lab_mpa_sqrt_m"],
+        step=config["classification"]["sensitivity"],
+    shell:
+        "egbm analyse classify --runs {input} {params.cuts} --lab-kic-mpa {params.lab} --step {params.step}"
+        " --out {output.classes} --sensitivity-out {output.sensitivity} --cuts-out {output.cuts} > {log} 2>&1"
+
+
+# EGBM against VGBM as statistics: bootstrap CIs of group means and a rank test.
+rule table_groups:
+    input:
+        rules.table_runs.output,
+    output:
+        report("results/tables/egbm_vs_vgbm.csv", caption="../report/egbm_vs_vgbm.rst", category="Tables"),
+    log:
+        "logs/analysis/table_groups.log",
+    params:
+        seed=config["seeds"]["bootstrap"],
+    shell:
+        "egbm analyse compare --runs {input} --seed {params.seed} --out {output} > {log} 2>&1"

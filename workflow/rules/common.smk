@@ -1,0 +1,102 @@
+# Shared by every rule file: config validation, the specimen sheet, path helpers, target lists.
+
+import json
+import os
+import shlex
+from pathlib import Path
+
+from egbm.config import load_specimens, validate_config
+
+# Validate the merged config (config.yaml + --configfile overlays + --config) before any job runs.
+validate_config(config, source="config (config/config.yaml + overlays)")
+SPECIMENS = load_specimens(config["specimens"], config)
+
+os.environ.setdefault("NUMBA_CACHE_DIR", str(Path(workflow.basedir) / ".numba_cache"))
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+PHOTOS = sorted(config["photos"])
+IMAGE_IDS = [s for s in SPECIMENS.index if SPECIMENS.loc[s, "kind"] == "image"]
+VORONOI_IDS = [s for s in SPECIMENS.index if SPECIMENS.loc[s, "kind"] == "voronoi"]
+ALL_IDS = IMAGE_IDS + VORONOI_IDS
+
+
+wildcard_constraints:
+    specimen="|".join(map(lambda s: s.replace(".", r"\."), ALL_IDS)),
+    photo="|".join(PHOTOS),
+    variant=r"dfn-on|dfn-off|alpha-[0-9.]+",
+
+
+def packing_tag():
+    """One packing per particle-size setting, shared by every specimen."""
+    p = config["particles"]
+    return f"r{p['r_min_mm']:g}-x{p['size_ratio']:g}-seed{config['seeds']['packing']}"
+
+
+def alpha_variants(specimen):
+    """Weakening-factor sweep variants of one specimen (the configured alpha reuses dfn-on)."""
+    sweep = config["ablation"]["alpha_sweep"]
+    if specimen not in sweep["specimens"]:
+        return []
+    default = config["dfn"]["weakening_factor"]
+    return [f"alpha-{a:g}" for a in sweep["values"] if abs(a - default) > 1e-12]
+
+
+def variants_of(specimen):
+    """Every model variant of a specimen that the study runs."""
+    out = ["dfn-on"]
+    if specimen in config["ablation"]["dfn_off"]:
+        out.append("dfn-off")
+    return out + alpha_variants(specimen)
+
+
+def all_runs():
+    return [(s, v) for s in ALL_IDS for v in variants_of(s)]
+
+
+def json_arg(obj):
+    """A config slice as one shell-quoted JSON argument."""
+    return shlex.quote(json.dumps(obj, sort_keys=True))
+
+
+def get_final_outputs():
+    outs = [
+        "results/thinsection/stats.json",
+        "results/tables/table2_microcracks.csv",
+    ]
+    outs += expand("results/imaging/{photo}/summary.json", photo=PHOTOS)
+    outs += [f"results/runs/{s}/{v}/analysis.json" for s, v in all_runs()]
+    outs += FIGURES_AND_TABLES
+    return outs
+
+
+def _write_if_changed(path, text):
+    """Write a small derived file only when its content changes (keeps mtimes stable)."""
+    path = Path(path)
+    if path.exists() and path.read_text() == text:
+        return str(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+    return str(path)
+
+
+import yaml as _yaml
+
+# The merged, validated config as one file for the egbm commands that read a config (`--config`).
+# Rules that use it declare the config slices they depend on as params, so that Snakemake reruns
+# exactly the jobs whose settings changed.
+RESOLVED_CONFIG = _write_if_changed("results/config/resolved.yaml",
+                                    _yaml.safe_dump(dict(config), sort_keys=True))
+
+
+def config_slice(*keys):
+    """A JSON string of config sections (used as a params rerun trigger)."""
+    return json.dumps({k: config[k] for k in keys}, sort_keys=True)
+
+
+for _name, _photo in config["photos"].items():
+    if _photo.get("synthetic") and _photo["file"] != f"resources/photos/{_name}.png":
+        raise ValueError(f"config: photos.{_name}.file: a synthetic photo is generated at "
+                         f"resources/photos/{_name}.png; expected that path (got {_photo['file']!r}), "
+                         f"or drop `synthetic` to use a real photo")

@@ -1,0 +1,198 @@
+# Figures (paper Figures 12-20 and beyond) and the list of final study outputs.
+
+CALIBRATION_ID = config.get("calibration", {}).get("specimen", IMAGE_IDS[0] if IMAGE_IDS else None)
+if CALIBRATION_ID not in ALL_IDS:
+    CALIBRATION_ID = ALL_IDS[0]
+
+
+def runs_and_models(ids, variant="dfn-on"):
+    return {"runs": [run_dir(s, variant) + "/summary.json" for s in ids],
+            "models": [f"results/models/{s}/{variant}.npz" for s in ids]}
+
+
+def dirs(paths):
+    return " ".join(str(Path(p).parent) for p in paths)
+
+
+# Paper Figure 12: load-displacement curve and crack pattern of the calibration specimen.
+rule figure12:
+    input:
+        summary=run_dir(CALIBRATION_ID, "dfn-on") + "/summary.json",
+        model=f"results/models/{CALIBRATION_ID}/dfn-on.npz",
+    output:
+        report("results/figures/figure12_calibration.png", caption="../report/figure12.rst", category="Figures"),
+    log:
+        "logs/figures/figure12.log",
+    params:
+        run=run_dir(CALIBRATION_ID, "dfn-on"),
+        label=CALIBRATION_ID,
+    shell:
+        "egbm plot fig12 {params.run} --model {input.model} --label {params.label} --out {output} > {log} 2>&1"
+
+
+# Paper Figure 14: crack maps of all models, four colours for the four crack types.
+rule figure14:
+    input:
+        **runs_and_models(ALL_IDS),
+    output:
+        report("results/figures/figure14_crack_maps.png", caption="../report/figure14.rst", category="Figures"),
+    log:
+        "logs/figures/figure14.log",
+    params:
+        runs=lambda w, input: dirs(input.runs),
+        labels=" ".join(ALL_IDS),
+    shell:
+        "egbm plot fig14 --runs {params.runs} --models {input.models} --labels {params.labels}"
+        " --out {output} > {log} 2>&1"
+
+
+# Paper Figure 15: percentages of the four crack types per model.
+rule figure15:
+    input:
+        rules.table_runs.output,
+    output:
+        report("results/figures/figure15_crack_types.png", caption="../report/figure15.rst", category="Figures"),
+    log:
+        "logs/figures/figure15.log",
+    shell:
+        "egbm plot fig15 --table {input} --out {output} > {log} 2>&1"
+
+
+# Paper Figure 16: y-stress along the measurement columns of the calibration specimen.
+rule figure16:
+    input:
+        summary=run_dir(CALIBRATION_ID, "dfn-on") + "/summary.json",
+        model=f"results/models/{CALIBRATION_ID}/dfn-on.npz",
+    output:
+        report("results/figures/figure16_circle_stress.png", caption="../report/figure16.rst", category="Figures"),
+    log:
+        "logs/figures/figure16.log",
+    params:
+        run=run_dir(CALIBRATION_ID, "dfn-on"),
+        label=CALIBRATION_ID,
+    shell:
+        "egbm plot fig16 {params.run} --model {input.model} --label {params.label} --out {output} > {log} 2>&1"
+
+
+# Paper Figure 17: K_IC of the EGBMs and VGBMs.
+rule figure17:
+    input:
+        rules.table_runs.output,
+    output:
+        report("results/figures/figure17_toughness.png", caption="../report/figure17.rst", category="Figures"),
+    log:
+        "logs/figures/figure17.log",
+    shell:
+        "egbm plot fig17 --table {input} --out {output} > {log} 2>&1"
+
+
+# Paper Figure 18: cracks coinciding with DFN-weakened bonds in a second colour.
+rule figure18:
+    input:
+        **runs_and_models(IMAGE_IDS),
+    output:
+        report("results/figures/figure18_dfn_cracks.png", caption="../report/figure18.rst", category="Figures"),
+    log:
+        "logs/figures/figure18.log",
+    params:
+        runs=lambda w, input: dirs(input.runs),
+        labels=" ".join(IMAGE_IDS),
+    shell:
+        "egbm plot fig18 --runs {params.runs} --models {input.models} --labels {params.labels}"
+        " --out {output} > {log} 2>&1"
+
+
+# Paper Figure 19: with and without DFN side by side.
+rule figure19:
+    input:
+        with_runs=lambda w: [run_dir(s, "dfn-on") + "/summary.json" for s in ablation_ids()],
+        without_runs=lambda w: [run_dir(s, "dfn-off") + "/summary.json" for s in ablation_ids()],
+        models_with=lambda w: [f"results/models/{s}/dfn-on.npz" for s in ablation_ids()],
+        models_without=lambda w: [f"results/models/{s}/dfn-off.npz" for s in ablation_ids()],
+    output:
+        report("results/figures/figure19_dfn_on_off.png", caption="../report/figure19.rst", category="Figures"),
+    log:
+        "logs/figures/figure19.log",
+    params:
+        with_dirs=lambda w, input: dirs(input.with_runs),
+        without_dirs=lambda w, input: dirs(input.without_runs),
+        labels=lambda w: " ".join(ablation_ids()),
+    shell:
+        "egbm plot fig19 --with-dfn {params.with_dirs} --without-dfn {params.without_dirs}"
+        " --models-with {input.models_with} --models-without {input.models_without}"
+        " --labels {params.labels} --out {output} > {log} 2>&1"
+
+
+# Paper Figure 20: normalised K_IC against crack initiation threshold, four types.
+rule figure20:
+    input:
+        classes=rules.table_classification.output.classes,
+        cuts=rules.table_classification.output.cuts,
+    output:
+        report("results/figures/figure20_classification.png", caption="../report/figure20.rst", category="Figures"),
+    log:
+        "logs/figures/figure20.log",
+    shell:
+        "egbm plot fig20 --classes {input.classes} --cuts {input.cuts} --out {output} > {log} 2>&1"
+
+
+# K_IC and crack counts against alpha_m (beyond the paper).
+rule figure_alpha_sweep:
+    input:
+        rules.table_alpha_sweep.output,
+    output:
+        report("results/figures/alpha_sweep.png", caption="../report/alpha_sweep.rst", category="Figures"),
+    log:
+        "logs/figures/figure_alpha_sweep.log",
+    shell:
+        "egbm plot alpha-sweep --table {input} --out {output} > {log} 2>&1"
+
+
+# EGBM against VGBM with bootstrap intervals.
+rule figure_groups:
+    input:
+        table=rules.table_runs.output,
+        stats=rules.table_groups.output,
+    output:
+        report("results/figures/egbm_vs_vgbm.png", caption="../report/egbm_vs_vgbm.rst", category="Figures"),
+    log:
+        "logs/figures/figure_groups.log",
+    shell:
+        "egbm plot groups --table {input.table} --stats {input.stats} --out {output} > {log} 2>&1"
+
+
+def _final_figures_and_tables():
+    outs = [
+        "results/figures/inputs_photos_truth.png",
+        "results/tables/scb_runs.csv",
+        "results/figures/figure12_calibration.png",
+        "results/figures/figure14_crack_maps.png",
+        "results/figures/figure15_crack_types.png",
+        "results/figures/figure16_circle_stress.png",
+        "results/figures/figure17_toughness.png",
+    ]
+    if IMAGE_IDS:
+        outs += ["results/figures/figure18_dfn_cracks.png", "results/tables/classification.csv",
+                 "results/figures/figure20_classification.png"]
+    if IMAGE_IDS and VORONOI_IDS:
+        outs += ["results/figures/figure13_egbm_vs_vgbm.png", "results/tables/egbm_vs_vgbm.csv",
+                 "results/figures/egbm_vs_vgbm.png"]
+    if ablation_ids():
+        outs += ["results/tables/dfn_ablation.csv", "results/figures/figure19_dfn_on_off.png"]
+    if any(alpha_variants(s) for s in ALL_IDS):
+        outs += ["results/tables/alpha_sweep.csv", "results/figures/alpha_sweep.png"]
+    return outs
+
+
+FIGURES_AND_TABLES = _final_figures_and_tables()
+
+
+# Named targets for rerunning parts of the study.
+rule ablation:
+    input:
+        lambda w: [f"results/runs/{s}/dfn-off/analysis.json" for s in ablation_ids()],
+
+
+rule models:
+    input:
+        [f"results/models/{s}/{v}.npz" for s, v in all_runs()],

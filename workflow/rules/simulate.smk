@@ -1,0 +1,48 @@
+# DEM runs (paper section 5): one SCB test per model variant.
+
+SIMULATE_KEYS = ("dem", "loading", "scb", "circles")
+
+
+def scb_threads(w):
+    return 1
+
+
+# An SCB test (Table 3, Figure 10): support rollers at +-s/2, the loading roller moving down.
+# Checkpoints go to results/checkpoints/ (outside the declared outputs), so a killed run resumes.
+rule simulate_scb:
+    input:
+        model="results/models/{specimen}/{variant}.npz",
+    output:
+        summary="results/runs/{specimen}/{variant}/summary.json",
+        history="results/runs/{specimen}/{variant}/history.csv",
+        cracks="results/runs/{specimen}/{variant}/cracks.csv",
+    log:
+        "logs/simulate/simulate_scb/{specimen}-{variant}.log",
+    benchmark:
+        "benchmarks/simulate/simulate_scb/{specimen}-{variant}.tsv"
+    params:
+        out="results/runs/{specimen}/{variant}",
+        checkpoints="results/checkpoints/{specimen}-{variant}",
+        trigger=lambda w: config_slice(*SIMULATE_KEYS),
+        rate=config["loading"]["rate_m_s"],
+        damping=config["dem"]["damping"],
+        safety=config["dem"]["timestep_safety"],
+        density_scale=config["dem"]["density_scale"],
+        stop=config["loading"]["stop_post_peak_fraction"],
+        max_disp=config["loading"]["max_displacement_mm"],
+        record=config["loading"]["record_every_steps"],
+        checkpoint=config["loading"]["checkpoint_every_steps"],
+        roller=config["scb"]["roller_radius_mm"],
+    threads: scb_threads
+    resources:
+        mem_mb=2000,
+        runtime=120,
+    message:
+        "SCB test of {wildcards.specimen} ({wildcards.variant})"
+    shell:
+        "egbm --threads {threads} simulate {input.model} --experiment scb --out {params.out}"
+        " --rate-m-s {params.rate} --damping {params.damping} --dt-safety {params.safety}"
+        " --density-scale {params.density_scale} --stop-fraction {params.stop}"
+        " --max-disp-mm {params.max_disp} --record-every {params.record}"
+        " --checkpoint-every {params.checkpoint} --checkpoint-dir {params.checkpoints}"
+        " --roller-radius-mm {params.roller} > {log} 2>&1"

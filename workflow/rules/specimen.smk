@@ -1,0 +1,129 @@
+# Specimen generation (paper section 4): one packing, 16 EGBMs, 3 VGBMs, DFN and variants.
+
+SPECIMEN_KEYS = ("microparameters", "dfn", "scb", "seeds", "voronoi")
+
+
+# Material genesis: one carved SCB packing per particle-size setting, shared by every specimen.
+rule packing:
+    output:
+        "results/specimen/packing/{tag}.npz",
+    log:
+        "logs/specimen/packing/{tag}.log",
+    benchmark:
+        "benchmarks/specimen/packing/{tag}.tsv"
+    params:
+        cfg=RESOLVED_CONFIG,
+        trigger=lambda w: config_slice("particles", "scb", "seeds"),
+    threads: 1
+    resources:
+        mem_mb=2000,
+    message:
+        "Material genesis of the SCB packing ({wildcards.tag})"
+    shell:
+        "egbm build packing --config {params.cfg} --out {output} > {log} 2>&1"
+
+
+def image_row(w):
+    return SPECIMENS.loc[w.specimen]
+
+
+# An image-based EGBM: minerals and grains from the photo window, smooth joints on grain boundaries, DFN.
+rule build_egbm:
+    input:
+        packing=lambda w: f"results/specimen/packing/{packing_tag()}.npz",
+        grains=lambda w: f"results/imaging/{image_row(w)['photo']}/grains.npz",
+        boundaries=lambda w: f"results/imaging/{image_row(w)['photo']}/boundaries.csv",
+        stats="results/thinsection/stats.json",
+    output:
+        model="results/models/{specimen}/dfn-on.npz",
+        meta="results/models/{specimen}/build.json",
+        figure="results/models/{specimen}/map.png",
+    log:
+        "logs/specimen/build_egbm/{specimen}.log",
+    benchmark:
+        "benchmarks/specimen/build_egbm/{specimen}.tsv"
+    wildcard_constraints:
+        specimen="|".join(IMAGE_IDS) or "NONE",
+    params:
+        cfg=RESOLVED_CONFIG,
+        trigger=lambda w: config_slice(*SPECIMEN_KEYS),
+        cx=lambda w: image_row(w)["centre_x_mm"],
+        cy=lambda w: image_row(w)["centre_y_mm"],
+        rot=lambda w: image_row(w)["rotation_deg"],
+        seed=lambda w: config["seeds"]["dfn"] + ALL_IDS.index(w.specimen),
+    threads: 1
+    resources:
+        mem_mb=2000,
+    message:
+        "Building the image-based model {wildcards.specimen}"
+    shell:
+        "egbm build egbm --packing {input.packing} --grains {input.grains} --boundaries {input.boundaries}"
+        " --stats {input.stats} --config {params.cfg} --specimen {wildcards.specimen}"
+        " --centre-mm {params.cx} {params.cy} --rotation-deg {params.rot} --seed {params.seed}"
+        " --out {output.model} --report {output.meta} --figure {output.figure} > {log} 2>&1"
+
+
+# A Voronoi GBM with a Table A2 composition and the photographs' grain-size statistics.
+rule build_vgbm:
+    input:
+        packing=lambda w: f"results/specimen/packing/{packing_tag()}.npz",
+        grain_sizes="results/imaging/grain_sizes.json",
+        stats="results/thinsection/stats.json",
+    output:
+        model="results/models/{specimen}/dfn-on.npz",
+        meta="results/models/{specimen}/build.json",
+        figure="results/models/{specimen}/map.png",
+    log:
+        "logs/specimen/build_vgbm/{specimen}.log",
+    benchmark:
+        "benchmarks/specimen/build_vgbm/{specimen}.tsv"
+    wildcard_constraints:
+        specimen="|".join(VORONOI_IDS) or "NONE",
+    params:
+        cfg=RESOLVED_CONFIG,
+        trigger=lambda w: config_slice(*SPECIMEN_KEYS),
+        composition=lambda w: SPECIMENS.loc[w.specimen, "voronoi"],
+        seed=lambda w: config["seeds"]["voronoi"] + ALL_IDS.index(w.specimen),
+    threads: 1
+    resources:
+        mem_mb=2000,
+    message:
+        "Building the Voronoi model {wildcards.specimen}"
+    shell:
+        "egbm build vgbm --packing {input.packing} --grain-sizes {input.grain_sizes}"
+        " --stats {input.stats} --config {params.cfg} --specimen {wildcards.specimen}"
+        " --composition {params.composition} --seed {params.seed}"
+        " --out {output.model} --report {output.meta} --figure {output.figure} > {log} 2>&1"
+
+
+# DFN-off and alpha_m variants: the same model with only the weakened strengths changed.
+rule model_variant:
+    input:
+        "results/models/{specimen}/dfn-on.npz",
+    output:
+        "results/models/{specimen}/{variant}.npz",
+    log:
+        "logs/specimen/model_variant/{specimen}-{variant}.log",
+    wildcard_constraints:
+        variant=r"dfn-off|alpha-[0-9.]+",
+    params:
+        flag=lambda w: "--dfn-off" if w.variant == "dfn-off" else f"--alpha-m {w.variant.split('-', 1)[1]}",
+    threads: 1
+    message:
+        "Model variant {wildcards.variant} of {wildcards.specimen}"
+    shell:
+        "egbm build variant --model {input} {params.flag} --out {output} > {log} 2>&1"
+
+
+# Paper Figure 13: an EGBM beside a VGBM.
+rule figure13:
+    input:
+        egbm=lambda w: f"results/models/{IMAGE_IDS[0]}/dfn-on.npz",
+        vgbm=lambda w: f"results/models/{VORONOI_IDS[0]}/dfn-on.npz",
+    output:
+        report("results/figures/figure13_egbm_vs_vgbm.png", caption="../report/figure13.rst",
+               category="Models"),
+    log:
+        "logs/specimen/figure13.log",
+    shell:
+        "egbm build figure13 --egbm {input.egbm} --vgbm {input.vgbm} --out {output} > {log} 2>&1"

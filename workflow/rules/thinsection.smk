@@ -1,0 +1,42 @@
+# Thin-section microcrack statistics (paper section 3; Table 2, Figure 7).
+
+
+# Counts, P21, length and orientation fits per mineral; stats.json drives the DFN.
+rule thinsection_stats:
+    input:
+        traces=config["thinsection"]["traces"],
+        areas=config["thinsection"]["areas"],
+    output:
+        stats="results/thinsection/stats.json",
+        table2="results/thinsection/table2.csv",
+        figure7=report("results/thinsection/figure7_quartz.png", caption="../report/figure7.rst",
+                       category="Thin sections"),
+        rose="results/thinsection/rose_quartz.png",
+    log:
+        "logs/thinsection/thinsection_stats.log",
+    benchmark:
+        "benchmarks/thinsection/thinsection_stats.tsv"
+    params:
+        fmt=config["thinsection"]["traces_format"],
+        unit=config["thinsection"]["traces_unit"],
+        bootstrap=config["thinsection"]["bootstrap_samples"],
+        seed=config["seeds"]["bootstrap"],
+    threads: 1
+    message:
+        "Fitting the thin-section microcrack statistics"
+    shell:
+        "egbm stats --traces {input.traces} --format {params.fmt} --unit {params.unit}"
+        " --areas {input.areas} --bootstrap {params.bootstrap} --seed {params.seed}"
+        " --out results/thinsection > {log} 2>&1"
+
+
+# Table 2 as a study table.
+rule table2:
+    input:
+        rules.thinsection_stats.output.table2,
+    output:
+        report("results/tables/table2_microcracks.csv", caption="../report/table2.rst", category="Tables"),
+    log:
+        "logs/thinsection/table2.log",
+    shell:
+        "cp {input} {output} 2> {log}"
