@@ -571,4 +571,6 @@ class Simulation:
         _, self.time, self.dt, self.dt_critical, rebuilds = (float(x) for x in st["scalars"])
         self.rebuilds = int(rebuilds)
         self._d_cpar = self._new_contact_params(self.d_ci, self.d_cj)
+        self.fresh = False
+        self._pending = None
         self._assemble()

@@ -78,3 +78,35 @@ def hex_lattice(nx, ny, radius, *, spacing=None, jitter=0.0, seed=0):
     swap = ci > cj
     ci[swap], cj[swap] = cj[swap], ci[swap]
     return pos, rad, ci.astype(np.int32), cj.astype(np.int32)
+
+
+def scb_lattice(radius=5e-3, particle_radius=1e-4, notch=1.25e-3, span_ratio=0.6, *,
+                jitter=0.03, seed=0, ten=20e6, coh=20e6):
+    """A small SCB specimen cut from a jittered triangular lattice of bonded quartz disks
+    (flat edge on y = 0, notch up the y axis), for end-to-end tests of ``egbm simulate``."""
+
+    d = 2 * particle_radius
+    nx = int(2 * radius / d) + 3
+    ny = int(radius / (d * math.sqrt(3) / 2)) + 2
+    pos, rad, _, _ = hex_lattice(nx, ny, particle_radius, jitter=jitter * particle_radius,
+                                 seed=seed)
+    pos = pos - [nx * d / 2, -particle_radius]
+    keep = (np.hypot(pos[:, 0], pos[:, 1]) <= radius - particle_radius)
+    keep &= ~((np.abs(pos[:, 0]) < 1.5 * d) & (pos[:, 1] < notch))
+    pos = pos[keep]
+    rad = rad[keep]
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(pos)
+    # shrink each disk to half its nearest-neighbour distance: no locked-in overlaps
+    nearest = tree.query(pos, k=2)[0][:, 1]
+    rad = np.minimum(rad, 0.5 * nearest)
+    pairs = tree.query_pairs(1.05 * d + 2 * jitter * particle_radius, output_type="ndarray")
+    gap = np.hypot(*(pos[pairs[:, 1]] - pos[pairs[:, 0]]).T) - rad[pairs[:, 0]] - rad[pairs[:, 1]]
+    pairs = pairs[gap <= 0.1 * particle_radius]
+    meta = {"specimen": "scb-lattice", "kind": "test",
+            "geometry": {"radius_m": radius, "notch_length_m": notch, "notch_width_m": 3 * d,
+                         "span_m": span_ratio * 2 * radius}}
+    model = bonded_pairs(pos, rad, pairs[:, 0], pairs[:, 1], ten=ten, coh=coh)
+    model.meta = meta
+    return model
