@@ -114,3 +114,17 @@ def test_missing_stats_field_is_named(packing, photo):
     with pytest.raises(ValueError, match="minerals.quartz"):
         build_egbm_arrays(packing=packing, grains_npz=grains, boundaries=segs * PIXEL, centre_m=(35e-3, 40e-3),
                           rotation_deg=0.0, params=table_a1(), dfn_stats=stats, dfn={"enabled": True}, seed=1)
+
+
+def test_alpha_zero_unbonds_the_weakened_bonds_and_dfn_off_restores_them(packing, photo, tmp_path):
+    arrays, meta = _build(packing, photo, alpha=0.0)
+    weak = arrays["dfn_weakened"]
+    assert weak.any() and np.all(arrays["contact_model"][weak] == 0)
+    arrays.pop("thickness")
+    off, _ = with_weakening(arrays, None, meta)
+    assert np.all(off["contact_model"][weak] == 1)
+    np.testing.assert_array_equal(off["pb_ten"][weak], arrays["pb_ten_intact"][weak])
+    from egbm.specimen import write_model
+
+    write_model(tmp_path / "a0.npz", arrays, meta)
+    assert load_model(tmp_path / "a0.npz").n_contacts == arrays["contact_i"].size

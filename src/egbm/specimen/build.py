@@ -92,8 +92,7 @@ def _apply_dfn(arrays, packing, *, dfn_stats, dfn, seed):
                         contact_model=arrays["contact_model"], mineral=arrays["particle_mineral"],
                         pieces=net["pieces"], piece_mineral=net["piece_mineral"])
     arrays["dfn_weakened"] = weak
-    arrays["pb_ten"] = np.where(weak, alpha * arrays["pb_ten_intact"], arrays["pb_ten_intact"])
-    arrays["pb_coh"] = np.where(weak, alpha * arrays["pb_coh_intact"], arrays["pb_coh_intact"])
+    _set_weakening(arrays, alpha)
     arrays["dfn_traces"] = net["pieces"]
     n_pb = {NAMES[c]: int(np.sum((arrays["contact_model"] == MODEL_PBOND)
                                  & (arrays["particle_mineral"][arrays["contact_i"]] == c)))
@@ -104,6 +103,22 @@ def _apply_dfn(arrays, packing, *, dfn_stats, dfn, seed):
             "target_p21_per_m": {k: v["target_p21_per_m"] for k, v in net["per_mineral"].items()},
             "achieved_p21_per_m": {k: v["achieved_p21_per_m"] for k, v in net["per_mineral"].items()},
             "n_traces": int(sum(v["n_traces"] for v in net["per_mineral"].values()))}
+
+
+def _set_weakening(arrays: dict, alpha: float) -> None:
+    """pb_ten, pb_coh = alpha x intact on the DFN-weakened bonds (in place).
+
+    alpha = 0 leaves no strength at all: those bonds are written as plain linear contacts
+    (contact_model 0, what a zero-strength bond becomes at its first step) because the model
+    format requires positive bond strengths; they keep ``dfn_weakened`` and their intact
+    strengths, so a later variant with alpha > 0 restores the bond.
+    """
+    weak = np.asarray(arrays["dfn_weakened"], bool)
+    arrays["pb_ten"] = np.where(weak, alpha * arrays["pb_ten_intact"], arrays["pb_ten"])
+    arrays["pb_coh"] = np.where(weak, alpha * arrays["pb_coh_intact"], arrays["pb_coh"])
+    model = np.asarray(arrays["contact_model"]).copy()
+    model[weak] = MODEL_PBOND if alpha > 0 else 0
+    arrays["contact_model"] = model
 
 
 def _meta(*, specimen, kind, packing, extra, params, dfn_meta, span, seed, inputs):
@@ -318,8 +333,9 @@ def with_weakening(model_arrays: dict, alpha_m: float | None, meta: dict | None 
     """The same model with the DFN weakening factor changed (``None`` or ``dfn_off``: no DFN).
 
     Only ``pb_ten``, ``pb_coh`` (recomputed from ``pb_*_intact`` on the bonds a DFN trace
-    crosses) and, for the DFN-off model, ``dfn_weakened`` (all False) and ``dfn_traces`` (empty)
-    change; every other array is copied unchanged.
+    crosses) and, for the DFN-off model, ``dfn_weakened`` (all False) change; ``dfn_traces`` is
+    kept for the figures. For alpha_m = 0 the weakened bonds become linear contacts
+    (``contact_model`` 0), see :func:`_set_weakening`. Every other array is copied unchanged.
 
     Parameters
     ----------
@@ -338,6 +354,9 @@ def with_weakening(model_arrays: dict, alpha_m: float | None, meta: dict | None 
     if alpha_m is None:
         arrays["pb_ten"] = np.where(weak, ten0, arrays["pb_ten"])
         arrays["pb_coh"] = np.where(weak, coh0, arrays["pb_coh"])
+        model = np.asarray(arrays["contact_model"]).copy()
+        model[weak] = MODEL_PBOND  # undo an alpha_m = 0 variant's unbonding
+        arrays["contact_model"] = model
         arrays["dfn_weakened"] = np.zeros_like(weak)
         dfn_meta.update({"enabled": False, "removed_from_weakened_bonds": int(weak.sum())})
         new_meta["variant"] = "dfn_off"
@@ -345,8 +364,7 @@ def with_weakening(model_arrays: dict, alpha_m: float | None, meta: dict | None 
         alpha_m = float(alpha_m)
         if not 0 <= alpha_m <= 1:
             raise ValueError(f"alpha_m must lie in [0, 1], got {alpha_m}")
-        arrays["pb_ten"] = np.where(weak, alpha_m * ten0, arrays["pb_ten"])
-        arrays["pb_coh"] = np.where(weak, alpha_m * coh0, arrays["pb_coh"])
+        _set_weakening(arrays, alpha_m)
         dfn_meta["alpha_m"] = alpha_m
         new_meta["variant"] = f"alpha_{alpha_m:g}"
     return arrays, new_meta

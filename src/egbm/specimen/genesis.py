@@ -177,6 +177,21 @@ class _Relaxer:
         return counts
 
 
+def _independent(relaxer: _Relaxer, floaters: np.ndarray) -> np.ndarray:
+    """Floaters of which no two are neighbours (greedy), so that each grows into its own cage."""
+    tree = cKDTree(relaxer.pos)
+    reach = 2 * float(relaxer.radius.max()) * 1.3
+    is_floater = np.zeros(relaxer.pos.shape[0], bool)
+    is_floater[floaters] = True
+    taken = np.zeros_like(is_floater)
+    chosen = []
+    for f, nbs in zip(floaters, tree.query_ball_point(relaxer.pos[floaters], r=reach)):
+        if not taken[nbs].any():
+            chosen.append(f)
+            taken[f] = True
+    return np.asarray(chosen, dtype=np.int64)
+
+
 def _seat_floaters(relaxer: _Relaxer, floaters: np.ndarray, *, min_contacts: int, overlap: float,
                    max_growth: float, k: int = 12, bisections: int = 30, descent: int = 60) -> None:
     """Grow each floater in its cage, neighbours held fixed, until it rests on ``min_contacts``.
@@ -247,7 +262,7 @@ def make_packing(out: str | Path | None = None, *, r_min: float, r_max: float, r
                  reference_modulus: float = 64e9, stress_tolerance: float = 0.25,
                  min_contacts: int = 3, max_floater_fraction: float = 0.01,
                  gap_install: float = 0.0, thickness: float = 1.0,
-                 max_floater_rounds: int = 3, floater_growth: float = 0.25,
+                 max_floater_rounds: int = 4, floater_growth: float = 0.25,
                  max_steps: int = 200000) -> Packing:
     """Build (and optionally write) the carved SCB packing.
 
@@ -332,26 +347,32 @@ def make_packing(out: str | Path | None = None, *, r_min: float, r_max: float, r
                             thickness)
 
     def servo() -> int:
-        # mean stress of a harmonic jammed packing grows linearly with the radius scale above
-        # jamming, so a secant on (scale, stress) converges in a few relaxations
+        # bracket the radius scale between a state below sigma_0 and one above it; a secant on
+        # two jammed states (stress grows linearly with the scale above jamming), bisection
+        # when one side is unjammed (zero stress)
         taken = 0
-        scale, history = 1.0, []
+        scale = 1.0
+        below: tuple[float, float] | None = None
+        above: tuple[float, float] | None = None
         for _ in range(40):
             sigma = stress()
             servo_log.append(sigma)
             if abs(sigma - isotropic_stress) <= stress_tolerance * isotropic_stress:
                 break
-            history.append((scale, sigma))
-            jammed = [(s_, p_) for s_, p_ in history if p_ > 0]
-            if len(jammed) >= 2 and abs(jammed[-1][1] - jammed[-2][1]) > 0:
-                (s1, p1), (s2, p2) = jammed[-2], jammed[-1]
-                slope = (p2 - p1) / (s2 - s1)
-                new_scale = s2 + (isotropic_stress - p2) / slope if slope > 0 else s2 * (1 - 0.5 * target_overlap)
-            elif sigma > 0:
-                _, _, ov = relaxer.overlaps()
-                new_scale = scale * (1 + 0.5 * float(ov.mean()) * (isotropic_stress / sigma - 1.0))
+            if sigma > isotropic_stress:
+                above = (scale, sigma)
             else:
-                new_scale = scale * (1 + target_overlap)
+                below = (scale, sigma)
+            if above and below:
+                if below[1] > 0:
+                    new_scale = below[0] + (isotropic_stress - below[1]) * (above[0] - below[0]) / (above[1] - below[1])
+                else:
+                    new_scale = 0.5 * (below[0] + above[0])
+            elif above:
+                _, _, ov = relaxer.overlaps()
+                new_scale = scale * (1 - 0.5 * float(ov.mean()) * (1 - isotropic_stress / sigma))
+            else:
+                new_scale = scale * (1 + max(4 * target_overlap, 2e-4))
             new_scale = float(np.clip(new_scale, scale * 0.99, scale * 1.01))
             relaxer.radius *= new_scale / scale
             scale = new_scale
@@ -367,6 +388,7 @@ def make_packing(out: str | Path | None = None, *, r_min: float, r_max: float, r
         if floaters.size <= max_floater_fraction * n:
             break
         floater_rounds += 1
+        floaters = _independent(relaxer, floaters)
         _seat_floaters(relaxer, floaters, min_contacts=min_contacts, overlap=target_overlap,
                        max_growth=floater_growth)
         if _round < max_floater_rounds - 1:
