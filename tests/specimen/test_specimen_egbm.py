@@ -124,3 +124,39 @@ def test_window_outside_the_photo_is_refused(packing, photo):
 
 def test_cell_sizes_of_fixture():
     assert CELL_W * PIXEL > 5e-3 and CELL_H * PIXEL > 5e-3
+
+
+def test_boundaries_csv_with_grain_pairs(packing, photo, tmp_path):
+    """The imaging stage's boundaries.csv (pixel coordinates, grain_left/right) is read, the
+    segment between the contact's own two grains is used, and the normals agree with the
+    exact straight boundaries."""
+    import pandas as pd
+
+    grains, segs = photo
+    gid = grains["grains"]
+    rows = []
+    for x1, y1, x2, y2 in segs:  # split each straight line at the grain corners it passes
+        if x1 == x2:
+            for r0 in range(0, int(y2), 200):
+                c = int(x1)
+                rows.append([x1, r0, x2, r0 + 200, gid[r0, c - 1], gid[r0, c]])
+        else:
+            for c0 in range(0, int(x2), 100):
+                r = int(y1)
+                rows.append([c0, y1, c0 + 100, y2, gid[r - 1, c0], gid[r, c0]])
+    frame = pd.DataFrame(rows, columns=["x1", "y1", "x2", "y2", "grain_left", "grain_right"])
+    frame.to_csv(tmp_path / "boundaries.csv", index=False)
+    a, meta = build_egbm_arrays(packing=packing, grains_npz=grains, boundaries=tmp_path / "boundaries.csv",
+                                centre_m=(35e-3, 40e-3), rotation_deg=14.0, params=table_a1(), dfn_stats=None,
+                                dfn={"enabled": False}, seed=1)
+    b, _ = _build(packing, photo, 14.0)
+    assert meta["image"]["boundary_grain_pairs_used"]
+    sj = a["contact_model"] == 2
+    # a corner contact may pick the other line of the corner without pair information
+    agree = np.abs(np.einsum("ij,ij->i", a["sj_normal"][sj], b["sj_normal"][sj])) > 1 - 1e-9
+    assert agree.mean() > 0.97
+    ci, cj, g = a["contact_i"][sj], a["contact_j"][sj], a["particle_grain"]
+    origin = photo_to_model(np.zeros((1, 2)), (35e-3, 40e-3), 14.0)
+    vertical = photo_to_model(np.array([[0.0, 1.0]]), (35e-3, 40e-3), 14.0) - origin
+    only_col = ((g[ci] % 10) != (g[cj] % 10)) & ((g[ci] // 10) == (g[cj] // 10))
+    np.testing.assert_allclose(a["sj_normal"][sj][only_col] @ vertical[0], 0.0, atol=1e-9)

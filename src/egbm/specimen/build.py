@@ -172,10 +172,12 @@ def build_egbm_arrays(*, packing, grains_npz, boundaries, centre_m, rotation_deg
     centre_m = (float(centre_m[0]), float(centre_m[1]))
     photo_pts = fab.model_to_photo(pk.pos, centre_m, rotation_deg)
     mineral, grain, n_fixed = fab.sample_raster(photo_pts, grains, where=f"{grains.get('source', 'grains')}")
+    seg_pairs = None
     if isinstance(boundaries, np.ndarray):
         segs_photo = boundaries
     else:
         segs_photo = fab.load_boundary_segments(boundaries, grains["pixel_size_m"])
+        seg_pairs = fab.load_boundary_pairs(boundaries)
     segs = np.column_stack([fab.photo_to_model(segs_photo[:, :2], centre_m, rotation_deg),
                             fab.photo_to_model(segs_photo[:, 2:], centre_m, rotation_deg)])
     g = pk.geometry
@@ -184,6 +186,8 @@ def build_egbm_arrays(*, packing, grains_npz, boundaries, centre_m, rotation_deg
     near = (np.minimum(segs[:, 0], segs[:, 2]) <= r + margin) & (np.maximum(segs[:, 0], segs[:, 2]) >= -r - margin) \
         & (np.minimum(segs[:, 1], segs[:, 3]) <= r + margin) & (np.maximum(segs[:, 1], segs[:, 3]) >= -margin)
     segs = segs[near]
+    if seg_pairs is not None:
+        seg_pairs = seg_pairs[near]
     ci, cj = pk.contact_i.astype(np.int64), pk.contact_j.astype(np.int64)
     xi, xj, xc = _contact_points(pk.pos, pk.radius, ci, cj)
     across = grain[ci] != grain[cj]
@@ -191,7 +195,8 @@ def build_egbm_arrays(*, packing, grains_npz, boundaries, centre_m, rotation_deg
     crossed = np.zeros(0, bool)
     if np.any(across):
         normal[across], crossed = fab.joint_normals_from_segments(
-            xi[across], xj[across], xc[across], segs, piece_length=float(pk.meta.get("r_max_m", pk.radius.max())))
+            xi[across], xj[across], xc[across], segs, piece_length=float(pk.meta.get("r_max_m", pk.radius.max())),
+            seg_pairs=seg_pairs, contact_pairs=np.column_stack([grain[ci[across]], grain[cj[across]]]))
     arrays = assign_contacts(pos=pk.pos, radius=pk.radius, mineral=mineral, grain=grain, contact_i=ci,
                              contact_j=cj, joint_normal=normal, params=params,
                              thickness=float(pk.meta.get("thickness_m", 1.0)))
@@ -201,7 +206,8 @@ def build_egbm_arrays(*, packing, grains_npz, boundaries, centre_m, rotation_deg
                        if not isinstance(boundaries, np.ndarray) else "<memory>",
                        "centre_m": list(centre_m), "rotation_deg": float(rotation_deg),
                        "particles_on_unclassified_pixels": n_fixed,
-                       "joint_normals_from_crossed_segment": float(crossed.mean()) if crossed.size else 1.0},
+                       "joint_normals_from_crossed_segment": float(crossed.mean()) if crossed.size else 1.0,
+                       "boundary_grain_pairs_used": seg_pairs is not None},
              "composition": {"window_pct": window_composition(grains, geometry=g, centre_m=centre_m,
                                                               rotation_deg=rotation_deg),
                              "particles_pct": _composition_pct(mineral, pk.radius)},

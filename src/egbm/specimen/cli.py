@@ -174,34 +174,6 @@ def _egbm(args) -> int:
     return _finish(args, meta)
 
 
-def grain_size_stats_from_json(data: dict, *, where: str) -> dict:
-    """Per-mineral lognormal (mu, sigma of ln D_e / m) from an imaging summary or a plain dict."""
-    from egbm.minerals import NAMES, code_of
-
-    block = data.get("minerals", data)
-    out = {}
-    for name, entry in block.items():
-        try:
-            key = NAMES[code_of(name, where=where)]
-        except ValueError:
-            continue
-        cand = entry
-        for path in (("equivalent_diameter", "lognormal"), ("equivalent_diameter_m", "lognormal"),
-                     ("grain_size", "lognormal"), ("lognormal",), ()):
-            node = entry
-            for p in path:
-                node = node.get(p, {}) if isinstance(node, dict) else {}
-            if isinstance(node, dict) and "mu" in node and "sigma" in node:
-                cand = node
-                break
-        if not (isinstance(cand, dict) and "mu" in cand and "sigma" in cand):
-            raise ValueError(f"{where}: minerals.{name}: no lognormal mu/sigma of the equivalent diameter")
-        out[key] = {"mu": float(cand["mu"]), "sigma": float(cand["sigma"])}
-    if not out:
-        raise ValueError(f"{where}: no per-mineral grain-size statistics found")
-    return out
-
-
 def _vgbm(args) -> int:
     from egbm.specimen import build_vgbm
 
@@ -215,8 +187,10 @@ def _vgbm(args) -> int:
         except ValueError:
             raise ValueError(f"--composition {args.composition!r}: expected a key of voronoi.compositions "
                              f"({sorted(comps)}) or 'quartz=..,kfeldspar=..,plagioclase=..,biotite=..'") from None
-    sizes = grain_size_stats_from_json(_read_json(args.grain_sizes, "grain-size statistics"),
-                                       where=str(args.grain_sizes))
+    from egbm.specimen.vgbm import grain_size_stats_from_summary
+
+    sizes = grain_size_stats_from_summary(_read_json(args.grain_sizes, "grain-size statistics"),
+                                          where=str(args.grain_sizes))
     seed = args.seed if args.seed is not None else cfg["seeds"]["voronoi"]
     tol = float(cfg.get("voronoi", {}).get("composition_tolerance_pct", 0.5))
     meta = build_vgbm(args.out, packing=args.packing, composition=comp, grain_size_stats=sizes, params=params,

@@ -139,6 +139,27 @@ def load_boundary_segments(path: str | Path, pixel_size_m: float) -> np.ndarray:
     return out[length > 0]
 
 
+def load_boundary_pairs(path: str | Path) -> np.ndarray | None:
+    """Grain ids on both sides of each segment of ``boundaries.csv`` ((S, 2) int), or None.
+
+    Rows follow :func:`load_boundary_segments` (zero-length segments dropped).
+    """
+    path = Path(path)
+    if path.suffix.lower() in (".geojson", ".json"):
+        return None
+    frame = pd.read_csv(path)
+    cols = {c.lower(): c for c in frame.columns}
+    if not ("grain_left" in cols and "grain_right" in cols):
+        return None
+    xy = load_boundary_segments(path, 1.0)  # only to repeat the zero-length filter
+    raw = frame[[cols[k] for k in ("x1", "y1", "x2", "y2")]].to_numpy(float) if "x1" in cols else None
+    pairs = frame[[cols["grain_left"], cols["grain_right"]]].to_numpy(np.int64)
+    if raw is not None:
+        keep = np.hypot(raw[:, 2] - raw[:, 0], raw[:, 3] - raw[:, 1]) > 0
+        pairs = pairs[keep]
+    return pairs if pairs.shape[0] == xy.shape[0] else None
+
+
 def _split_segments(segs: np.ndarray, max_len: float) -> tuple[np.ndarray, np.ndarray]:
     """Split segments into pieces no longer than ``max_len``; return pieces and parent index."""
     length = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
@@ -172,7 +193,8 @@ def point_segment_distance(p, s0, s1) -> np.ndarray:
 
 
 def joint_normals_from_segments(xi: np.ndarray, xj: np.ndarray, xc: np.ndarray, segs: np.ndarray, *,
-                                piece_length: float, k: int = 12) -> tuple[np.ndarray, np.ndarray]:
+                                piece_length: float, k: int = 12, seg_pairs: np.ndarray | None = None,
+                                contact_pairs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Unit joint normals from the boundary segment crossed by each centre-to-centre segment.
 
     Among the nearby boundary pieces, the ones that the segment xi-xj crosses are preferred and
@@ -187,6 +209,10 @@ def joint_normals_from_segments(xi: np.ndarray, xj: np.ndarray, xc: np.ndarray, 
         Boundary segments [m] in model coordinates.
     piece_length : float
         Segments are split into pieces of at most this length [m] for the neighbour search.
+    seg_pairs, contact_pairs : (S, 2) and (C, 2) int ndarray, optional
+        Grain ids on both sides of each segment and of each contact: when given, a segment
+        between the contact's own two grains is preferred over any other (then crossing, then
+        distance).
 
     Returns
     -------
@@ -199,7 +225,7 @@ def joint_normals_from_segments(xi: np.ndarray, xj: np.ndarray, xc: np.ndarray, 
         return np.zeros((0, 2)), np.zeros(0, bool)
     if segs.shape[0] == 0:
         raise ValueError("grain-boundary segments: none inside the specimen window")
-    pieces, _ = _split_segments(segs, piece_length)
+    pieces, parent = _split_segments(segs, piece_length)
     mids = 0.5 * (pieces[:, :2] + pieces[:, 2:])
     k = min(k, pieces.shape[0])
     _, idx = cKDTree(mids).query(xc, k=k)
@@ -210,7 +236,13 @@ def joint_normals_from_segments(xi: np.ndarray, xj: np.ndarray, xc: np.ndarray, 
     s0, s1 = pieces[flat, :2], pieces[flat, 2:]
     hit = segments_intersect(xi[rep], xj[rep], s0, s1).reshape(c, k)
     dist = point_segment_distance(xc[rep], s0, s1).reshape(c, k)
-    score = dist + np.where(hit, 0.0, 1e3 * (1.0 + dist.max()))
+    big = 1e3 * (1.0 + dist.max())
+    score = dist + np.where(hit, 0.0, big)
+    if seg_pairs is not None and contact_pairs is not None:
+        sp = np.sort(seg_pairs[parent[flat]], axis=1)
+        cp = np.sort(contact_pairs, axis=1)[rep]
+        match = np.all(sp == cp, axis=1).reshape(c, k)
+        score = score + np.where(match, 0.0, 2 * big)
     best = idx[np.arange(c), np.argmin(score, axis=1)]
     crossed = hit[np.arange(c), np.argmin(score, axis=1)]
     d = pieces[best, 2:] - pieces[best, :2]

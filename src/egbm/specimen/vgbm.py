@@ -174,3 +174,37 @@ def power_normals(seeds: np.ndarray, cell_i: np.ndarray, cell_j: np.ndarray, xi:
     flip = np.einsum("ij,ij->i", n, xj - xi) < 0
     n[flip] *= -1
     return n
+
+
+def grain_size_stats_from_summary(data: dict, *, where: str = "summary.json") -> dict:
+    """Per-mineral lognormal (mu, sigma of ln D_e / m) from the imaging ``summary.json``.
+
+    Accepts the imaging stage's ``size_statistics.<mineral>.fits.lognormal.mu_ln_m/sigma_ln``
+    and, for hand-written inputs, ``{mineral: {"mu": ..., "sigma": ...}}`` (optionally under
+    ``minerals`` or ``equivalent_diameter.lognormal``). Entries that are not minerals
+    (e.g. ``"all"``) and minerals without a lognormal fit are skipped.
+    """
+    block = data.get("size_statistics", data.get("minerals", data))
+    if not isinstance(block, dict):
+        raise ValueError(f"{where}: expected an object of per-mineral grain-size statistics")
+    out = {}
+    for name, entry in block.items():
+        try:
+            key = NAMES[code_of(name, where=where)]
+        except ValueError:
+            continue
+        for path in (("fits", "lognormal"), ("equivalent_diameter", "lognormal"), ("lognormal",), ()):
+            node = entry
+            for p in path:
+                node = node.get(p, {}) if isinstance(node, dict) else {}
+            if not isinstance(node, dict):
+                continue
+            mu = node.get("mu_ln_m", node.get("mu"))
+            sigma = node.get("sigma_ln", node.get("sigma"))
+            if mu is not None and sigma is not None:
+                out[key] = {"mu": float(mu), "sigma": float(sigma)}
+                break
+    if not out:
+        raise ValueError(f"{where}: no per-mineral lognormal equivalent-diameter statistics found "
+                         "(expected size_statistics.<mineral>.fits.lognormal.mu_ln_m / sigma_ln)")
+    return out
