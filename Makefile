@@ -7,6 +7,7 @@ CORES ?= 2
 PROFILE ?=
 export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
 export MPLBACKEND := Agg
+export PATH := $(CURDIR)/$(BIN):$(PATH)
 
 .PHONY: run test lint venv dry-run fidelity clean-results test-slurm bench
 

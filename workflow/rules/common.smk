@@ -3,6 +3,7 @@
 import json
 import os
 import shlex
+import sys
 from pathlib import Path
 
 from egbm.config import load_specimens, validate_config
@@ -11,6 +12,8 @@ from egbm.config import load_specimens, validate_config
 validate_config(config, source="config (config/config.yaml + overlays)")
 SPECIMENS = load_specimens(config["specimens"], config)
 
+# Jobs call the `egbm` command of the interpreter that runs Snakemake (the project's .venv).
+os.environ["PATH"] = os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", "")
 os.environ.setdefault("NUMBA_CACHE_DIR", str(Path(workflow.basedir) / ".numba_cache"))
 os.environ.setdefault("MPLBACKEND", "Agg")
 
