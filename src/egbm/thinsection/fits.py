@@ -222,7 +222,11 @@ def fit_lengths(lengths_m, *, n_bootstrap: int = 200, seed: int = 0,
     best_aic = models[ranked[0]]["aic"]
     for m in FULL_RANGE_MODELS:
         models[m]["delta_aic"] = models[m]["aic"] - best_aic
-    return {"n": int(lengths.size), "mean_m": float(lengths.mean()), "models": models,
+    out = {"n": int(lengths.size), "mean_m": float(lengths.mean()), "models": models,
             "aic_rank": ranked, "best_by_aic": ranked[0], "best_by_ks": best_ks,
             "bootstrap": {"n_resamples": int(n_bootstrap), "seed": int(seed),
                           "confidence": confidence, "method": "percentile"}}
+    # The documented short path read by the DFN stage: length.lognormal.mu / .sigma (ln metres).
+    if "error" not in models.get("lognormal", {"error": ""}):
+        out["lognormal"] = {"mu": models["lognormal"]["mu"], "sigma": models["lognormal"]["sigma"]}
+    return out
