@@ -2,8 +2,11 @@
 
 Checks, each reported by name:
 
-* ``results_equal``: the compared paths hold the same files with the same bytes in both runs
-  (SVG files compared without their ``<dc:date>`` stamp, the only part matplotlib varies).
+* ``results_equal``: the compared paths hold the same files with the same bytes in both runs,
+  except for stamps that say when or how fast, not what: SVG ``<dc:date>``, and in JSON files
+  (also JSON strings stored in NPZ arrays) the keys matched by :data:`VOLATILE_KEY` (wall-clock
+  timings, and ``git_commit``: on a shared checkout HEAD can move between the two runs). Every
+  key ignored is named in the report; NPZ arrays are compared exactly, array by array.
 * ``all_steps_done``: both Snakemake logs end with the same ``N of N steps (100%) done``.
 * ``jobs_through_slurm``: every job the executor ran was a Slurm job that completed: the log's
   Slurm job ids are all in ``squeue --states=all`` as COMPLETED, and there are as many of them
@@ -25,6 +28,8 @@ import sys
 from pathlib import Path
 
 _SVG_DATE = re.compile(rb"<dc:date>[^<]*</dc:date>")
+#: JSON keys whose values are timings or the code's commit, not results.
+VOLATILE_KEY = re.compile(r"^(git_commit|timings?(_s)?|.*_seconds|wall(_time)?(_s)?|elapsed(_s)?)$")
 _STEPS = re.compile(r"(\d+) of (\d+) steps \((\d+)%\) done")
 _SUBMITTED = re.compile(r"Job (\d+) has been submitted with SLURM jobid (\d+)")
 _LOCALRULE = re.compile(r"^localrule \S+:", re.MULTILINE)
@@ -32,33 +37,80 @@ _JOB_BLOCK = re.compile(r"^rule \S+:\n(?:    .*\n)*?    jobid: (\d+)\n(?:    .*\
                         r"\bmem_mb=(\d+)", re.MULTILINE)
 
 
-def file_digest(path: Path) -> str:
-    """SHA-256 of a result file, with volatile stamps removed where a format has them."""
+def _strip_volatile(obj, ignored: set[str]):
+    if isinstance(obj, dict):
+        out = {}
+        for key, value in obj.items():
+            if VOLATILE_KEY.match(str(key)):
+                ignored.add(str(key))
+            else:
+                out[key] = _strip_volatile(value, ignored)
+        return out
+    if isinstance(obj, list):
+        return [_strip_volatile(v, ignored) for v in obj]
+    return obj
+
+
+def _json_digest(text: str, ignored: set[str]) -> bytes | None:
+    try:
+        obj = json.loads(text)
+    except ValueError:
+        return None
+    return json.dumps(_strip_volatile(obj, ignored), sort_keys=True).encode()
+
+
+def _npz_digest(path: Path, ignored: set[str]) -> bytes:
+    import numpy as np
+
+    h = hashlib.sha256()
+    with np.load(path, allow_pickle=False) as npz:
+        for key in sorted(npz.files):
+            arr = npz[key]
+            h.update(f"{key}|{arr.dtype.str}|{arr.shape}|".encode())
+            if arr.dtype.kind == "U" and arr.ndim == 0:
+                text = str(arr)
+                h.update(_json_digest(text, ignored) or text.encode())
+            else:
+                h.update(np.ascontiguousarray(arr).tobytes())
+    return h.digest()
+
+
+def file_digest(path: Path, ignored: set[str] | None = None) -> str:
+    """SHA-256 of a result file, with volatile stamps removed where a format has them.
+
+    Keys dropped from JSON content are added to ``ignored``.
+    """
+    ignored = set() if ignored is None else ignored
     data = path.read_bytes()
     if path.suffix == ".svg":
         data = _SVG_DATE.sub(b"<dc:date></dc:date>", data)
+    elif path.suffix == ".json":
+        data = _json_digest(data.decode("utf-8", errors="replace"), ignored) or data
+    elif path.suffix == ".npz":
+        data = _npz_digest(path, ignored)
     return hashlib.sha256(data).hexdigest()
 
 
-def tree_digests(root: Path, paths: list[str]) -> dict[str, str]:
+def tree_digests(root: Path, paths: list[str], ignored: set[str]) -> dict[str, str]:
     """Digest of every file under ``root/path`` for each of ``paths``, keyed by relative path."""
     out = {}
     for rel in paths:
         base = root / rel
         files = [base] if base.is_file() else sorted(p for p in base.rglob("*") if p.is_file())
         for f in files:
-            out[str(f.relative_to(root))] = file_digest(f)
+            out[str(f.relative_to(root))] = file_digest(f, ignored)
     return out
 
 
 def compare_trees(local: Path, slurm: Path, paths: list[str]) -> tuple[bool, dict]:
-    a, b = tree_digests(local, paths), tree_digests(slurm, paths)
+    ignored: set[str] = set()
+    a, b = tree_digests(local, paths, ignored), tree_digests(slurm, paths, ignored)
     only_local = sorted(set(a) - set(b))
     only_slurm = sorted(set(b) - set(a))
     differ = sorted(k for k in set(a) & set(b) if a[k] != b[k])
     ok = bool(a) and not (only_local or only_slurm or differ)
     return ok, {"files": len(a), "only_local": only_local, "only_slurm": only_slurm,
-                "differ": differ}
+                "differ": differ, "ignored_keys": sorted(ignored)}
 
 
 def final_steps(log_text: str) -> tuple[int, int] | None:

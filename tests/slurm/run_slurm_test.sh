@@ -11,7 +11,9 @@
 # Environment:
 #   EGBM_SLURM_RUN_TIMEOUT  seconds allowed for each of the two workflow runs (default 1800)
 #   EGBM_SLURM_CONFIGFILE   config overlay for `workflow` (default config/profiles/quick.yaml)
-#   EGBM_SLURM_COMPARE      paths compared between the runs (default "results")
+#   EGBM_SLURM_COMPARE      paths compared between the runs (default "results" for the toy,
+#                           "results resources" for the workflow; logs/ and benchmarks/ are
+#                           timings and never compared)
 #   EGBM_SLURM_REPORT       write a JSON summary (timings, job counts, verdict) to this file
 #   EGBM_SLURM_KEEP=1       keep the scratch copies (their path is printed) for inspection
 #   EGBM_SLURM_SNAKEMAKE    the snakemake to use (default: .venv/bin/snakemake of this repo)
@@ -23,9 +25,11 @@ mode="${1:-toy}"
 shift || true
 targets=("$@")
 run_timeout="${EGBM_SLURM_RUN_TIMEOUT:-1800}"
-compare_paths="${EGBM_SLURM_COMPARE:-results}"
 snakemake="${EGBM_SLURM_SNAKEMAKE:-$repo/.venv/bin/snakemake}"
 python="$(dirname "$snakemake")/python"
+# Rules call the `egbm` command of the same environment; Slurm jobs inherit PATH (--export=ALL).
+export PATH="$(dirname "$snakemake"):$PATH"
+export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$repo/.numba_cache}" MPLBACKEND="${MPLBACKEND:-Agg}"
 t_start=$SECONDS
 
 log() { printf '[slurm-test %(%H:%M:%S)T] %s\n' -1 "$*" >&2; }
@@ -34,10 +38,13 @@ case "$mode" in
     toy)
         source_dir="$repo/tests/slurm/toy"
         config_args=()
+        compare_paths="${EGBM_SLURM_COMPARE:-results}"
         ;;
     workflow)
         source_dir="$repo"
         config_args=(--configfile "${EGBM_SLURM_CONFIGFILE:-config/profiles/quick.yaml}")
+        # resources/ holds the stand-in inputs the workflow generates itself.
+        compare_paths="${EGBM_SLURM_COMPARE:-results resources}"
         ;;
     *)
         echo "usage: $0 [toy | workflow [TARGET ...]]" >&2
@@ -98,8 +105,9 @@ t_cluster=$(( SECONDS - t0 ))
 log "local run: snakemake -c2 ${config_args[*]} ${targets[*]}"
 t0=$SECONDS
 local_rc=0
-(cd "$scratch/local" && timeout "$run_timeout" "$snakemake" -c2 "${config_args[@]}" \
-    "${targets[@]}" >"$scratch/local.log" 2>&1) || local_rc=$?
+# Targets go first: --configfile takes any number of values and would swallow them.
+(cd "$scratch/local" && timeout "$run_timeout" "$snakemake" "${targets[@]}" -c2 \
+    "${config_args[@]}" >"$scratch/local.log" 2>&1) || local_rc=$?
 t_local=$(( SECONDS - t0 ))
 if [[ $local_rc != 0 ]]; then
     tail -n 40 "$scratch/local.log" >&2
@@ -113,11 +121,11 @@ fi
 log "slurm run: snakemake --workflow-profile profiles/slurm ${config_args[*]} ${targets[*]}"
 t0=$SECONDS
 slurm_rc=0
-(cd "$scratch/slurm" && timeout "$run_timeout" "$snakemake" --executor slurm \
+(cd "$scratch/slurm" && timeout "$run_timeout" "$snakemake" "${targets[@]}" --executor slurm \
     --workflow-profile "$repo/profiles/slurm" \
     --slurm-status-command squeue --slurm-init-seconds-before-status-checks 3 \
     --slurm-keep-successful-logs --latency-wait 5 \
-    "${config_args[@]}" "${targets[@]}" >"$scratch/slurm.log" 2>&1) || slurm_rc=$?
+    "${config_args[@]}" >"$scratch/slurm.log" 2>&1) || slurm_rc=$?
 t_slurm=$(( SECONDS - t0 ))
 if [[ $slurm_rc != 0 ]]; then
     tail -n 60 "$scratch/slurm.log" >&2

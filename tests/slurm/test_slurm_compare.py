@@ -82,3 +82,32 @@ def test_missing_outputs_fail(tmp_path):
     (tmp_path / "slurm" / "results" / "a.csv").unlink()
     assert compare_runs.main(args) == 1
     assert _report(tmp_path)["checks"]["results_equal"]["only_local"] == ["results/a.csv"]
+
+
+def test_json_timings_and_commit_are_ignored_but_values_are_not(tmp_path):
+    args = _runs(tmp_path)
+    for name, value, secs in (("local", 1.0, 0.5), ("slurm", 1.0, 0.9)):
+        (tmp_path / name / "results" / "s.json").write_text(json.dumps(
+            {"value": value, "timings_s": {"lab": secs}, "provenance": {"git_commit": name}}))
+    assert compare_runs.main(args) == 0
+    assert _report(tmp_path)["checks"]["results_equal"]["ignored_keys"] == ["git_commit",
+                                                                            "timings_s"]
+    (tmp_path / "slurm" / "results" / "s.json").write_text(json.dumps(
+        {"value": 1.0000001, "timings_s": {"lab": 0.9}, "provenance": {"git_commit": "x"}}))
+    assert compare_runs.main(args) == 1
+
+
+def test_npz_arrays_compared_exactly_with_json_metadata_normalised(tmp_path):
+    import numpy as np
+
+    args = _runs(tmp_path)
+    pos = np.linspace(0.0, 1.0, 7)
+    for name, secs in (("local", 1.5), ("slurm", 3.5)):
+        meta = json.dumps({"n": 7, "genesis_seconds": secs})
+        np.savez(tmp_path / name / "results" / "p.npz", pos=pos, meta_json=np.array(meta))
+    assert compare_runs.main(args) == 0
+    meta = json.dumps({"n": 7, "genesis_seconds": 3.5})
+    np.savez(tmp_path / "slurm" / "results" / "p.npz", pos=np.nextafter(pos, 2.0),
+             meta_json=np.array(meta))
+    assert compare_runs.main(args) == 1
+    assert _report(tmp_path)["checks"]["results_equal"]["differ"] == ["results/p.npz"]
