@@ -1,85 +1,186 @@
-"""Throughput of the DEM time loop on a 20,000-particle bonded packing (prints, never asserts).
+"""Throughput of the DEM time loop on a ~20,000-particle bonded SCB (prints, never asserts).
 
-Packing: a jittered triangular lattice with radii uniform in [0.09, 0.18] mm is not space
-filling, so instead disks of uniform random radius are placed on a lattice whose spacing
-fits the largest pair, then each disk is grown to half its nearest-neighbour distance
-(capped at its drawn radius): no locked-in overlaps, every neighbour pair touching or within
-a small gap is bonded. Loading: the top row moves down at 0.05 m/s, the bottom row is
-fixed, damping 0.7 (a steady loading phase).
+Model: the specimen stage's genesis (``egbm.specimen.make_packing``: radii uniform in
+[0.09, 0.18] mm, FIRE compaction, isotropic stress servo, floater seating, SCB carving, contacts
+only where disks touch) on an SCB whose radius is scaled so that it holds about
+``--particles`` disks (the paper's 50 mm SCB holds 20,265; our genesis gives 13,585 there), then
+the specimen stage's Voronoi grain model (``build_vgbm_arrays``, Table A1 parameters, DFN off):
+parallel bonds inside grains, bonded smooth joints across grain boundaries. The packing and
+model are cached under benchmarks/out/ (git-ignored).
 
-Usage: python benchmarks/dem_throughput.py [--particles 20000] [--steps 2000]
+Loading: three rollers as in the SCB test; the top roller is pressed in and then moves down at
+``--rate`` while the run is timed (a steady loading phase, damping 0.7, dt safety 0.4).
+
+Each thread count runs ``--repeats`` timed chunks of ``--steps`` steps; best and median
+particle-steps/s are printed with the machine load (the machine may be shared). ``--compile``
+also times the first call in fresh interpreters with an empty numba cache (cold) and with the
+project cache (warm).
+
+Usage: python benchmarks/dem_throughput.py [--particles 20000] [--steps 1000] [--repeats 5]
+       [--threads 1 2] [--compile]
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import resource
+import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
-import numba
-import numpy as np
-from scipy.spatial import cKDTree
+ROOT = Path(__file__).resolve().parents[1]
+os.environ.setdefault("NUMBA_CACHE_DIR", str(ROOT / ".numba_cache"))
 
-from egbm.dem.engine import Simulation
-from egbm.dem.testmodels import bonded_pairs
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
+
+from egbm.dem.engine import Roller, Simulation  # noqa: E402
+from egbm.dem.model_file import load_model, write_model  # noqa: E402
+
+OUT = ROOT / "benchmarks" / "out"
+PAPER_PARTICLES_AT_25MM = 13585  # what our genesis puts into the paper's R = 25 mm SCB
 
 
-def packing(n, seed=0):
-    rng = np.random.default_rng(seed)
-    rmin, rmax = 0.09e-3, 0.18e-3
-    target = rng.uniform(rmin, rmax, n)
-    d = 2 * 0.135e-3
-    nx = int(math.sqrt(n * 2 / math.sqrt(3)))
-    ny = int(math.ceil(n / nx))
-    pos = []
-    for r in range(ny):
-        x = np.arange(nx) * d + (0.5 * d if r % 2 else 0.0)
-        pos.append(np.column_stack([x, np.full(nx, r * d * math.sqrt(3) / 2)]))
-    pos = np.concatenate(pos)[:n] + rng.uniform(-0.05, 0.05, (n, 2)) * d
-    tree = cKDTree(pos)
-    near = tree.query(pos, k=2)[0][:, 1]
-    rad = np.clip(np.minimum(target, 0.5 * near), rmin * 0.5, rmax)
-    pairs = tree.query_pairs(2 * rmax, output_type="ndarray")
-    gap = np.hypot(*(pos[pairs[:, 1]] - pos[pairs[:, 0]]).T) - rad[pairs[:, 0]] - rad[pairs[:, 1]]
-    pairs = pairs[gap <= 0.45 * rmin]  # bonds across small gaps (g_inst > 0) for ~41k bonds
-    return pos, rad, pairs
+def bench_model(particles: int, seed: int = 11):
+    """Genesis packing plus Voronoi grain model, cached on disk."""
+    OUT.mkdir(parents=True, exist_ok=True)
+    path = OUT / f"dem_bench_model_{particles}_{seed}.npz"
+    if path.exists():
+        return load_model(path), None
+    from egbm.dem.model_file import model_from_arrays
+    from egbm.specimen import build_vgbm_arrays, make_packing, table_a1
+
+    radius = 25e-3 * math.sqrt(particles / PAPER_PARTICLES_AT_25MM)
+    t0 = time.perf_counter()
+    pk = make_packing(None, r_min=0.09e-3, r_max=0.18e-3, radius=radius,
+                      notch_length=0.5 * radius, notch_width=0.6e-3, seed=seed)
+    t_gen = time.perf_counter() - t0
+    sizes = {n: {"mu": float(np.log(1.5e-3)), "sigma": 0.35}
+             for n in ("quartz", "kfeldspar", "plagioclase", "biotite")}
+    arrays, meta = build_vgbm_arrays(
+        packing=pk, composition={"quartz": 64.75, "kfeldspar": 18.17, "plagioclase": 11.54,
+                                 "biotite": 5.54},
+        grain_size_stats=sizes, params=table_a1(), dfn_stats=None, dfn={"enabled": False},
+        seed=seed + 1)
+    meta.setdefault("geometry", {}).update(pk.geometry)
+    model = model_from_arrays(dict(arrays, meta_json=meta), where=str(path))
+    write_model(path, model)
+    return model, t_gen
+
+
+def scb_rollers(model, rate, roller_radius=2.5e-3):
+    pos, rad = model.particle_pos, model.particle_radius
+    span = 0.6 * float(model.meta["geometry"]["radius_m"])  # supports at +-0.6 R
+
+    def top_at(x0):
+        dx = pos[:, 0] - x0
+        ok = np.abs(dx) < roller_radius + rad
+        return float(np.max(pos[ok, 1] + np.sqrt((roller_radius + rad[ok]) ** 2 - dx[ok] ** 2)))
+
+    def bottom_at(x0):
+        dx = pos[:, 0] - x0
+        ok = np.abs(dx) < roller_radius + rad
+        return float(np.min(pos[ok, 1] - np.sqrt((roller_radius + rad[ok]) ** 2 - dx[ok] ** 2)))
+
+    return [Roller("load", (0.0, top_at(0.0)), roller_radius, (0.0, -rate), mu=0.0),
+            Roller("support_left", (-span, bottom_at(-span)), roller_radius),
+            Roller("support_right", (span, bottom_at(span)), roller_radius)]
+
+
+def load_now() -> str:
+    try:
+        return "load " + " ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        return "load ?"
+
+
+def time_threads(model, threads, args):
+    numba.set_num_threads(threads)
+    t0 = time.perf_counter()
+    sim = Simulation(model, scb_rollers(model, args.rate), damping=0.7, dt_safety=0.4,
+                     parallel=threads > 1)
+    t_setup = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sim.run(10)
+    t_first = time.perf_counter() - t0
+    # press the load roller in at high speed, then load steadily at --rate
+    sim.set_boundary_velocity("load", (0.0, -args.press_rate))
+    sim.run(args.press_steps)
+    sim.set_boundary_velocity("load", (0.0, -args.rate))
+    sim.run(200)
+    rates = []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        react = sim.run(args.steps)
+        wall = time.perf_counter() - t0
+        rates.append(args.steps * sim.n / wall)
+    return sim, rates, t_setup, t_first, float(-react[-1, 0, 1])
+
+
+def compile_times():
+    """First-call time in fresh interpreters: empty cache (cold), project cache (warm)."""
+    code = ("import time; t=time.perf_counter(); "
+            "from egbm.dem.testmodels import hex_lattice, bonded_pairs; "
+            "from egbm.dem.engine import Simulation; import numpy as np; "
+            "p,r,i,j=hex_lattice(10,10,1e-4); m=bonded_pairs(p,r,i,j); "
+            "s=Simulation(m, parallel=False); s.run(5); t1=time.perf_counter(); "
+            "s2=Simulation(m, parallel=True); s2.run(5); "
+            "print(t1-t, time.perf_counter()-t1)")
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, cache in (("cold", tmp), ("warm", os.environ["NUMBA_CACHE_DIR"])):
+            env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+            t0 = time.perf_counter()
+            res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                                 text=True, check=True)
+            ser, par = (float(x) for x in res.stdout.split())
+            out[label] = (ser, par, time.perf_counter() - t0)
+    return out
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--particles", type=int, default=20000)
-    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--steps", type=int, default=1000)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--rate", type=float, default=0.05, help="loading speed [m/s]")
+    ap.add_argument("--press-rate", type=float, default=1.0, help="press-in speed [m/s]")
+    ap.add_argument("--press-steps", type=int, default=1500)
+    ap.add_argument("--compile", action="store_true", help="also time cold/warm compilation")
     args = ap.parse_args(argv)
-    pos, rad, pairs = packing(args.particles)
-    model = bonded_pairs(pos, rad, pairs[:, 0], pairs[:, 1], ten=39.1e6, coh=39.1e6)
-    y = pos[:, 1]
-    fixed = (y < y.min() + 1e-4) | (y > y.max() - 1e-4)
-    print(f"particles {model.n_particles}, bonds {model.n_contacts}, "
-          f"radii {rad.min() * 1e3:.3f}-{rad.max() * 1e3:.3f} mm")
+    t0 = time.perf_counter()
+    model, t_gen = bench_model(args.particles)
+    kinds = np.bincount(model.contact_model, minlength=3)
+    rad = model.particle_radius
+    print(f"model: {model.n_particles} particles, {model.n_contacts} contacts "
+          f"({kinds[1]} parallel bonds, {kinds[2]} smooth joints, {kinds[0]} linear), radii "
+          f"{rad.min() * 1e3:.3f}-{rad.max() * 1e3:.3f} mm, "
+          + (f"genesis {t_gen:.1f} s" if t_gen else "cached")
+          + f", ready in {time.perf_counter() - t0:.1f} s")
+    print(f"machine: {os.cpu_count()} cores, {load_now()} (1, 5, 15 min)")
     results = {}
-    for threads in (1, 2):
+    for threads in args.threads:
         if threads > numba.config.NUMBA_NUM_THREADS:
             continue
-        numba.set_num_threads(threads)
-        t0 = time.perf_counter()
-        sim = Simulation(model, damping=0.7, dt_safety=0.4, fixed=fixed,
-                         parallel=threads > 1)
-        sim.set_particle_velocity(np.flatnonzero(y > y.max() - 1e-4), (0.0, -0.05))
-        sim.run(10)
-        first = time.perf_counter() - t0
-        sim.run(200)  # settle into the steady loading phase
-        t0 = time.perf_counter()
-        sim.run(args.steps)
-        wall = time.perf_counter() - t0
-        rate = args.steps * model.n_particles / wall
-        results[threads] = rate
-        print(f"threads {threads}: {rate / 1e6:.2f} M particle-steps/s "
-              f"({args.steps / wall:.0f} steps/s, {wall:.2f} s), set-up + first call "
-              f"{first:.2f} s (compile or cache load), dt {sim.dt:.3g} s, rebuilds "
-              f"{sim.rebuilds}, broken {sim.broken_count()}, contacts {sim.ci.size}")
+        sim, rates, t_setup, t_first, load = time_threads(model, threads, args)
+        results[threads] = rates
+        print(f"threads {threads}: best {max(rates) / 1e6:.2f}, median "
+              f"{statistics.median(rates) / 1e6:.2f} M particle-steps/s over {len(rates)} x "
+              f"{args.steps} steps ({load_now()}); set-up {t_setup:.2f} s, first call "
+              f"{t_first:.2f} s, dt {sim.dt:.3g} s, rebuilds {sim.rebuilds}, "
+              f"contacts {sim.ci.size}, broken {sim.broken_count()}, load {load:.4g} N")
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"peak resident memory {peak_mb:.0f} MB")
+    print(f"peak resident memory {peak_mb:.0f} MB (interpreter, numba, model and simulation)")
+    if args.compile:
+        for label, (ser, par, wall) in compile_times().items():
+            print(f"compile {label}: serial path first call {ser:.1f} s, threaded path "
+                  f"{par:.1f} s, interpreter total {wall:.1f} s")
     return results
 
 
