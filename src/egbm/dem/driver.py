@@ -1,15 +1,27 @@
-"""A generic run driver (records, stop rule, checkpoints, outputs) and the SCB experiment.
+"""A generic run driver: records, stop rule, checkpoints and the run files of docs/run-format.md.
 
-An *experiment* is any object with
+An *experiment* (see :mod:`egbm.experiments`) is any object with
 
 - ``name`` (str) and ``settings`` (dict, JSON-serialisable, SI units),
-- ``boundaries(model) -> list[Boundary]``: walls/rollers with their prescribed velocities,
-- ``measure(sim, reactions) -> dict``: ``disp_m``, ``load_N`` (and, for SCB,
-  ``support_left_N``, ``support_right_N``) from the last step's boundary reactions (B, 2),
+- ``boundaries(model) -> list[Boundary]``: walls/rollers with their initial velocities,
+- ``measure(sim, reactions) -> dict``: ``disp_m``, ``load_N`` and any further columns (for SCB
+  ``support_left_N``, ``support_right_N``) from the boundary reactions of every step of the
+  record window, ``reactions`` (n, B, 2) [N]; experiments average over the window, because a
+  single step's reaction carries the contact chatter of the particles touching the boundary,
 - ``stop(history) -> str | None``: a stop reason given the rows recorded so far,
-- ``circles(model) -> list[dict]``: measurement circles ``{id, column, x_m, y_m, radius_m}``.
+- ``circles(model) -> list[dict]``: measurement circles ``{id, column, x_m, y_m, radius_m}``,
 
-:func:`run_simulation` drives any such object and writes docs/run-format.md.
+and optionally
+
+- ``prepare(sim)``: called once the :class:`Simulation` exists (e.g. to estimate time scales),
+- ``control(sim, history, nsteps)``: called before every record window of ``nsteps`` steps; may
+  change boundary velocities (loading protocols). It must depend only on ``sim`` and ``history`` so that a resumed run
+  continues exactly,
+- ``step_load(reactions) -> (n,) array``: the load at every step of a window, for the crack log
+  (default: minus the y reaction of boundary 0),
+- ``summarise(history, sim) -> dict``: entries added to summary.json.
+
+:func:`run_simulation` drives any such object.
 """
 
 from __future__ import annotations
@@ -25,7 +37,7 @@ import numpy as np
 import pandas as pd
 
 from egbm.dem import kernels as K
-from egbm.dem.engine import Roller, Simulation
+from egbm.dem.engine import Simulation
 from egbm.dem.model_file import Model
 from egbm.io import atomic_path, provenance, write_csv, write_json
 
@@ -68,108 +80,6 @@ def circle_stress(sim: Simulation, circles: list[dict]) -> np.ndarray:
 
 
 @dataclass
-class SCBExperiment:
-    """Semi-circular bend test: two support rollers at (+-s/2, -r), a loading roller at
-    (0, R + r) moving down at ``rate`` [m/s]; stops when the load has fallen below
-    ``stop_fraction`` of the peak after the peak, or at ``max_disp`` [m] of roller travel.
-
-    Geometry comes from the model's ``meta_json.geometry`` (``radius_m``, ``span_m``,
-    ``notch_length_m``) unless given. The post-peak rule needs at least ``min_cracks`` breaks,
-    so that an initial contact transient is not taken for the peak. Roller contacts: E* = ``roller_emod`` [Pa], k_n/k_s
-    ``roller_kratio``, friction ``roller_mu``.
-    """
-
-    rate: float = 0.05
-    stop_fraction: float = 0.7
-    max_disp: float = 0.5e-3
-    roller_radius: float = 2.5e-3
-    roller_emod: float = 64e9
-    roller_kratio: float = 1.0
-    roller_mu: float = 0.0
-    radius: float | None = None
-    span: float | None = None
-    notch: float | None = None
-    circle_diameter: float = 1.25e-3
-    circle_columns: tuple = (-1.25e-3, 0.0, 1.25e-3)
-    support_columns: bool = True
-    min_cracks: int = 1
-    name: str = "scb"
-
-    def _geometry(self, model: Model):
-        geo = model.meta.get("geometry", {})
-        radius = self.radius if self.radius is not None else geo.get("radius_m")
-        span = self.span if self.span is not None else geo.get("span_m")
-        notch = self.notch if self.notch is not None else geo.get("notch_length_m", 0.0)
-        if radius is None or span is None:
-            raise ValueError(f"{model.source}: SCB needs meta_json.geometry.radius_m and span_m "
-                             "(or pass radius= and span=)")
-        if not 0 < span < 2 * radius:
-            raise ValueError(f"SCB span {span} m must lie in (0, 2R = {2 * radius} m)")
-        return float(radius), float(span), float(notch)
-
-    @property
-    def settings(self) -> dict:
-        return {k: v for k, v in self.__dict__.items() if not k.startswith("_")}
-
-    def boundaries(self, model: Model):
-        radius, span, _ = self._geometry(model)
-        r = self.roller_radius
-        kw = dict(emod=self.roller_emod, kratio=self.roller_kratio, mu=self.roller_mu)
-        # start the loading roller just touching the highest particle
-        top = float(np.max(model.particle_pos[:, 1] + model.particle_radius))
-        near = np.abs(model.particle_pos[:, 0]) < 3 * r
-        if np.any(near):
-            dx = model.particle_pos[near, 0]
-            reach = model.particle_pos[near, 1] + np.sqrt(
-                np.maximum((r + model.particle_radius[near]) ** 2 - dx**2, 0.0))
-            top = float(reach.max()) - r
-        def lowest(x0):  # centre height at which a roller below x0 first touches a particle
-            dx = model.particle_pos[:, 0] - x0
-            reach = model.particle_pos[:, 1] - np.sqrt(
-                np.maximum((r + model.particle_radius) ** 2 - dx**2, 0.0))
-            ok = np.abs(dx) < r + model.particle_radius
-            return float(reach[ok].min()) if np.any(ok) else float(
-                np.min(model.particle_pos[:, 1] - model.particle_radius)) - r
-
-        return [
-            Roller("load", (0.0, top + r), r, (0.0, -self.rate), **kw),
-            Roller("support_left", (-span / 2, lowest(-span / 2)), r, **kw),
-            Roller("support_right", (span / 2, lowest(span / 2)), r, **kw),
-        ]
-
-    def measure(self, sim: Simulation, reactions: np.ndarray) -> dict:
-        load = -reactions[0, 1]
-        return {"disp_m": float(sim.bdisp_total[0]), "load_N": float(load),
-                "support_left_N": float(reactions[1, 1]),
-                "support_right_N": float(reactions[2, 1])}
-
-    def stop(self, history: list[dict]) -> str | None:
-        last = history[-1]
-        peak = max(row["load_N"] for row in history)
-        if peak > 0 and last["broken"] >= self.min_cracks and \
-                last["load_N"] < self.stop_fraction * peak and \
-                last["disp_m"] > history[int(np.argmax([r["load_N"] for r in history]))]["disp_m"]:
-            return "post_peak"
-        if last["disp_m"] >= self.max_disp:
-            return "max_displacement"
-        return None
-
-    def circles(self, model: Model) -> list[dict]:
-        radius, span, notch = self._geometry(model)
-        rc = 0.5 * self.circle_diameter
-        out = []
-        columns = [(f"c{k}", x) for k, x in enumerate(self.circle_columns)]
-        if self.support_columns:
-            columns += [("support_left", -span / 2), ("support_right", span / 2)]
-        for col, x in columns:
-            y = (notch if col.startswith("c") else 0.0) + rc
-            while math.hypot(x, y) + rc <= radius:
-                out.append({"id": len(out), "column": col, "x_m": x, "y_m": y, "radius_m": rc})
-                y += self.circle_diameter
-        return out
-
-
-@dataclass
 class RunResult:
     """What a run produced; ``history`` and ``cracks`` are DataFrames (docs/run-format.md)."""
 
@@ -187,14 +97,14 @@ def _checkpoint_path(checkpoint_dir) -> Path | None:
 def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, density_scale=1.0,
                    max_steps=10_000_000, record_every=200, circles=True, checkpoint_dir=None,
                    checkpoint_every=20_000, progress_every_s=10.0, out_dir=None,
-                   specimen=None) -> RunResult:
+                   specimen=None, quasi_static_tolerance=0.02) -> RunResult:
     """Run ``experiment`` on ``model`` until its stop rule fires or ``max_steps``.
 
     Parameters
     ----------
     model : Model
     experiment : object
-        See the module docstring (e.g. :class:`SCBExperiment`).
+        See the module docstring (e.g. :class:`egbm.experiments.scb.SCBExperiment`).
     dt_safety, damping, density_scale : float
         Time-step safety factor (<= 1), local damping alpha, uniform mass scaling.
     max_steps, record_every : int
@@ -207,6 +117,10 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
         multiple of ``record_every``); an existing checkpoint is resumed from.
     out_dir : path, optional
         If given, the run files of docs/run-format.md are written there at the end.
+    specimen : str, optional
+        Specimen id for the summary (default: the model's).
+    quasi_static_tolerance : float
+        Relative load/support-sum difference at the peak accepted as quasi-static.
 
     Returns
     -------
@@ -219,6 +133,8 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
     sim = Simulation(model, boundaries, damping=damping, dt_safety=dt_safety,
                      density_scale=density_scale)
     sim.bdisp_total = np.zeros(len(boundaries))
+    if hasattr(experiment, "prepare"):
+        experiment.prepare(sim)
     circle_list = experiment.circles(model) if circles else []
     history: list[dict] = []
     cracks: list[dict] = []
@@ -233,19 +149,21 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
         tables = json.loads(str(state["tables_json"]))
         history, cracks, circle_rows = tables["history"], tables["cracks"], tables["circles"]
         logger.info("resumed from %s at step %d", ck_path, sim.step)
-    loads = {row["step"]: row["load_N"] for row in history}
+    step_load_of = getattr(experiment, "step_load", None) or _default_step_load
     stop_reason = None if not history else experiment.stop(history)
     last_progress = time.perf_counter()
     steps_at_start = sim.step
     while stop_reason is None and sim.step < max_steps:
         n = min(record_every, max_steps - sim.step)
+        if hasattr(experiment, "control"):
+            experiment.control(sim, history, n)
         step0 = sim.step
         disp_before = sim.bdisp_total.copy()
         react = sim.run(n)
         speeds = np.hypot(sim.bpar[:, K.BP_VX], sim.bpar[:, K.BP_VY])
         sim.bdisp_total = disp_before + speeds * n * sim.dt
         row = {"step": sim.step, "time_s": sim.time}
-        row.update(experiment.measure(sim, react[-1]))
+        row.update(experiment.measure(sim, react))
         row.setdefault("support_left_N", float("nan"))
         row.setdefault("support_right_N", float("nan"))
         e = sim.energies()
@@ -253,8 +171,7 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
                    friction_J=e["friction"], damping_J=e["damping"],
                    boundary_work_J=e["boundary_work"], bond_break_J=e["bond_break"])
         history.append(row)
-        loads[sim.step] = row["load_N"]
-        step_load = (-react[:, 0, 1]) if react.shape[1] else np.zeros(n)
+        step_load = step_load_of(react) if react.shape[1] else np.zeros(n)
         new = sim.breaks_since(step0)
         for crack in sim.crack_rows(new, lambda s, sl=step_load, s0=step0: sl[s - s0]):
             crack["time_s"] = crack["step"] * sim.dt
@@ -275,7 +192,8 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
     if stop_reason is None:
         stop_reason = "max_steps"
     wall = time.perf_counter() - t_start
-    hist = pd.DataFrame(history, columns=HISTORY_COLUMNS)
+    extra_columns = [k for k in (history[0] if history else {}) if k not in HISTORY_COLUMNS]
+    hist = pd.DataFrame(history, columns=HISTORY_COLUMNS + extra_columns)
     crack_df = pd.DataFrame(cracks, columns=CRACK_COLUMNS)
     circ_df = pd.DataFrame(circle_rows, columns=["step", "time_s", "circle", "sxx_Pa",
                                                  "syy_Pa", "sxy_Pa"])
@@ -283,10 +201,10 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
     peak = hist.iloc[ipk] if len(hist) else None
     quasi = {}
     if peak is not None and not math.isnan(peak["support_left_N"]):
-        sup = float(peak["support_left_N"] + peak["support_right_N"])
-        quasi = {"load_N": float(peak["load_N"]), "support_sum_N": sup,
-                 "rel_diff": abs(float(peak["load_N"]) - sup) / max(abs(float(peak["load_N"])),
-                                                                    1e-300)}
+        quasi = quasi_static_difference(float(peak["load_N"]), float(peak["support_left_N"]),
+                                        float(peak["support_right_N"]),
+                                        tolerance=quasi_static_tolerance)
+        quasi.update(step=int(peak["step"]), window_steps=int(record_every))
     summary = {
         "experiment": experiment.name, "specimen": specimen or model.meta.get("specimen"),
         "particles": model.n_particles, "contacts": model.n_contacts, "dt_s": sim.dt,
@@ -300,12 +218,45 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
                          max_steps=max_steps),
         "provenance": provenance(None, model=model.source),
     }
+    if hasattr(experiment, "summarise") and len(hist):
+        summary.update(experiment.summarise(hist, sim))
     result = RunResult(hist, crack_df, circ_df, summary, sim)
     if out_dir is not None:
         write_run(out_dir, result, circle_list)
     if ck_path is not None and ck_path.exists():
         ck_path.unlink()
     return result
+
+
+def _default_step_load(reactions: np.ndarray) -> np.ndarray:
+    return -reactions[:, 0, 1]
+
+
+def quasi_static_difference(load: float, support_left: float, support_right: float, *,
+                            tolerance: float = 0.02) -> dict:
+    """Relative difference between the load and the sum of the support reactions.
+
+    In static equilibrium (no body forces) the loading-roller reaction P equals the sum of the
+    two vertical support reactions; the difference is the specimen's net inertial force.
+
+    Parameters
+    ----------
+    load, support_left, support_right : float
+        P and the two vertical support reactions [N], all positive in compression (window
+        averages in a run).
+    tolerance : float
+        Accepted relative difference.
+
+    Returns
+    -------
+    dict
+        ``load_N``, ``support_sum_N``, ``rel_diff`` = |P - (S_l + S_r)| / |P| (inf if P = 0),
+        ``tolerance``, ``passed``.
+    """
+    support = float(support_left) + float(support_right)
+    rel = abs(float(load) - support) / abs(float(load)) if load != 0 else math.inf
+    return {"load_N": float(load), "support_sum_N": support, "rel_diff": rel,
+            "tolerance": float(tolerance), "passed": bool(rel <= tolerance)}
 
 
 def _write_checkpoint(path: Path, sim: Simulation, history, cracks, circle_rows) -> None:

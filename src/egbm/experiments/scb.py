@@ -1,0 +1,274 @@
+"""The semi-circular bend (SCB) test of paper Figure 10 and Table 3.
+
+Two fixed support rollers at (+-s/2, below the flat edge), a loading roller on top at x = 0
+moving down. The loading protocol (all knobs are settings, see :class:`SCBExperiment`):
+
+1. the roller velocity ramps smoothly (half cosine) from 0 to ``fast_rate`` (or ``rate`` when
+   there is no fast phase) over ``ramp_transits`` wave transit times, so that the start does
+   not hit the specimen with a velocity step;
+2. optionally a fast elastic phase at ``fast_rate``, left when the (window-averaged) load
+   reaches ``switch_fraction`` x ``peak_estimate`` or when the first bond breaks
+   (``switch_at``); the velocity then ramps down to ``rate`` over ``ramp_transits`` transits;
+3. loading at ``rate`` until the stop rule: load below ``stop_fraction`` x P_max after the
+   peak (with at least ``min_cracks`` breaks), or ``max_disp`` of roller travel.
+
+The wave transit time T_wave = 2R / c, with c = sqrt(E* / rho) from the particle-area-weighted
+contact modulus and (scaled) density, is an estimate: the bonded packing's longitudinal wave
+speed is a little lower, so T_wave is a lower bound.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from egbm.dem import kernels as K
+from egbm.dem.engine import Roller, Simulation
+from egbm.dem.model_file import Model
+
+
+def smooth_step(u: float) -> float:
+    """Half-cosine ramp: 0 at u <= 0, 1 at u >= 1, zero slope at both ends."""
+    if u <= 0.0:
+        return 0.0
+    if u >= 1.0:
+        return 1.0
+    return 0.5 - 0.5 * math.cos(math.pi * u)
+
+
+def wave_transit_time(model: Model, *, length: float, density_scale: float = 1.0) -> float:
+    """Estimated longitudinal wave transit time [s] over ``length`` [m] of the packing.
+
+    c = sqrt(E* / (f rho)) with E* the particle-area-weighted contact modulus of the particles'
+    minerals and rho their area-weighted density; f the uniform density scale.
+    """
+    area = model.particle_radius ** 2
+    emod = model.mineral_emod[model.particle_mineral.astype(int)]
+    e_mean = float(np.sum(area * emod) / np.sum(area))
+    rho = float(np.sum(area * model.particle_density) / np.sum(area)) * density_scale
+    return length / math.sqrt(e_mean / rho)
+
+
+def post_peak_stop(history: list[dict], *, stop_fraction: float, min_cracks: int,
+                   max_disp: float) -> str | None:
+    """The SCB/UCS stop rule on the rows recorded so far.
+
+    ``"post_peak"`` once the last load is below ``stop_fraction`` x the highest load so far, at a
+    larger displacement than the peak's and with at least ``min_cracks`` breaks;
+    ``"max_displacement"`` once ``disp_m`` >= ``max_disp`` [m]; otherwise None.
+    """
+    last = history[-1]
+    loads = [row["load_N"] for row in history]
+    ipk = int(np.argmax(loads))
+    peak = loads[ipk]
+    if peak > 0 and last["broken"] >= min_cracks and last["load_N"] < stop_fraction * peak \
+            and last["disp_m"] > history[ipk]["disp_m"]:
+        return "post_peak"
+    if last["disp_m"] >= max_disp:
+        return "max_displacement"
+    return None
+
+
+@dataclass
+class SCBExperiment:
+    """Semi-circular bend test (SI units).
+
+    Parameters
+    ----------
+    rate : float
+        Loading-roller velocity of the (final) loading phase [m/s].
+    fast_rate : float, optional
+        Velocity of the fast elastic phase [m/s]; None: no fast phase.
+    switch_at : {"crack", "load"}
+        Leave the fast phase at the first bond break, or when the load reaches
+        ``switch_fraction`` x ``peak_estimate``.
+    switch_fraction : float
+        Fraction of ``peak_estimate`` at which the fast phase ends (``switch_at="load"``).
+    peak_estimate : float, optional
+        Estimated P_max [N] (e.g. from a previous run or the K_IC target); needed for
+        ``switch_at="load"``.
+    ramp_transits : float
+        Length of the velocity ramps (start, and fast-to-slow) in wave transit times
+        (2R / c); 0: velocity steps (the old behaviour).
+    stop_fraction : float
+        Stop when the load has fallen below this fraction of P_max after the peak.
+    max_disp : float
+        Hard stop on roller travel [m].
+    min_cracks : int
+        Breaks needed before the post-peak rule may fire.
+    roller_radius, roller_emod, roller_kratio, roller_mu : float
+        Rollers: radius [m], contact modulus E* [Pa], k_n/k_s, friction.
+    radius, span, notch : float, optional
+        R, s, a [m]; default from the model's ``meta_json.geometry``.
+    circle_diameter : float
+        Measurement-circle diameter [m] (Figure 16: 1.25 mm).
+    circle_columns : tuple of float
+        x [m] of the circle columns from the notch tip to the top.
+    support_columns : bool
+        Two more columns above the supports, from the flat edge up.
+    """
+
+    rate: float = 0.05
+    fast_rate: float | None = None
+    switch_at: str = "crack"
+    switch_fraction: float = 0.6
+    peak_estimate: float | None = None
+    ramp_transits: float = 0.0
+    stop_fraction: float = 0.7
+    max_disp: float = 0.5e-3
+    min_cracks: int = 1
+    roller_radius: float = 2.5e-3
+    roller_emod: float = 64e9
+    roller_kratio: float = 1.0
+    roller_mu: float = 0.0
+    radius: float | None = None
+    span: float | None = None
+    notch: float | None = None
+    circle_diameter: float = 1.25e-3
+    circle_columns: tuple = (-1.25e-3, 0.0, 1.25e-3)
+    support_columns: bool = True
+    name: str = "scb"
+
+    def __post_init__(self):
+        if not self.rate > 0:
+            raise ValueError(f"scb: rate must be > 0 m/s, got {self.rate}")
+        if self.fast_rate is not None and not self.fast_rate > 0:
+            raise ValueError(f"scb: fast_rate must be > 0 m/s or None, got {self.fast_rate}")
+        if self.switch_at not in ("crack", "load"):
+            raise ValueError(f"scb: switch_at must be 'crack' or 'load', got {self.switch_at!r}")
+        if self.fast_rate is not None and self.switch_at == "load" and not (
+                self.peak_estimate and self.peak_estimate > 0 and 0 < self.switch_fraction < 1):
+            raise ValueError("scb: switch_at='load' needs peak_estimate > 0 N and "
+                             f"0 < switch_fraction < 1 (got {self.peak_estimate}, "
+                             f"{self.switch_fraction})")
+        if not 0 < self.stop_fraction < 1:
+            raise ValueError(f"scb: stop_fraction must lie in (0, 1), got {self.stop_fraction}")
+        if self.ramp_transits < 0:
+            raise ValueError(f"scb: ramp_transits must be >= 0, got {self.ramp_transits}")
+        self.circle_columns = tuple(self.circle_columns)
+        self._t_wave = None
+
+    # ------------------------------------------------------------------ geometry
+    def geometry(self, model: Model) -> tuple[float, float, float]:
+        """(R, s, a) [m] from the settings or the model's ``meta_json.geometry``."""
+        geo = model.meta.get("geometry", {})
+        radius = self.radius if self.radius is not None else geo.get("radius_m")
+        span = self.span if self.span is not None else geo.get("span_m")
+        notch = self.notch if self.notch is not None else geo.get("notch_length_m", 0.0)
+        if radius is None or span is None:
+            raise ValueError(f"{model.source}: SCB needs meta_json.geometry.radius_m and span_m "
+                             "(or pass radius= and span=)")
+        if not 0 < span < 2 * radius:
+            raise ValueError(f"SCB span {span} m must lie in (0, 2R = {2 * radius} m)")
+        return float(radius), float(span), float(notch)
+
+    @property
+    def settings(self) -> dict:
+        out = {k: v for k, v in asdict(self).items() if not k.startswith("_")}
+        out["circle_columns"] = list(self.circle_columns)
+        return out
+
+    def boundaries(self, model: Model):
+        _, span, _ = self.geometry(model)
+        r = self.roller_radius
+        kw = dict(emod=self.roller_emod, kratio=self.roller_kratio, mu=self.roller_mu)
+        pos, rad = model.particle_pos, model.particle_radius
+
+        def highest(x0):  # centre height at which a roller above x0 first touches a particle
+            dx = pos[:, 0] - x0
+            ok = np.abs(dx) < r + rad
+            reach = pos[ok, 1] + np.sqrt(np.maximum((r + rad[ok]) ** 2 - dx[ok] ** 2, 0.0))
+            return float(reach.max()) if reach.size else float(np.max(pos[:, 1] + rad)) + r
+
+        def lowest(x0):  # centre height at which a roller below x0 first touches a particle
+            dx = pos[:, 0] - x0
+            ok = np.abs(dx) < r + rad
+            reach = pos[ok, 1] - np.sqrt(np.maximum((r + rad[ok]) ** 2 - dx[ok] ** 2, 0.0))
+            return float(reach.min()) if reach.size else float(np.min(pos[:, 1] - rad)) - r
+
+        v0 = 0.0 if self.ramp_transits > 0 else self._phase_rates()[0]
+        return [
+            Roller("load", (0.0, highest(0.0)), r, (0.0, -v0), **kw),
+            Roller("support_left", (-span / 2, lowest(-span / 2)), r, **kw),
+            Roller("support_right", (span / 2, lowest(span / 2)), r, **kw),
+        ]
+
+    # ------------------------------------------------------------------ protocol
+    def _phase_rates(self) -> tuple[float, float]:
+        first = self.fast_rate if self.fast_rate is not None else self.rate
+        return first, self.rate
+
+    def prepare(self, sim: Simulation) -> None:
+        radius, _, _ = self.geometry(sim.model)
+        self._t_wave = wave_transit_time(sim.model, length=2 * radius,
+                                         density_scale=sim.density_scale)
+
+    def switch_time(self, history: list[dict]) -> float | None:
+        """Time [s] of the first record at which the fast phase ends (None: not yet/never)."""
+        if self.fast_rate is None:
+            return None
+        for row in history:
+            if self.switch_at == "crack" and row["broken"] >= 1:
+                return row["time_s"]
+            if self.switch_at == "load" and row["load_N"] >= self.switch_fraction * \
+                    self.peak_estimate:
+                return row["time_s"]
+        return None
+
+    def velocity(self, t: float, t_switch: float | None) -> float:
+        """Loading-roller speed [m/s] at time t [s] given the switch time."""
+        first, final = self._phase_rates()
+        ramp = self.ramp_transits * (self._t_wave or 0.0)
+        v = first * (smooth_step(t / ramp) if ramp > 0 else 1.0)
+        if t_switch is not None and t >= t_switch:
+            u = (t - t_switch) / ramp if ramp > 0 else 1.0
+            v = v + (final - v) * smooth_step(u)
+        return v
+
+    def control(self, sim: Simulation, history: list[dict], nsteps: int) -> None:
+        """Set the roller speed for the coming window: the schedule at the window's middle."""
+        t_switch = self.switch_time(history)
+        t_mid = sim.time + 0.5 * sim.dt * nsteps
+        sim.set_boundary_velocity("load", (0.0, -self.velocity(t_mid, t_switch)))
+
+    # ------------------------------------------------------------------ records
+    def measure(self, sim: Simulation, reactions: np.ndarray) -> dict:
+        """Window means of the vertical reactions: load (on the loading roller, positive
+        pushing down) and the two supports (positive upward)."""
+        mean = reactions.mean(axis=0)
+        return {"disp_m": float(sim.bdisp_total[0]), "load_N": float(-mean[0, 1]),
+                "support_left_N": float(mean[1, 1]), "support_right_N": float(mean[2, 1]),
+                "velocity_m_s": float(-sim.bpar[0, K.BP_VY])}
+
+    def step_load(self, reactions: np.ndarray) -> np.ndarray:
+        return -reactions[:, 0, 1]
+
+    def stop(self, history: list[dict]) -> str | None:
+        return post_peak_stop(history, stop_fraction=self.stop_fraction,
+                              min_cracks=self.min_cracks, max_disp=self.max_disp)
+
+    def summarise(self, history, sim: Simulation) -> dict:
+        t_switch = self.switch_time(history.to_dict("records"))
+        ipk = int(history["load_N"].idxmax())
+        t_peak = float(history["time_s"].iloc[ipk])
+        t_wave = self._t_wave or float("nan")
+        return {"protocol": {"wave_transit_s": t_wave, "switch_time_s": t_switch,
+                             "time_to_peak_s": t_peak,
+                             "time_to_peak_over_transit": t_peak / t_wave,
+                             "velocity_at_peak_m_s": float(history["velocity_m_s"].iloc[ipk])}}
+
+    def circles(self, model: Model) -> list[dict]:
+        radius, span, notch = self.geometry(model)
+        rc = 0.5 * self.circle_diameter
+        out = []
+        columns = [(f"c{k}", x) for k, x in enumerate(self.circle_columns)]
+        if self.support_columns:
+            columns += [("support_left", -span / 2), ("support_right", span / 2)]
+        for col, x in columns:
+            y = (notch if col.startswith("c") else 0.0) + rc
+            while math.hypot(x, y) + rc <= radius:
+                out.append({"id": len(out), "column": col, "x_m": x, "y_m": y, "radius_m": rc})
+                y += self.circle_diameter
+        return out
