@@ -1,0 +1,56 @@
+"""The workflow's job lists: the whole study, subsets, and a specimen added by one sheet row."""
+
+import json
+
+import pytest
+
+from wfhelpers import job_counts, make_workdir, snakemake
+
+pytestmark = [pytest.mark.workflow, pytest.mark.xdist_group("workflow")]
+
+
+def dry_run(work, *args):
+    result = snakemake(work, "-n", "-F", "-c2", *args)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    return job_counts(result.stdout)
+
+
+def test_default_config_lists_the_whole_study(workdir):
+    counts = dry_run(workdir)
+    assert counts["build_egbm"] == 16
+    assert counts["build_vgbm"] == 3
+    assert counts["packing"] == 1
+    assert counts["segment_photo"] == 4
+    # 19 main runs + 10 DFN-off reruns + the alpha sweep (3 specimens x 2 alphas besides 0.8)
+    assert counts["simulate_scb"] == 19 + 10 + 6
+    assert counts["analyse_run"] == 35
+    assert counts["model_variant"] == 10 + 6
+    for rule in ("table_runs", "table_ablation", "table_alpha_sweep", "table_classification",
+                 "table_groups", "figure12", "figure13", "figure14", "figure15", "figure16",
+                 "figure17", "figure18", "figure19", "figure20", "thinsection_stats"):
+        assert counts[rule] == 1, rule
+
+
+def test_ablation_subset_reruns_only_chosen_dfn_off_runs(workdir):
+    override = json.dumps({"dfn_off": ["EGBM-5", "EGBM-14"]})
+    counts = dry_run(workdir, "ablation", "--config", f"ablation={override}")
+    assert counts["simulate_scb"] == 2
+    assert counts["model_variant"] == 2
+    assert "build_vgbm" not in counts  # only the two chosen EGBMs are built
+    assert counts["build_egbm"] == 2
+
+
+def test_one_sheet_row_adds_a_specimen_to_every_stage(tmp_path):
+    base = make_workdir(tmp_path / "base")
+    rows = (base / "config" / "specimens.tsv").read_text().splitlines()[1:]
+    work = make_workdir(tmp_path / "extra", rows + ["EGBM-17\timage\tgranite-2\t60\t84\t180\t"])
+    counts = dry_run(work)
+    assert counts["build_egbm"] == 17
+    assert counts["simulate_scb"] == 36
+    assert counts["analyse_run"] == 36
+
+
+def test_bad_config_stops_before_any_job(workdir):
+    result = snakemake(workdir, "-n", "-c1", "--config", "dem={'damping': 'strong'}")
+    assert result.returncode != 0
+    assert "dem.damping" in result.stdout + result.stderr
