@@ -5,6 +5,11 @@
 #   scripts/slurm/start_cluster.sh          # installs slurm-wlm + munge if missing, starts daemons
 #   source "${EGBM_SLURM_DIR:-/tmp/egbm-slurm}/env.sh"   # sets SLURM_CONF for sbatch/squeue/...
 #   scripts/slurm/stop_cluster.sh           # stops the daemons and removes the state directory
+#   scripts/slurm/start_cluster.sh --install-only   # only install the packages (needs the registry)
+#
+# The daemons listen on all interfaces of the network namespace they start in (Slurm has no
+# bind-address setting) and talk over 127.0.0.1 only; tests/slurm/run_slurm_test.sh starts them
+# in a private network namespace whose only interface is loopback.
 #
 # Everything the cluster writes (config, munge key and socket, spool, state, logs) lives under
 # EGBM_SLURM_DIR; the only file outside it is the link /etc/slurm/slurm.conf -> that config
@@ -28,10 +33,6 @@ log() { printf '[start_cluster %(%H:%M:%S)T] %s\n' -1 "$*" >&2; }
 
 if [[ "$(id -u)" != 0 ]]; then
     echo "start_cluster.sh must run as root (it installs packages and runs slurmd)" >&2
-    exit 2
-fi
-if [[ -e "$state_dir/env.sh" ]]; then
-    echo "a cluster already seems to run from $state_dir; run scripts/slurm/stop_cluster.sh first" >&2
     exit 2
 fi
 
@@ -59,7 +60,14 @@ if ! command -v slurmctld >/dev/null || ! command -v slurmd >/dev/null \
     || ! command -v sbatch >/dev/null || ! command -v munged >/dev/null; then
     install_packages
 fi
+if [[ "${1:-}" == --install-only ]]; then
+    exit 0
+fi
 
+if [[ -e "$state_dir/env.sh" ]]; then
+    echo "a cluster already seems to run from $state_dir; run scripts/slurm/stop_cluster.sh first" >&2
+    exit 2
+fi
 for port in "$ctld_port" "$slurmd_port"; do
     if (exec 3<>"/dev/tcp/127.0.0.1/$port") 2>/dev/null; then
         echo "port $port on 127.0.0.1 is already in use; set EGBM_SLURM_CTLD_PORT/" \

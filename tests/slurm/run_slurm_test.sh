@@ -53,18 +53,58 @@ case "$mode" in
 esac
 [[ -x "$snakemake" ]] || { echo "no snakemake at $snakemake (run 'make venv')" >&2; exit 2; }
 
-# The executor plugin is an optional extra with its own hashed lock (a superset of
-# environment.lock with identical pins, so this changes nothing else in the venv).
-if ! "$python" -c "import snakemake_executor_plugin_slurm" 2>/dev/null; then
-    log "installing the Slurm executor plugin from environment-slurm.lock"
-    "$python" -m pip install --quiet --require-hashes -r "$repo/environment-slurm.lock"
+if [[ -z "${EGBM_SLURM_IN_NETNS:-}" ]]; then
+    # Installs need the package registries, so they happen before leaving the network.
+    # The executor plugin is an optional extra with its own hashed lock (a superset of
+    # environment.lock with identical pins, so this changes nothing else in the venv).
+    if ! "$python" -c "import snakemake_executor_plugin_slurm" 2>/dev/null; then
+        log "installing the Slurm executor plugin from environment-slurm.lock"
+        "$python" -m pip install --quiet --require-hashes -r "$repo/environment-slurm.lock"
+    fi
+    "$repo/scripts/slurm/start_cluster.sh" --install-only
+    # The rest runs in a private network namespace whose only interface is loopback: the
+    # daemons (which listen on every interface) are unreachable from outside, their ports
+    # cannot clash with anything on the machine, and no traffic can leave it.
+    if command -v unshare >/dev/null && command -v ip >/dev/null \
+        && unshare --net true 2>/dev/null; then
+        exec unshare --net -- env EGBM_SLURM_IN_NETNS=1 bash "$0" "$mode" "${targets[@]}"
+    fi
+    log "no private network namespace here; the daemons are used over 127.0.0.1 only"
+elif [[ "$EGBM_SLURM_IN_NETNS" == 1 ]]; then
+    ip link set lo up
+    # Slurm looks its listen address up with AI_ADDRCONFIG, which ignores 127.0.0.1; a second
+    # address in the loopback range satisfies it (still nothing but loopback in here).
+    ip addr add 127.0.0.2/8 dev lo
+    EGBM_SLURM_IN_NETNS=2
+    log "in a private network namespace (loopback only)"
 fi
 
 scratch="$(mktemp -d /tmp/egbm-slurm-test.XXXXXX)"
 export EGBM_SLURM_DIR="$scratch/cluster"
 cluster_started=0
+child=""
+# Runs a command in DIR with its output in LOG, bounded by run_timeout. It runs in the
+# background so that a signal to this script is handled at once (bash defers traps while a
+# foreground command runs): finish() then stops it before stopping the cluster.
+run_bounded() {
+    local dir=$1 log_file=$2
+    shift 2
+    # setsid: its own process group, so that finish() can stop snakemake and all it started.
+    (cd "$dir" && exec setsid timeout "$run_timeout" "$@") >"$log_file" 2>&1 &
+    child=$!
+    local rc=0
+    wait "$child" || rc=$?
+    child=""
+    return $rc
+}
 finish() {
     local rc=$?
+    if [[ -n "$child" ]] && kill -0 "$child" 2>/dev/null; then
+        # Ask snakemake to stop (it cancels its Slurm jobs), then force its process group.
+        kill -TERM -- "-$child" 2>/dev/null || true
+        for _ in $(seq 30); do kill -0 -- "-$child" 2>/dev/null || break; sleep 0.5; done
+        kill -KILL -- "-$child" 2>/dev/null || true
+    fi
     if [[ $cluster_started == 1 ]]; then
         "$repo/scripts/slurm/stop_cluster.sh" || true
     fi
@@ -106,8 +146,8 @@ log "local run: snakemake -c2 ${config_args[*]} ${targets[*]}"
 t0=$SECONDS
 local_rc=0
 # Targets go first: --configfile takes any number of values and would swallow them.
-(cd "$scratch/local" && timeout "$run_timeout" "$snakemake" "${targets[@]}" -c2 \
-    "${config_args[@]}" >"$scratch/local.log" 2>&1) || local_rc=$?
+run_bounded "$scratch/local" "$scratch/local.log" \
+    "$snakemake" "${targets[@]}" -c2 "${config_args[@]}" || local_rc=$?
 t_local=$(( SECONDS - t0 ))
 if [[ $local_rc != 0 ]]; then
     tail -n 40 "$scratch/local.log" >&2
@@ -121,17 +161,15 @@ fi
 log "slurm run: snakemake --workflow-profile profiles/slurm ${config_args[*]} ${targets[*]}"
 t0=$SECONDS
 slurm_rc=0
-(cd "$scratch/slurm" && timeout "$run_timeout" "$snakemake" "${targets[@]}" --executor slurm \
-    --workflow-profile "$repo/profiles/slurm" \
+run_bounded "$scratch/slurm" "$scratch/slurm.log" \
+    "$snakemake" "${targets[@]}" --executor slurm --workflow-profile "$repo/profiles/slurm" \
     --slurm-status-command squeue --slurm-init-seconds-before-status-checks 3 \
-    --slurm-keep-successful-logs --latency-wait 5 \
-    "${config_args[@]}" >"$scratch/slurm.log" 2>&1) || slurm_rc=$?
+    --slurm-keep-successful-logs --latency-wait 5 "${config_args[@]}" || slurm_rc=$?
 t_slurm=$(( SECONDS - t0 ))
 if [[ $slurm_rc != 0 ]]; then
     tail -n 60 "$scratch/slurm.log" >&2
-    for f in "$scratch"/slurm/.snakemake/slurm_logs/*/*/*.log; do
-        [[ -f "$f" ]] && { echo "=== $f"; tail -n 20 "$f"; } >&2
-    done
+    find "$scratch/slurm/.snakemake/slurm_logs" -name '*.log' 2>/dev/null | sort | tail -n 5 \
+        | while read -r f; do { echo "=== $f"; tail -n 20 "$f"; } >&2; done
     log "slurm run failed (exit $slurm_rc)"
     exit 1
 fi
