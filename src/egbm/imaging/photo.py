@@ -20,6 +20,23 @@ def _png_bit_depth(path: Path) -> int | None:
     return None
 
 
+class _DeepImage(Exception):
+    def __init__(self, bits: int):
+        super().__init__(bits)
+        self.bits = bits
+
+
+def _tiff_bit_depth(im) -> int | None:
+    """Largest BitsPerSample of a TIFF (Pillow also narrows 16-bit RGB TIFFs to 8 bits)."""
+    tags = getattr(im, "tag_v2", None)
+    if tags is None:
+        return None
+    bits = tags.get(258)
+    if bits is None:
+        return None
+    return int(max(bits)) if isinstance(bits, tuple | list) else int(bits)
+
+
 def read_photo(path: str | os.PathLike) -> np.ndarray:
     """Read an 8-bit sRGB photograph.
 
@@ -51,12 +68,17 @@ def read_photo(path: str | os.PathLike) -> np.ndarray:
         raise ValueError(f"photo {path}: {depth}-bit PNG; expected {expected}")
     try:
         with Image.open(path) as im:
+            tiff_bits = _tiff_bit_depth(im)
+            if tiff_bits is not None and tiff_bits > 8:
+                raise _DeepImage(tiff_bits)
             im.load()
             mode = im.mode
             if mode == "P":
                 im = im.convert("RGBA" if "transparency" in im.info else "RGB")
                 mode = im.mode
             data = np.asarray(im)
+    except _DeepImage as exc:
+        raise ValueError(f"photo {path}: {exc.bits}-bit TIFF; expected {expected}") from None
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
         raise ValueError(f"photo {path}: unreadable or truncated image ({exc}); expected {expected}") \
             from exc
