@@ -32,6 +32,11 @@ DT_CRITICAL_COEFFICIENT = 0.35
 GENESIS_SECONDS_PER_PARTICLE = 4.0e-3
 #: Fraction of ideal speed-up each thread past the first adds (numba prange loops).
 PARALLEL_EFFICIENCY = 0.7
+#: Below this many particles the DEM runs its serial kernels whatever the thread count
+#: (docs/decisions/dem.md), so extra threads buy nothing.
+PARALLEL_MIN_PARTICLES = 4000
+#: Particles per thread below which another thread is not worth its share of the queue.
+PARTICLES_PER_THREAD = 3000
 #: Multiplier on the measured run time: boundary contacts, bond breaking, recording, checkpoints,
 #: slower or shared cluster cores.
 RUNTIME_SAFETY = 3.0
@@ -171,10 +176,21 @@ def dem_resources(*, n_particles: int, n_steps: int, threads: int = 1,
     _check_count("n_steps", n_steps)
     _check_count("threads", threads)
     _check_count("attempt", attempt)
-    speedup = 1 + PARALLEL_EFFICIENCY * (threads - 1)
+    speedup = 1 + PARALLEL_EFFICIENCY * (threads - 1) if n_particles >= PARALLEL_MIN_PARTICLES else 1
     seconds = RUNTIME_SAFETY * DEM_SECONDS_PER_PARTICLE_STEP * n_particles * n_steps / speedup
     mem_mb = BASE_MEMORY_MB + MEMORY_MB_PER_PARTICLE * n_particles
     return {"mem_mb": int(math.ceil(mem_mb * attempt)), "runtime": _minutes(seconds * attempt)}
+
+
+def dem_threads(*, n_particles: int, max_threads: int = 8) -> int:
+    """Threads worth asking for a DEM run of ``n_particles``: 1 below
+    :data:`PARALLEL_MIN_PARTICLES` (serial kernels), else one per :data:`PARTICLES_PER_THREAD`
+    particles, at most ``max_threads``."""
+    _check_count("n_particles", n_particles)
+    _check_count("max_threads", max_threads)
+    if n_particles < PARALLEL_MIN_PARTICLES:
+        return 1
+    return max(1, min(max_threads, n_particles // PARTICLES_PER_THREAD))
 
 
 def genesis_resources(*, n_particles: int, attempt: int = 1) -> dict[str, int]:
@@ -206,6 +222,19 @@ def scb_particle_count(config: Mapping) -> int:
         size_ratio=particles["size_ratio"])
 
 
+def _scb_particles(config: Mapping, model_path) -> int:
+    if model_path is not None and os.path.exists(model_path):
+        return model_particle_count(model_path)
+    return scb_particle_count(config)
+
+
+def scb_threads(config: Mapping, *, model_path: str | os.PathLike | None = None,
+                max_threads: int = 8) -> int:
+    """Threads for one SCB simulation (see :func:`dem_threads`), from the config (paper units)
+    or, when it exists, the model file."""
+    return dem_threads(n_particles=_scb_particles(config, model_path), max_threads=max_threads)
+
+
 def scb_resources(config: Mapping, *, model_path: str | os.PathLike | None = None,
                   threads: int = 1, attempt: int = 1) -> dict[str, int]:
     """Job size of one SCB simulation from the workflow config (paper units).
@@ -224,10 +253,7 @@ def scb_resources(config: Mapping, *, model_path: str | os.PathLike | None = Non
     dict
         ``{"mem_mb": int, "runtime": int}`` (MB, minutes).
     """
-    if model_path is not None and os.path.exists(model_path):
-        n_particles = model_particle_count(model_path)
-    else:
-        n_particles = scb_particle_count(config)
+    n_particles = _scb_particles(config, model_path)
     modulus, density = _stiffest_and_lightest(config)
     n_steps = dem_step_bound(
         r_min=config["particles"]["r_min_mm"] * 1e-3,

@@ -28,7 +28,8 @@ run_timeout="${EGBM_SLURM_RUN_TIMEOUT:-1800}"
 snakemake="${EGBM_SLURM_SNAKEMAKE:-$repo/.venv/bin/snakemake}"
 python="$(dirname "$snakemake")/python"
 # Rules call the `egbm` command of the same environment; Slurm jobs inherit PATH (--export=ALL).
-export PATH="$(dirname "$snakemake"):$PATH"
+PATH="$(dirname "$snakemake"):$PATH"
+export PATH
 export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$repo/.numba_cache}" MPLBACKEND="${MPLBACKEND:-Agg}"
 t_start=$SECONDS
 
@@ -97,6 +98,7 @@ run_bounded() {
     child=""
     return $rc
 }
+# shellcheck disable=SC2317  # called by the EXIT trap
 finish() {
     local rc=$?
     if [[ -n "$child" ]] && kill -0 "$child" 2>/dev/null; then
@@ -124,6 +126,7 @@ copy_workflow() {
     local dest=$1
     mkdir -p "$dest"
     if git -C "$source_dir" rev-parse --show-toplevel >/dev/null 2>&1; then
+        # shellcheck disable=SC2016  # the inner sh expands "$f"
         (cd "$source_dir" && git ls-files -z --cached --others --exclude-standard -- . \
             | xargs -0 -r sh -c 'for f; do [ -e "$f" ] && printf "%s\0" "$f"; done' _ \
             | tar --null -T - -cf -) | tar -C "$dest" -xf -

@@ -117,3 +117,15 @@ def test_paper_profile_needs_far_more_than_quick():
     p, q = cluster.scb_resources(paper, threads=4), cluster.scb_resources(quick, threads=4)
     assert p["runtime"] > q["runtime"] and p["mem_mb"] > q["mem_mb"]
     assert cluster.packing_resources(paper)["mem_mb"] > cluster.packing_resources(quick)["mem_mb"]
+
+
+def test_threads_only_where_the_parallel_kernels_run():
+    assert cluster.dem_threads(n_particles=cluster.PARALLEL_MIN_PARTICLES - 1) == 1
+    assert cluster.dem_threads(n_particles=14_000) == 4
+    assert cluster.dem_threads(n_particles=1_000_000, max_threads=6) == 6
+    small_1 = cluster.dem_resources(n_particles=1_000, n_steps=10_000_000, threads=1)
+    small_4 = cluster.dem_resources(n_particles=1_000, n_steps=10_000_000, threads=4)
+    assert small_1 == small_4  # serial kernels: more threads do not shorten the run
+    quick = load_config("config/config.yaml", "config/profiles/quick.yaml")
+    paper = load_config("config/config.yaml")
+    assert cluster.scb_threads(quick) == 1 and cluster.scb_threads(paper) == 4
