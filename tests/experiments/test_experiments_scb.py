@@ -1,0 +1,102 @@
+"""SCB set-up geometry, stop rule, quasi-static check, protocol and a tiny end-to-end run."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from egbm.dem.driver import quasi_static_difference, run_simulation
+from egbm.dem.model_file import load_model
+from egbm.experiments import get_experiment
+from egbm.experiments.scb import SCBExperiment, post_peak_stop, smooth_step
+
+
+def test_rollers_sit_at_the_span_and_touch(small_model):
+    exp = SCBExperiment(roller_radius=2e-3)
+    load, left, right = exp.boundaries(small_model)
+    pos, rad = small_model.particle_pos, small_model.particle_radius
+    span = small_model.meta["geometry"]["span_m"]
+    assert left.point[0] == pytest.approx(-span / 2) and right.point[0] == pytest.approx(span / 2)
+    assert load.point[0] == 0.0
+    assert load.point[1] > pos[:, 1].max() and left.point[1] < 0 and right.point[1] < 0
+    for roller in (load, left, right):
+        gap = np.hypot(pos[:, 0] - roller.point[0], pos[:, 1] - roller.point[1]) - rad \
+            - roller.radius
+        assert gap.min() == pytest.approx(0.0, abs=1e-12)  # touching, no overlap
+
+
+def _rows(loads, disps=None, broken=None):
+    disps = np.arange(len(loads)) if disps is None else disps
+    broken = [5] * len(loads) if broken is None else broken
+    return [{"load_N": float(p), "disp_m": float(d), "broken": b}
+            for p, d, b in zip(loads, disps, broken)]
+
+
+def test_stop_rule_fires_after_the_peak_only():
+    loads = [0, 10, 20, 30, 25, 22, 20.9]
+    assert post_peak_stop(_rows(loads[:6]), stop_fraction=0.7, min_cracks=1, max_disp=1e9) is None
+    assert post_peak_stop(_rows(loads), stop_fraction=0.7, min_cracks=1,
+                          max_disp=1e9) == "post_peak"
+    # not before min_cracks breaks (a contact transient is not the peak)
+    assert post_peak_stop(_rows(loads, broken=[0] * 7), stop_fraction=0.7, min_cracks=1,
+                          max_disp=1e9) is None
+    assert post_peak_stop(_rows([0, 1, 2]), stop_fraction=0.7, min_cracks=1,
+                          max_disp=2) == "max_displacement"
+
+
+def test_quasi_static_difference_formula():
+    out = quasi_static_difference(100.0, 49.0, 50.0, tolerance=0.02)
+    assert out["support_sum_N"] == pytest.approx(99.0)
+    assert out["rel_diff"] == pytest.approx(0.01) and out["passed"]
+    out = quasi_static_difference(100.0, 40.0, 40.0, tolerance=0.02)
+    assert out["rel_diff"] == pytest.approx(0.2) and not out["passed"]
+
+
+def test_measure_averages_the_window(small_model):
+    exp = SCBExperiment()
+
+    class FakeSim:
+        bdisp_total = np.array([1e-6, 0, 0])
+        bpar = np.zeros((3, 16))
+
+    react = np.zeros((4, 3, 2))
+    react[:, 0, 1] = [-10, -30, -10, -30]  # the roller pushes down: load 20 N on average
+    react[:, 1, 1] = [5, 15, 5, 15]
+    react[:, 2, 1] = 10
+    row = exp.measure(FakeSim(), react)
+    assert row["load_N"] == pytest.approx(20) and row["support_left_N"] == pytest.approx(10)
+    assert row["support_right_N"] == pytest.approx(10)
+
+
+def test_velocity_schedule_ramps_and_switches():
+    exp = SCBExperiment(rate=0.05, fast_rate=0.5, ramp_transits=2.0)
+    exp._t_wave = 1e-5
+    assert exp.velocity(0.0, None) == 0.0
+    assert exp.velocity(1e-5, None) == pytest.approx(0.25)  # half way up the ramp
+    assert exp.velocity(5e-5, None) == pytest.approx(0.5)
+    assert exp.velocity(5e-5, 4e-5) == pytest.approx(0.5 + (0.05 - 0.5) * smooth_step(0.5))
+    assert exp.velocity(1e-4, 4e-5) == pytest.approx(0.05)
+    with pytest.raises(ValueError, match="peak_estimate"):
+        SCBExperiment(fast_rate=0.5, switch_at="load")
+    with pytest.raises(ValueError, match="unknown experiment"):
+        get_experiment("brazilian")
+
+
+def test_tiny_scb_run_writes_every_file(small_model_path, tmp_path):
+    model = load_model(small_model_path)
+    exp = get_experiment("scb", rate=0.5, ramp_transits=1.0, roller_radius=2e-3,
+                         max_disp=4e-6)
+    res = run_simulation(model, exp, record_every=20, out_dir=tmp_path / "run", max_steps=3000)
+    names = {"history.csv", "cracks.csv", "circles.csv", "circles.json", "summary.json",
+             "final_state.npz"}
+    assert names <= {p.name for p in (tmp_path / "run").iterdir()}
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["stop_reason"] in ("max_displacement", "post_peak", "max_steps")
+    qs = summary["quasi_static"]
+    assert set(qs) >= {"load_N", "support_sum_N", "rel_diff", "passed", "window_steps"}
+    assert summary["peak_load_N"] > 0
+    hist = res.history
+    assert hist["velocity_m_s"].iloc[0] < 0.5 * hist["velocity_m_s"].max()  # ramped start
+    assert np.all(np.diff(hist["disp_m"]) >= 0)

@@ -1,0 +1,112 @@
+"""UCS stress/strain and modulus fit; calibration search and model scaling."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+
+from egbm.experiments.calibration import (
+    before_after_table,
+    calibrate,
+    params_to_config,
+    scale_model,
+    scale_params,
+    secant_search,
+)
+from egbm.experiments.ucs import (
+    UCSExperiment,
+    random_voronoi_grains,
+    stress_strain,
+    ucs_and_modulus,
+)
+from egbm.specimen.params import params_from_config, table_a1
+
+
+def test_stress_strain_conversion():
+    stress, strain = stress_strain([5e6], [1e-4], width=0.05, height=0.1, thickness=1.0)
+    assert stress[0] == pytest.approx(1e8) and strain[0] == pytest.approx(1e-3)
+    with pytest.raises(ValueError):
+        stress_strain([1.0], [1.0], width=0.0, height=0.1)
+
+
+def test_modulus_fit_on_a_synthetic_curve():
+    e_true, ucs = 40e9, 150e6
+    strain = np.linspace(0, 6e-3, 400)
+    seat = 2e-4  # seating offset: stress starts late
+    lin = e_true * np.maximum(strain - seat, 0.0)
+    knee = 0.6 * ucs  # linear up to 60 % of UCS, then a parabola to the peak, then a drop
+    e_knee = seat + knee / e_true
+    e_peak = e_knee + 2 * (ucs - knee) / e_true  # slope continuous at the knee
+    u = np.clip((strain - e_knee) / (e_peak - e_knee), 0, 1)
+    stress = np.where(strain < e_knee, lin, knee + (ucs - knee) * (2 * u - u**2))
+    stress[strain > e_peak + 2e-4] = 0.5 * ucs
+    out = ucs_and_modulus(stress, strain)
+    assert out["ucs_Pa"] == pytest.approx(stress.max())
+    assert out["youngs_modulus_Pa"] == pytest.approx(e_true, rel=1e-6)
+    assert out["secant_modulus_Pa"] == pytest.approx(e_true, rel=0.02)
+
+
+def test_ucs_platens_enclose_the_specimen(small_model):
+    exp = UCSExperiment(rate=0.2)
+    top, bottom = exp.boundaries(small_model)
+    p, r = small_model.particle_pos, small_model.particle_radius
+    assert top.point[1] == pytest.approx((p[:, 1] + r).max())
+    assert bottom.point[1] == pytest.approx((p[:, 1] - r).min())
+    assert top.velocity[1] < 0 < bottom.velocity[1]
+
+
+def test_random_grains_follow_the_composition():
+    rng = np.random.default_rng(0)
+    pos = np.column_stack([rng.uniform(-0.025, 0.025, 20000), rng.uniform(0, 0.1, 20000)])
+    g = random_voronoi_grains(pos, np.full(20000, 1e-4), width=0.05, height=0.1,
+                              grain_diameter=2e-3, composition={"quartz": 60, "biotite": 40},
+                              seed=1)
+    share = np.mean(g["cell_mineral"] == 1)
+    assert 0.55 < share < 0.65 and set(np.unique(g["mineral"])) == {1, 4}
+    again = random_voronoi_grains(pos, np.full(20000, 1e-4), width=0.05, height=0.1,
+                                  grain_diameter=2e-3, composition={"quartz": 60, "biotite": 40},
+                                  seed=1)
+    assert np.array_equal(g["grain"], again["grain"])
+
+
+def test_secant_search_converges_on_a_mocked_toughness():
+    calls = []
+
+    def k_ic(s):  # about linear with a small offset and curvature, like a real run
+        calls.append(s)
+        return 1.1e6 * s + 0.05e6 * s**2 - 0.02e6
+
+    out = secant_search(k_ic, 1.279e6, tolerance=0.005, max_evaluations=5)
+    assert out["converged"] and len(calls) <= 4
+    assert k_ic(out["x"]) == pytest.approx(1.279e6, rel=0.005)
+
+
+def test_calibrate_sets_the_modulus_factor_from_e():
+    def k_ic_of(s, m):
+        return 0.9e6 * s * m**0.1
+
+    def modulus_of(s, m):
+        return {"youngs_modulus_Pa": 30e9 * m, "ucs_Pa": 120e6 * s}
+
+    res = calibrate(k_ic_of=k_ic_of, k_ic_target=1.279e6, modulus_of=modulus_of,
+                    youngs_modulus_target=45e9, ucs_target=150e6, tolerance=0.002)
+    assert res["modulus_factor"] == pytest.approx(1.5)
+    assert res["converged"] and res["after"]["youngs_modulus_Pa"] == pytest.approx(45e9)
+    table = before_after_table(res)
+    kic = table.set_index("quantity").loc["K_IC"]
+    assert kic["before"] == pytest.approx(0.9) and abs(kic["rel_error_after"]) <= 0.002
+
+
+def test_scaling_is_linear_and_round_trips(small_model):
+    scaled = scale_model(small_model, strength_factor=1.5, modulus_factor=0.5)
+    pb = small_model.contact_model == 1
+    assert np.allclose(scaled.pb_ten[pb], 1.5 * small_model.pb_ten[pb])
+    assert np.allclose(scaled.sj_coh, 1.5 * small_model.sj_coh)
+    assert np.allclose(scaled.contact_kn, 0.5 * small_model.contact_kn)
+    assert np.array_equal(small_model.pb_ten, small_model.copy().pb_ten)  # original untouched
+    params = scale_params(table_a1(), strength_factor=2.0, modulus_factor=1.0)
+    block = yaml.safe_load(yaml.safe_dump(params_to_config(params)))
+    back = params_from_config(block)
+    assert back["minerals"]["quartz"]["pb_tensile"] == pytest.approx(78.2e6)
+    assert back["smooth_joint"]["cohesion"] == pytest.approx(26e6)
