@@ -121,6 +121,18 @@ def _set_weakening(arrays: dict, alpha: float) -> None:
     arrays["contact_model"] = model
 
 
+def _check_span(span: float | None, packing: Packing) -> None:
+    """The support span must fit the packing's specimen (a config made for another diameter
+    would otherwise be caught only when the SCB run starts)."""
+    if span is None:
+        return
+    diameter = 2 * float(packing.geometry["radius_m"])
+    if not 0 < float(span) < diameter:
+        raise ValueError(f"support span {float(span) * 1e3:g} mm (config scb.span_mm) must lie in "
+                         f"(0, {diameter * 1e3:g} mm), the diameter of the packing; expected "
+                         "a config made for this packing (scb.diameter_mm, scb.span_mm)")
+
+
 def _meta(*, specimen, kind, packing, extra, params, dfn_meta, span, seed, inputs):
     geometry = dict(packing.geometry)
     if span is not None:
@@ -168,6 +180,7 @@ def build_egbm_arrays(*, packing, grains_npz, boundaries, centre_m, rotation_deg
     t0 = time.perf_counter()
     validate_params(params)
     pk = _as_packing(packing)
+    _check_span(span, pk)
     grains = grains_npz if isinstance(grains_npz, dict) else fab.load_grains(grains_npz)
     centre_m = (float(centre_m[0]), float(centre_m[1]))
     photo_pts = fab.model_to_photo(pk.pos, centre_m, rotation_deg)
@@ -277,6 +290,7 @@ def build_vgbm_arrays(*, packing, composition: dict, grain_size_stats: dict, par
     t0 = time.perf_counter()
     validate_params(params)
     pk = _as_packing(packing)
+    _check_span(span, pk)
     tess = voronoi_grains(pos=pk.pos, radius=pk.radius, geometry=pk.geometry, composition=composition,
                           grain_size_stats=grain_size_stats, seed=seed, tolerance_pct=tolerance_pct)
     grain, mineral = tess["grain"], tess["mineral"]
