@@ -10,12 +10,16 @@ added until the clipped length per region area reaches the target P21.
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 from scipy.spatial import cKDTree
 
 from egbm.minerals import CODES, NAMES, code_of
 from egbm.specimen.fabric import segments_intersect
 from egbm.specimen.genesis import inside_scb
+
+logger = logging.getLogger(__name__)
 
 MODEL_PBOND = 1
 
@@ -139,6 +143,8 @@ def generate_dfn(*, pos, mineral, geometry, stats: dict, minerals=("quartz",), s
         l_max = float(min(np.exp(st["length_mu"] + 3.09 * st["length_sigma"]), 2 * r))
         box = (-r - l_max, r + l_max, -l_max, r + l_max)
         if area <= 0:
+            logger.warning("DFN %s: the specimen has no %s particle; its DFN is empty (target "
+                           "P21 %.4g /mm not applied)", name, name, st["p21"] / 1e3)
             report[name] = {"target_p21_per_m": st["p21"], "achieved_p21_per_m": 0.0,
                             "region_area_m2": 0.0, "clipped_length_m": 0.0, "n_traces": 0}
             continue
