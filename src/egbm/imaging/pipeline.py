@@ -259,7 +259,9 @@ def _stage_outputs(result: SegmentationResult, stage: Path, figures: bool) -> li
                     fg.figure_grain_sizes(result.table, result.summary["size_statistics"]))
         names += list(FIGURE_FILES)
     (stage / "summary.json").write_text(json.dumps(result.summary, indent=2, default=_json_default) + "\n")
-    return names
+    # summary.json is renamed into place last: its presence marks a finished folder even if the
+    # job is killed between two renames
+    return [n for n in names if n != "summary.json"] + ["summary.json"]
 
 
 def _json_default(obj):
