@@ -80,7 +80,9 @@ def grain_raster(mineral_of_cell, *, cell_px: int = 40, notch_boundary: bool = F
     Returns ``(grains dict, boundary segments (S, 4) in photo metres, centre_m)``.
     """
     h, w = 300, 400
-    centre = (0.020, 0.020)
+    # with notch_boundary the flat edge moves down by half a pixel so that the tip (a = 62.5 px
+    # above it) falls on a pixel edge
+    centre = (0.020, 0.02005 if notch_boundary else 0.020)
     ox = int(round(centre[0] / PIXEL)) % cell_px if notch_boundary else 0
     oy = int(round((centre[1] - NOTCH) / PIXEL)) % cell_px if notch_boundary else 0
     cols = (np.arange(w) - ox) // cell_px
