@@ -5,7 +5,7 @@ Checks, each reported by name:
 * ``results_equal``: the compared paths hold the same files with the same bytes in both runs,
   except for stamps that say when or how fast, not what: SVG ``<dc:date>``, and in JSON files
   (also JSON strings stored in NPZ arrays) the keys matched by :data:`VOLATILE_KEY` (wall-clock
-  timings, and ``git_commit``: on a shared checkout HEAD can move between the two runs). Every
+  timings and throughputs, and ``git_commit``: on a shared checkout HEAD can move between the two runs). Every
   key ignored is named in the report; NPZ arrays are compared exactly, array by array.
 * ``all_steps_done``: both Snakemake logs end with the same ``N of N steps (100%) done``.
 * ``jobs_through_slurm``: every job the executor ran was a Slurm job that completed: the log's
@@ -29,7 +29,8 @@ from pathlib import Path
 
 _SVG_DATE = re.compile(rb"<dc:date>[^<]*</dc:date>")
 #: JSON keys whose values are timings or the code's commit, not results.
-VOLATILE_KEY = re.compile(r"^(git_commit|timings?(_s)?|.*_seconds|wall(_time)?(_s)?|elapsed(_s)?)$")
+VOLATILE_KEY = re.compile(
+    r"^(git_commit|timings?(_s)?|.*_seconds|wall(_time)?(_s)?|elapsed(_s)?|.*steps_per_s)$")
 _STEPS = re.compile(r"(\d+) of (\d+) steps \((\d+)%\) done")
 _SUBMITTED = re.compile(r"Job (\d+) has been submitted with SLURM jobid (\d+)")
 _LOCALRULE = re.compile(r"^localrule \S+:", re.MULTILINE)
@@ -66,7 +67,9 @@ def _npz_digest(path: Path, ignored: set[str]) -> bytes:
     with np.load(path, allow_pickle=False) as npz:
         for key in sorted(npz.files):
             arr = npz[key]
-            h.update(f"{key}|{arr.dtype.str}|{arr.shape}|".encode())
+            # A text array's dtype carries its length, which a changed timing alters too.
+            dtype = arr.dtype.kind if arr.dtype.kind in "US" else arr.dtype.str
+            h.update(f"{key}|{dtype}|{arr.shape}|".encode())
             if arr.dtype.kind == "U" and arr.ndim == 0:
                 text = str(arr)
                 h.update(_json_digest(text, ignored) or text.encode())

@@ -102,7 +102,7 @@ def test_npz_arrays_compared_exactly_with_json_metadata_normalised(tmp_path):
 
     args = _runs(tmp_path)
     pos = np.linspace(0.0, 1.0, 7)
-    for name, secs in (("local", 1.5), ("slurm", 3.5)):
+    for name, secs in (("local", 1.5), ("slurm", 13.25)):  # text of another length
         meta = json.dumps({"n": 7, "genesis_seconds": secs})
         np.savez(tmp_path / name / "results" / "p.npz", pos=pos, meta_json=np.array(meta))
     assert compare_runs.main(args) == 0
