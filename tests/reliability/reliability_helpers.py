@@ -59,7 +59,7 @@ def snapshot(folder: Path) -> dict[str, str]:
             for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def packing(r_min: float = 0.5e-3, ratio: float = 2.0, seed: int = 3):
     """A carved reduced-SCB packing (cached per argument set; callers must not modify it)."""
     from egbm.specimen import make_packing

@@ -117,8 +117,9 @@ def test_check_window_names_the_edge_a_rotation_crosses():
 @pytest.fixture(scope="module")
 def build_inputs(tmp_path_factory):
     """Packing, grain raster, boundaries and stats files for `egbm build egbm` / `vgbm`."""
-    from egbm.specimen import save_packing
     from reliability_helpers import GRAIN_SIZES, packing, stats_dict
+
+    from egbm.specimen import save_packing
 
     folder = tmp_path_factory.mktemp("build")
     save_packing(folder / "pk.npz", packing())
