@@ -12,7 +12,9 @@ Loading: three rollers as in the SCB test; the top roller is pressed in and then
 ``--rate`` while the run is timed (a steady loading phase, damping 0.7, dt safety 0.4).
 
 Each thread count runs ``--repeats`` timed chunks of ``--steps`` steps; best and median
-particle-steps/s are printed with the machine load (the machine may be shared). ``--compile``
+particle-steps/s are printed with the machine load (the machine may be shared), by wall clock
+and per CPU second of the process (which time-sharing with other processes does not inflate;
+cache sharing still does). ``--compile``
 also times the first call in fresh interpreters with an empty numba cache (cold) and with the
 project cache (warm).
 
@@ -113,13 +115,16 @@ def time_threads(model, threads, args):
     sim.run(args.press_steps)
     sim.set_boundary_velocity("load", (0.0, -args.rate))
     sim.run(200)
-    rates = []
+    rates, cpu_rates = [], []
     for _ in range(args.repeats):
         t0 = time.perf_counter()
+        c0 = time.thread_time() if threads == 1 else time.process_time()
         react = sim.run(args.steps)
         wall = time.perf_counter() - t0
+        cpu = (time.thread_time() if threads == 1 else time.process_time()) - c0
         rates.append(args.steps * sim.n / wall)
-    return sim, rates, t_setup, t_first, float(-react[-1, 0, 1])
+        cpu_rates.append(args.steps * sim.n / cpu)
+    return sim, rates, cpu_rates, t_setup, t_first, float(-react[-1, 0, 1])
 
 
 def compile_times():
@@ -168,11 +173,13 @@ def main(argv=None):
     for threads in args.threads:
         if threads > numba.config.NUMBA_NUM_THREADS:
             continue
-        sim, rates, t_setup, t_first, load = time_threads(model, threads, args)
+        sim, rates, cpu_rates, t_setup, t_first, load = time_threads(model, threads, args)
         results[threads] = rates
-        print(f"threads {threads}: best {max(rates) / 1e6:.2f}, median "
+        print(f"threads {threads}: wall clock best {max(rates) / 1e6:.2f}, median "
               f"{statistics.median(rates) / 1e6:.2f} M particle-steps/s over {len(rates)} x "
-              f"{args.steps} steps ({load_now()}); set-up {t_setup:.2f} s, first call "
+              f"{args.steps} steps ({load_now()}); per CPU second best "
+              f"{max(cpu_rates) / 1e6:.2f}, median {statistics.median(cpu_rates) / 1e6:.2f} "
+              f"(threads x CPU time when threaded); set-up {t_setup:.2f} s, first call "
               f"{t_first:.2f} s, dt {sim.dt:.3g} s, rebuilds {sim.rebuilds}, "
               f"contacts {sim.ci.size}, broken {sim.broken_count()}, load {load:.4g} N")
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

@@ -19,6 +19,9 @@ from egbm.dem.model_file import MODEL_PBOND, MODEL_SJOINT, Model
 
 logger = logging.getLogger(__name__)
 
+#: from this many contacts on, the prange-compiled kernels are used even on one thread
+PRANGE_MIN_CONTACTS = 3000
+
 #: largest accepted safety factor: the per-ball estimate sqrt(m/K) already sits inside the
 #: stability limit 2/omega_max (contact-laws.md section 3), so 1.0 is the limit we accept
 MAX_SAFETY = 1.0
@@ -99,14 +102,37 @@ def Roller(name, centre, radius, velocity=(0.0, 0.0), *, emod=64e9, kratio=1.0, 
                     velocity=tuple(velocity), emod=emod, kratio=kratio, mu=mu)
 
 
-_STATE_FIELDS = ("pos", "vel", "rot", "omg", "vel_prev", "omg_prev", "pos0", "cstate_p",
-                 "chist_p", "brk_step_p", "brk_p", "d_ci", "d_cj", "d_chist", "bpar", "bc_p",
-                 "bc_b", "bc_fs", "bc_fn", "bwork", "bfric", "bdisp", "damp_work", "fixed_work",
-                 "fric_dyn")
+#: checkpoint keys -> Simulation attributes (arrays in the engine's internal order)
+_STATE_FIELDS = {
+    "pos": "_pos", "vel": "_vel", "rot": "_rot", "omg": "_omg", "vel_prev": "_vel_prev",
+    "omg_prev": "_omg_prev", "pos0": "_pos0", "cstate_p": "cstate_p", "kh_p": "kh_p",
+    "brk_step_p": "brk_step_p", "brk_p": "_brk_p", "d_ci": "d_ci", "d_cj": "d_cj",
+    "d_kh": "d_kh", "bpar": "bpar", "bc_p": "bc_p", "bc_b": "bc_b", "bc_fs": "bc_fs",
+    "bc_fn": "bc_fn", "bwork": "bwork", "bfric": "bfric", "bdisp": "bdisp",
+    "damp_work": "damp_work", "fixed_work": "fixed_work", "fric_dyn": "fric_dyn",
+}
+STATE_VERSION = 2
+
+# rows of the model-orientation history view ``Simulation.chist_p`` (format of version 1)
+H_FS, H_PFN, H_PFS, H_PM, H_SFN, H_SFS, H_SUN, H_FRIC, H_FNL = range(9)
+# rows of ``Simulation.brk_p``
+B_X, B_Y, B_NX, B_NY, B_ENERGY, B_FN, B_FS = range(7)
+#: law groups in contact order: parallel bonds, smooth joints, linear contacts
+_GROUP_OF_MODEL = np.array([2, 0, 1])
+
+
+def _model_order(internal: np.ndarray, inv: np.ndarray) -> np.ndarray:
+    return internal[inv]
 
 
 class Simulation:
     """A bonded-disk DEM simulation of one model.
+
+    Particle arrays exposed as attributes (``pos``, ``vel``, ``rot``, ``omg``, ``force``,
+    ``moment``, ``radius``, ``mass``, ``inertia``, ``fixed``) and all particle indices in
+    arguments and outputs are in the model's order; internally the particles are stored in a
+    Morton order of their initial positions (``reorder``) so that contacts touch nearby
+    memory. The attributes are copies: change the state through the methods.
 
     Parameters
     ----------
@@ -131,13 +157,16 @@ class Simulation:
     speed_limit : float
         A particle travelling more than this fraction of its radius in one step is an error.
     parallel : bool, optional
-        Force the threaded (True) or serial (False) kernels; default: threaded when numba has
-        more than one thread and N >= 4000. Both give bitwise the same results.
+        Force the threaded (True) or single-thread (False) path; default: threaded when numba
+        has more than one thread and N >= 4000. Both give bitwise the same results.
+    reorder : bool
+        Store particles in Morton order internally (default True; results differ from the
+        model order only by the summation order of the contact forces).
     """
 
     def __init__(self, model: Model, boundaries=(), *, damping=0.7, dt_safety=0.4,
                  density_scale=1.0, skin=None, fixed=None, velocity=None, spin=None,
-                 overlap_limit=0.5, speed_limit=0.05, parallel=None):
+                 overlap_limit=0.5, speed_limit=0.05, parallel=None, reorder=True):
         if not 0.0 <= damping < 1.0:
             raise ValueError(f"damping must lie in [0, 1), got {damping}")
         if not (0.0 < dt_safety <= MAX_SAFETY):
@@ -160,18 +189,32 @@ class Simulation:
         if np.any(model.particle_mineral == 0) and not emod0 > 0:
             raise ValueError(f"{model.source}: particles with mineral 0 need mineral_emod[0] > 0 "
                              "for the contacts they may form")
-        self.radius = model.particle_radius.copy()
-        self.mass = (model.particle_density * math.pi * self.radius**2 * self.thickness
-                     * self.density_scale)
-        self.inertia = 0.5 * self.mass * self.radius**2
-        self.pos = model.particle_pos.copy()
-        self.vel = np.zeros((n, 2)) if velocity is None else np.array(velocity, float)
-        self.omg = np.zeros(n) if spin is None else np.array(spin, float)
-        self.rot = np.zeros(n)
-        self.vel_prev = self.vel.copy()
-        self.omg_prev = self.omg.copy()
-        self.fixed = np.zeros(n, np.bool_) if fixed is None else np.asarray(fixed, np.bool_)
-        self.skin = float(skin) if skin is not None else 0.2 * float(self.radius.min())
+        if reorder and n > 1:
+            keys = K.morton_keys(model.particle_pos, 2.0 * float(model.particle_radius.mean()))
+            self._perm = np.argsort(keys, kind="stable")
+        else:
+            self._perm = np.arange(n)
+        self._inv = np.empty(n, np.int64)
+        self._inv[self._perm] = np.arange(n)
+        perm = self._perm
+        self._radius = model.particle_radius[perm].copy()
+        self._mass = (model.particle_density[perm] * math.pi * self._radius**2 * self.thickness
+                      * self.density_scale)
+        self._inertia = 0.5 * self._mass * self._radius**2
+        self._inv_mass = 1.0 / self._mass
+        self._inv_inertia = 1.0 / self._inertia
+        self._mineral = model.particle_mineral[perm]
+        self._pos = model.particle_pos[perm].copy()
+        self._vel = (np.zeros((n, 2)) if velocity is None
+                     else np.array(np.broadcast_to(np.asarray(velocity, float), (n, 2))[perm]))
+        self._omg = (np.zeros(n) if spin is None
+                     else np.array(np.broadcast_to(np.asarray(spin, float), (n,))[perm]))
+        self._rot = np.zeros(n)
+        self._vel_prev = self._vel.copy()
+        self._omg_prev = self._omg.copy()
+        self._fixed = (np.zeros(n, np.bool_) if fixed is None
+                       else np.asarray(fixed, np.bool_)[perm].copy())
+        self.skin = float(skin) if skin is not None else 0.2 * float(self._radius.min())
         self.overlap_limit = float(overlap_limit)
         self.speed_frac = float(speed_limit)
         self._setup_persistent_contacts()
@@ -185,11 +228,11 @@ class Simulation:
         self.damp_work = np.zeros(n)
         self.fixed_work = np.zeros(n)
         self.fric_dyn = 0.0  # friction work of dynamic contacts already dropped
-        self.force = np.zeros((n, 2))
-        self.moment = np.zeros(n)
+        self._force = np.zeros((n, 2))
+        self._moment = np.zeros(n)
         self.d_ci = np.zeros(0, np.int32)
         self.d_cj = np.zeros(0, np.int32)
-        self.d_chist = np.zeros((K.N_CHIST, 0))
+        self.d_kh = np.zeros((0, K.N_KH))
         self.bc_p = np.zeros(0, np.int32)
         self.bc_b = np.zeros(0, np.int32)
         self.bc_fs = np.zeros(0)
@@ -206,90 +249,175 @@ class Simulation:
         self.dt_critical = self.critical_dt()
         self.dt = self.dt_safety * self.dt_critical
 
+    # ------------------------------------------------------------------ model-order views
+    pos = property(lambda self: _model_order(self._pos, self._inv),
+                   doc="(N, 2) positions x^n [m], model order (a copy).")
+    vel = property(lambda self: _model_order(self._vel, self._inv),
+                   doc="(N, 2) velocities v^(n-1/2) [m/s], model order (a copy).")
+    rot = property(lambda self: _model_order(self._rot, self._inv),
+                   doc="(N,) accumulated rotations [rad], model order (a copy).")
+    omg = property(lambda self: _model_order(self._omg, self._inv),
+                   doc="(N,) spins [rad/s], model order (a copy).")
+    vel_prev = property(lambda self: _model_order(self._vel_prev, self._inv))
+    omg_prev = property(lambda self: _model_order(self._omg_prev, self._inv))
+    force = property(lambda self: _model_order(self._force, self._inv),
+                     doc="(N, 2) total force of the last step [N], model order (a copy).")
+    moment = property(lambda self: _model_order(self._moment, self._inv),
+                      doc="(N,) total moment of the last step [N m], model order (a copy).")
+    radius = property(lambda self: _model_order(self._radius, self._inv))
+    mass = property(lambda self: _model_order(self._mass, self._inv))
+    inertia = property(lambda self: _model_order(self._inertia, self._inv))
+    fixed = property(lambda self: _model_order(self._fixed, self._inv))
+
+    @property
+    def ci(self) -> np.ndarray:
+        """(C,) first particle (model id) of every contact the kernels evaluate."""
+        return self._perm[self._ci]
+
+    @property
+    def cj(self) -> np.ndarray:
+        """(C,) second particle (model id); ``cout`` gives the force on it."""
+        return self._perm[self._cj]
+
+    @property
+    def cout(self) -> np.ndarray:
+        """(4, C) force on j (x, y) [N] and moments on i and j [N m] of the last step."""
+        return self._cout.T
+
+    @property
+    def p_ci(self) -> np.ndarray:
+        """(P,) model ids of the first particle of each persistent (model-file) contact."""
+        return self.model.contact_i[self.p_order]
+
+    @property
+    def p_cj(self) -> np.ndarray:
+        return self.model.contact_j[self.p_order]
+
+    @property
+    def brk_p(self) -> np.ndarray:
+        """(7, P) break record of the persistent contacts (rows ``B_*``)."""
+        return self._brk_p.T
+
+    @property
+    def chist_p(self) -> np.ndarray:
+        """(9, P) contact history of the persistent contacts in rows ``H_*`` (a copy)."""
+        h = np.zeros((9, self.n_persistent))
+        kh = self.kh_p
+        pb = slice(0, self.pb_end)
+        sj = slice(self.pb_end, self.sj_end)
+        h[H_FS] = kh[:, K.KH_FS]
+        h[H_FNL] = kh[:, K.KH_FNL]
+        h[H_FRIC] = kh[:, K.KH_FRIC]
+        h[H_FS, sj] = 0.0
+        h[H_FNL, sj] = 0.0
+        h[H_PFN, pb] = kh[pb, K.KH_PFN]
+        h[H_PFS, pb] = kh[pb, K.KH_PFS]
+        h[H_PM, pb] = kh[pb, K.KH_PM]
+        h[H_SFN, sj] = kh[sj, K.KH_SFN]
+        h[H_SFS, sj] = kh[sj, K.KH_SFS]
+        h[H_SUN, sj] = kh[sj, K.KH_SUN]
+        return h
+
     # ------------------------------------------------------------------ set-up
     def _setup_persistent_contacts(self):
         m = self.model
         n = self.n
-        keys = m.contact_i.astype(np.int64) * n + m.contact_j
-        self.p_order = np.argsort(keys, kind="mergesort")
+        ci = self._inv[m.contact_i]
+        cj = self._inv[m.contact_j]
+        lo = np.minimum(ci, cj)
+        hi = np.maximum(ci, cj)
+        group = _GROUP_OF_MODEL[m.contact_model]
+        self.p_order = np.lexsort((hi, lo, group))
         o = self.p_order
-        self.p_keys = keys[o]
-        self.p_ci = m.contact_i[o].astype(np.int32)
-        self.p_cj = m.contact_j[o].astype(np.int32)
+        self._p_ci = ci[o].astype(np.int32)
+        self._p_cj = cj[o].astype(np.int32)
         self.p_model = m.contact_model[o].astype(np.int8)
+        keys = (lo * n + hi)[o]
+        self._p_key_order = np.argsort(keys, kind="stable")
+        self._p_keys_sorted = keys[self._p_key_order]
         nc = o.size
         self.n_persistent = nc
-        cpar = np.zeros((K.N_CPAR, nc))
-        cpar[K.P_KN] = m.contact_kn[o]
-        cpar[K.P_KS] = m.contact_ks[o]
-        cpar[K.P_MU] = m.contact_mu[o]
-        cpar[K.P_PKN] = m.pb_kn[o]
-        cpar[K.P_PKS] = m.pb_ks[o]
-        cpar[K.P_PR] = m.pb_radius[o]
-        cpar[K.P_PTEN] = m.pb_ten[o]
-        cpar[K.P_PCOH] = m.pb_coh[o]
-        cpar[K.P_PTAN] = np.tan(np.radians(m.pb_fa_deg[o]))
-        cpar[K.P_PMCF] = m.pb_mcf[o]
-        cpar[K.P_SKN] = m.sj_kn[o]
-        cpar[K.P_SKS] = m.sj_ks[o]
-        cpar[K.P_SR] = m.sj_radius[o]
-        cpar[K.P_STEN] = m.sj_ten[o]
-        cpar[K.P_SCOH] = m.sj_coh[o]
-        cpar[K.P_STAN] = np.tan(np.radians(m.sj_fa_deg[o]))
-        cpar[K.P_SMU] = m.sj_mu[o]
-        cpar[K.P_SNX] = m.sj_normal[o, 0]
-        cpar[K.P_SNY] = m.sj_normal[o, 1]
-        self.cpar_p = cpar
-        bonded = (self.p_model == MODEL_PBOND) | (self.p_model == MODEL_SJOINT)
+        self.pb_end = int(np.count_nonzero(self.p_model == MODEL_PBOND))
+        self.sj_end = self.pb_end + int(np.count_nonzero(self.p_model == MODEL_SJOINT))
+        t = self.thickness
+        pb = self.p_model == MODEL_PBOND
+        sj = self.p_model == MODEL_SJOINT
+        kp = np.zeros((nc, K.N_KP))
+        lin = ~sj
+        kp[lin, K.K_KN] = m.contact_kn[o][lin]
+        kp[lin, K.K_KS] = m.contact_ks[o][lin]
+        kp[lin, K.K_MU] = m.contact_mu[o][lin]
+        rb = m.pb_radius[o][pb]
+        area = 2.0 * rb * t
+        inertia = (2.0 / 3.0) * rb**3 * t
+        kp[pb, K.K_KNA] = m.pb_kn[o][pb] * area
+        kp[pb, K.K_KSA] = m.pb_ks[o][pb] * area
+        kp[pb, K.K_KNI] = m.pb_kn[o][pb] * inertia
+        kp[pb, K.K_TENA] = m.pb_ten[o][pb] * area
+        kp[pb, K.K_COHA] = m.pb_coh[o][pb] * area
+        kp[pb, K.K_TAN] = np.tan(np.radians(m.pb_fa_deg[o][pb]))
+        kp[pb, K.K_CM] = m.pb_mcf[o][pb] * rb * area / inertia
+        sarea = 2.0 * m.sj_radius[o][sj] * t
+        kp[sj, K.K_SNX] = m.sj_normal[o][sj, 0]
+        kp[sj, K.K_SNY] = m.sj_normal[o][sj, 1]
+        kp[sj, K.K_SMU] = m.sj_mu[o][sj]
+        kp[sj, K.K_KNA] = m.sj_kn[o][sj] * sarea
+        kp[sj, K.K_KSA] = m.sj_ks[o][sj] * sarea
+        kp[sj, K.K_TENA] = m.sj_ten[o][sj] * sarea
+        kp[sj, K.K_COHA] = m.sj_coh[o][sj] * sarea
+        kp[sj, K.K_TAN] = np.tan(np.radians(m.sj_fa_deg[o][sj]))
+        self.kp_p = kp
+        self._p_rbar = np.where(sj, m.sj_radius[o], m.pb_radius[o])
+        bonded = pb | sj
         self.cstate_p = np.where(bonded, BONDED, NEVER_BONDED).astype(np.int8)
-        self.chist_p = np.zeros((K.N_CHIST, nc))
+        self.kh_p = np.zeros((nc, K.N_KH))
         self.brk_step_p = np.full(nc, -1, np.int64)
-        self.brk_p = np.zeros((K.N_BRK, nc))
+        self._brk_p = np.zeros((nc, K.N_BRK))
 
     def _new_contact_params(self, ci, cj):
         m = self.model
-        ma = m.particle_mineral[ci]
-        mb = m.particle_mineral[cj]
+        ma = self._mineral[ci]
+        mb = self._mineral[cj]
         emod = 0.5 * (m.mineral_emod[ma] + m.mineral_emod[mb])
         kratio = 0.5 * (m.mineral_kratio[ma] + m.mineral_kratio[mb])
         mu = 0.5 * (m.mineral_mu[ma] + m.mineral_mu[mb])
-        ri, rj = self.radius[ci], self.radius[cj]
-        cpar = np.zeros((K.N_CPAR, ci.size))
-        cpar[K.P_KN] = 2.0 * np.minimum(ri, rj) * self.thickness * emod / (ri + rj)
-        cpar[K.P_KS] = cpar[K.P_KN] / kratio
-        cpar[K.P_MU] = mu
-        return cpar
+        ri, rj = self._radius[ci], self._radius[cj]
+        kp = np.zeros((ci.size, K.N_KP))
+        kp[:, K.K_KN] = 2.0 * np.minimum(ri, rj) * self.thickness * emod / (ri + rj)
+        kp[:, K.K_KS] = kp[:, K.K_KN] / kratio
+        kp[:, K.K_MU] = mu
+        return kp
 
     def rebuild(self):
         """Neighbour search (cell list + Verlet skin); carries contact histories over."""
-        if not np.all(np.isfinite(self.pos)):
-            bad = int(np.flatnonzero(~np.isfinite(self.pos).all(1))[0])
+        if not np.all(np.isfinite(self._pos)):
+            bad = int(self._perm[np.flatnonzero(~np.isfinite(self._pos).all(1))[0]])
             raise SimulationError(f"step {self.step}: particle {bad} has a non-finite position")
-        cell = 2.0 * float(self.radius.max()) + self.skin
-        pi, pj = K.cell_pairs(self.pos, self.radius, self.skin, cell)
+        cell = 2.0 * float(self._radius.max()) + self.skin
+        pi, pj = K.cell_pairs(self._pos, self._radius, self.skin, cell)
         keys = pi.astype(np.int64) * self.n + pj
         if self.n_persistent:
-            loc = np.searchsorted(self.p_keys, keys)
+            loc = np.searchsorted(self._p_keys_sorted, keys)
             loc = np.minimum(loc, self.n_persistent - 1)
-            keep = self.p_keys[loc] != keys
+            keep = self._p_keys_sorted[loc] != keys
         else:
             keep = np.ones(keys.size, bool)
         pi, pj, keys = pi[keep], pj[keep], keys[keep]
-        new_hist = np.zeros((K.N_CHIST, keys.size))
+        new_hist = np.zeros((keys.size, K.N_KH))
         if self.d_ci.size:
             old_keys = self.d_ci.astype(np.int64) * self.n + self.d_cj
             loc = np.searchsorted(old_keys, keys)
             loc = np.minimum(loc, old_keys.size - 1)
             hit = old_keys[loc] == keys
-            new_hist[:, hit] = self.d_chist[:, loc[hit]]
+            new_hist[hit] = self.d_kh[loc[hit]]
             gone = np.ones(old_keys.size, bool)
             gone[loc[hit]] = False
-            self.fric_dyn += float(self.d_chist[K.H_FRIC, gone].sum())
-        self.d_ci, self.d_cj, self.d_chist = pi, pj, new_hist
-        self._d_cpar = self._new_contact_params(pi, pj)
+            self.fric_dyn += float(self.d_kh[gone, K.KH_FRIC].sum())
+        self.d_ci, self.d_cj, self.d_kh = pi, pj, new_hist
+        self._d_kp = self._new_contact_params(pi, pj)
         self._assemble()
         self._boundary_contacts()
-        self.pos0 = self.pos.copy()
+        self._pos0 = self._pos.copy()
         self.bdisp[:] = 0.0
         self.rebuilds += 1
         if self.dt is not None:
@@ -303,26 +431,25 @@ class Simulation:
     def _assemble(self):
         """Concatenate persistent and dynamic contacts into the arrays the kernels use."""
         nd = self.d_ci.size
-        self.ci = np.concatenate([self.p_ci, self.d_ci]).astype(np.int32)
-        self.cj = np.concatenate([self.p_cj, self.d_cj]).astype(np.int32)
+        self._ci = np.concatenate([self._p_ci, self.d_ci]).astype(np.int32)
+        self._cj = np.concatenate([self._p_cj, self.d_cj]).astype(np.int32)
         self.cmodel = np.concatenate([self.p_model, np.zeros(nd, np.int8)])
         self.cstate = np.concatenate([self.cstate_p, np.zeros(nd, np.int8)])
-        self.cpar = np.ascontiguousarray(np.concatenate([self.cpar_p, self._d_cpar], axis=1))
-        self.chist = np.ascontiguousarray(np.concatenate([self.chist_p, self.d_chist], axis=1))
+        self.kp = np.ascontiguousarray(np.concatenate([self.kp_p, self._d_kp]))
+        self.kh = np.ascontiguousarray(np.concatenate([self.kh_p, self.d_kh]))
         self.brk_step = np.concatenate([self.brk_step_p, np.full(nd, -1, np.int64)])
-        self.brk = np.ascontiguousarray(np.concatenate([self.brk_p, np.zeros((K.N_BRK, nd))],
-                                                       axis=1))
-        self.cout = np.zeros((K.N_COUT, self.ci.size))
-        self.adj_ptr, self.adj_idx = K.build_adjacency(self.n, self.ci, self.cj)
+        self.brk = np.ascontiguousarray(np.concatenate([self._brk_p, np.zeros((nd, K.N_BRK))]))
+        self._cout = np.zeros((self._ci.size, K.N_COUT))
+        self.adj_ptr, self.adj_idx = K.build_adjacency(self.n, self._ci, self._cj)
 
     def _split(self):
         """Copy the kernel arrays back into their persistent/dynamic parts."""
         npers = self.n_persistent
         self.cstate_p = self.cstate[:npers].copy()
-        self.chist_p = self.chist[:, :npers].copy()
+        self.kh_p = self.kh[:npers].copy()
         self.brk_step_p = self.brk_step[:npers].copy()
-        self.brk_p = self.brk[:, :npers].copy()
-        self.d_chist = self.chist[:, npers:].copy()
+        self._brk_p = self.brk[:npers].copy()
+        self.d_kh = self.kh[npers:].copy()
 
     def _boundary_contacts(self):
         nb = len(self.boundaries)
@@ -333,11 +460,11 @@ class Simulation:
         for b in range(nb):
             row = self.bpar[b]
             if row[K.BP_TYPE] == K.WALL:
-                gap = ((self.pos[:, 0] - row[K.BP_X]) * row[K.BP_A]
-                       + (self.pos[:, 1] - row[K.BP_Y]) * row[K.BP_B] - self.radius)
+                gap = ((self._pos[:, 0] - row[K.BP_X]) * row[K.BP_A]
+                       + (self._pos[:, 1] - row[K.BP_Y]) * row[K.BP_B] - self._radius)
             else:
-                gap = (np.hypot(self.pos[:, 0] - row[K.BP_X], self.pos[:, 1] - row[K.BP_Y])
-                       - self.radius - row[K.BP_A])
+                gap = (np.hypot(self._pos[:, 0] - row[K.BP_X], self._pos[:, 1] - row[K.BP_Y])
+                       - self._radius - row[K.BP_A])
             near = np.flatnonzero(gap < self.skin)
             ps.append(near)
             bs.append(np.full(near.size, b))
@@ -349,24 +476,32 @@ class Simulation:
                                for p, b in zip(self.bc_p, self.bc_b)], float)
 
     # ------------------------------------------------------------------ time step
-    def particle_timesteps(self) -> np.ndarray:
-        """Per-particle stable step min(sqrt(m/K_t), sqrt(I/K_r)) [s] (inf if unconnected)."""
-        kt, kr = K.particle_stiffness(self.n, self.radius, self.ci, self.cj, self.cmodel,
-                                      self.cstate, self.cpar, self.thickness, self.bc_p,
-                                      self.bc_b, self.bpar)
+    def _particle_timesteps_internal(self) -> np.ndarray:
+        kt, kr = K.particle_stiffness(self.n, self._radius, self._ci, self._cj, self.cstate,
+                                      self.kp, self.pb_end, self.sj_end, self.bc_p, self.bc_b,
+                                      self.bpar)
         with np.errstate(divide="ignore"):
-            dtt = np.sqrt(self.mass / kt)
-            dtr = np.sqrt(self.inertia / kr)
+            dtt = np.sqrt(self._mass / kt)
+            dtr = np.sqrt(self._inertia / kr)
         return np.minimum(dtt, dtr)
+
+    def particle_timesteps(self) -> np.ndarray:
+        """Per-particle stable step min(sqrt(m/K_t), sqrt(I/K_r)) [s] (inf if unconnected),
+        model order."""
+        return self._particle_timesteps_internal()[self._inv]
 
     def critical_dt(self) -> float:
         """The critical time step min_i dt_i [s] from actual masses and stiffnesses."""
-        dts = self.particle_timesteps()
-        dts = dts[~self.fixed] if np.any(~self.fixed) else dts
+        dts = self._particle_timesteps_internal()
+        dts = dts[~self._fixed] if np.any(~self._fixed) else dts
         crit = float(dts.min()) if dts.size else math.inf
         if not math.isfinite(crit):
-            crit = float(np.min(np.sqrt(self.mass / (2 * self.cpar[K.P_KN].max()))
-                                if self.cpar.shape[1] else self.radius))
+            # nothing connected yet: the stiffest contact law the model could form
+            lin = np.r_[np.arange(self.pb_end), np.arange(self.sj_end, self._ci.size)]
+            kmax = float(self.kp[lin, K.K_KN].max()) if lin.size else 0.0
+            kmax = max(kmax, float(self.bpar[:, K.BP_KN].max()) if self.bpar.size else 0.0,
+                       2.0 * self.thickness * float(self.model.mineral_emod.max()))
+            crit = float(np.min(np.sqrt(self._mass / (2.0 * kmax))))
         return crit
 
     def set_dt(self, dt: float, *, unsafe: bool = False) -> None:
@@ -380,24 +515,42 @@ class Simulation:
     # ------------------------------------------------------------------ time loop
     def run(self, nsteps: int) -> np.ndarray:
         """Advance ``nsteps`` steps. Returns the boundary reactions of every step, (nsteps, B, 2)
-        [N] (force each boundary exerts on the specimen)."""
+        [N] (force each boundary exerts on the specimen).
+
+        Raises
+        ------
+        SimulationError
+            Naming the step and the particle (model id) when a velocity becomes non-finite or
+            too large for the time step, or two particles overlap by more than the limit.
+        """
+        import numba
+
+        threaded = self._use_parallel()
+        prange_kernels = threaded or self._ci.size >= PRANGE_MIN_CONTACTS
+        threads = numba.get_num_threads()
+        if prange_kernels and not threaded:
+            numba.set_num_threads(1)
+        try:
+            return self._run(nsteps, prange_kernels, threaded)
+        finally:
+            numba.set_num_threads(threads)
+
+    def _run(self, nsteps, prange_kernels, threaded):
         nb = len(self.boundaries)
         log = np.zeros((nsteps, nb, 2))
         done = 0
-        r = self.radius
-        speed_limit = self.speed_frac * r / self.dt
-        spin_limit = self.speed_frac / self.dt * np.ones(self.n)
         while done < nsteps:
             code, ndone, index = K.run_steps(
-                nsteps - done, self.step, self.dt, self.damping, self.thickness, self.pos,
-                self.vel, self.rot, self.omg, self.radius, self.mass, self.inertia, self.fixed,
-                self.ci, self.cj, self.cmodel, self.cstate, self.cpar, self.chist, self.cout,
-                self.brk_step, self.brk, self.adj_ptr, self.adj_idx, self.bpar, self.bc_p,
-                self.bc_b, self.bc_fs, self.bc_fn, self.breact, self.bfric, self.bwork,
-                self.bdisp, self.force, self.moment, self.pos0, 0.5 * self.skin,
-                self.damp_work, self.fixed_work, speed_limit, spin_limit, self.overlap_limit,
-                log[done:], self.vel_prev, self.omg_prev, self.fresh and done == 0,
-                *self._pending_velocity(), self._use_parallel())
+                nsteps - done, self.step, self.dt, self.damping, self.thickness, self._pos,
+                self._vel, self._rot, self._omg, self._radius, self._inv_mass,
+                self._inv_inertia, self._fixed, self._ci, self._cj, self.cstate, self.kp,
+                self.kh, self._cout, self.brk_step, self.brk, self.pb_end, self.sj_end,
+                self.adj_ptr, self.adj_idx, self.bpar, self.bc_p, self.bc_b, self.bc_fs,
+                self.bc_fn, self.breact, self.bfric, self.bwork, self.bdisp, self._force,
+                self._moment, self._pos0, 0.5 * self.skin, self.damp_work, self.fixed_work,
+                self.speed_frac, self.overlap_limit, log[done:], self._vel_prev,
+                self._omg_prev, self.fresh and done == 0, *self._pending_velocity(),
+                prange_kernels, threaded)
             self.fresh = False
             self._pending = None
             self.step += ndone
@@ -405,27 +558,27 @@ class Simulation:
             done += ndone
             if code == K.BAD_PARTICLE:
                 self._split()
-                p = int(index)
+                k = int(index)
+                p = int(self._perm[k])
                 raise SimulationError(
-                    f"step {self.step}: particle {p} at ({self.pos[p, 0]:.6g}, "
-                    f"{self.pos[p, 1]:.6g}) m has velocity ({self.vel[p, 0]:.4g}, "
-                    f"{self.vel[p, 1]:.4g}) m/s, spin {self.omg[p]:.4g} rad/s: non-finite or "
+                    f"step {self.step}: particle {p} at ({self._pos[k, 0]:.6g}, "
+                    f"{self._pos[k, 1]:.6g}) m has velocity ({self._vel[k, 0]:.4g}, "
+                    f"{self._vel[k, 1]:.4g}) m/s, spin {self._omg[k]:.4g} rad/s: non-finite or "
                     f"more than {self.speed_frac:g} radius per step (dt = {self.dt:.4g} s); "
                     "the time step is probably too large")
             if code == K.BAD_OVERLAP:
                 self._split()
                 c = int(index)
-                i, j = int(self.ci[c]), int(self.cj[c])
-                dist = float(np.hypot(*(self.pos[j] - self.pos[i])))
+                i, j = int(self._ci[c]), int(self._cj[c])
+                dist = float(np.hypot(*(self._pos[j] - self._pos[i])))
                 raise SimulationError(
-                    f"step {self.step}: particles {i} and {j} overlap by "
-                    f"{self.radius[i] + self.radius[j] - dist:.4g} m, more than "
+                    f"step {self.step}: particles {int(self._perm[i])} and "
+                    f"{int(self._perm[j])} overlap by "
+                    f"{self._radius[i] + self._radius[j] - dist:.4g} m, more than "
                     f"{self.overlap_limit:g} x the smaller radius")
             if code == K.NEEDS_REBUILD:
                 self._split()
                 self.rebuild()
-                speed_limit = self.speed_frac * r / self.dt
-                spin_limit = self.speed_frac / self.dt * np.ones(self.n)
         self._split()
         return log
 
@@ -440,26 +593,28 @@ class Simulation:
         return np.flatnonzero(self.brk_step_p >= step_from)
 
     def crack_rows(self, idx: np.ndarray, load_of_step=None) -> list[dict]:
-        """Crack-log rows (docs/run-format.md cracks.csv) of persistent contacts ``idx``."""
+        """Crack-log rows (docs/run-format.md cracks.csv) of persistent contacts ``idx``
+        (particle ids in the model's order)."""
         m = self.model
         rows = []
         for c in idx:
-            i, j = int(self.p_ci[c]), int(self.p_cj[c])
+            mc = int(self.p_order[c])
+            i, j = int(m.contact_i[mc]), int(m.contact_j[mc])
             model = int(self.p_model[c])
-            rb = self.cpar_p[K.P_PR if model == MODEL_PBOND else K.P_SR, c]
             step = int(self.brk_step_p[c])
+            b = self._brk_p[c]
             rows.append({
                 "step": step, "time_s": None,
-                "x_m": self.brk_p[K.B_X, c], "y_m": self.brk_p[K.B_Y, c],
-                "nx": self.brk_p[K.B_NX, c], "ny": self.brk_p[K.B_NY, c], "size_m": 2.0 * rb,
+                "x_m": b[K.B_X], "y_m": b[K.B_Y], "nx": b[K.B_NX], "ny": b[K.B_NY],
+                "size_m": 2.0 * float(self._p_rbar[c]),
                 "kind": "intragranular" if model == MODEL_PBOND else "intergranular",
                 "mode": "tensile" if self.cstate_p[c] == BROKEN_TENSION else "shear",
                 "particle_i": i, "particle_j": j,
                 "mineral_i": int(m.particle_mineral[i]), "mineral_j": int(m.particle_mineral[j]),
                 "grain_i": int(m.particle_grain[i]), "grain_j": int(m.particle_grain[j]),
-                "dfn_weakened": bool(m.dfn_weakened[self.p_order[c]]),
+                "dfn_weakened": bool(m.dfn_weakened[mc]),
                 "load_N": None if load_of_step is None else float(load_of_step(step)),
-                "energy_J": self.brk_p[K.B_ENERGY, c],
+                "energy_J": b[K.B_ENERGY],
             })
         return rows
 
@@ -471,52 +626,52 @@ class Simulation:
         bond_break (strain energy of bonds at the moment they broke), boundary_work (work done
         on the specimen by walls, rollers and fixed particles).
         """
-        free = ~self.fixed
-        vmid = 0.5 * (self.vel + self.vel_prev)
-        wmid = 0.5 * (self.omg + self.omg_prev)
-        kinetic = 0.5 * float(np.sum(self.mass[free] * (vmid[free] ** 2).sum(1))
-                              + np.sum(self.inertia[free] * wmid[free] ** 2))
-        h, p, md = self.chist, self.cpar, self.cmodel
-        t = self.thickness
+        free = ~self._fixed
+        vmid = 0.5 * (self._vel + self._vel_prev)
+        wmid = 0.5 * (self._omg + self._omg_prev)
+        kinetic = 0.5 * float(np.sum(self._mass[free] * (vmid[free] ** 2).sum(1))
+                              + np.sum(self._inertia[free] * wmid[free] ** 2))
+        h, p = self.kh, self.kp
+        pbr = slice(0, self.pb_end)
+        sjr = slice(self.pb_end, self.sj_end)
+        lin = np.ones(h.shape[0], bool)
+        lin[sjr] = False
         with np.errstate(divide="ignore", invalid="ignore"):
-            lin = md != K.SJOINT
-            e_lin = np.where(lin, 0.5 * h[K.H_FNL] ** 2 / p[K.P_KN] + 0.5 * h[K.H_FS] ** 2
-                             / p[K.P_KS], 0.0)
-            pb = (md == K.PBOND) & (self.cstate == BONDED)
-            area = 2 * p[K.P_PR] * t
-            inert = (2.0 / 3.0) * p[K.P_PR] ** 3 * t
-            e_pb = np.where(pb, 0.5 * h[K.H_PFN] ** 2 / (p[K.P_PKN] * area)
-                            + 0.5 * h[K.H_PFS] ** 2 / (p[K.P_PKS] * area)
-                            + 0.5 * h[K.H_PM] ** 2 / (p[K.P_PKN] * inert), 0.0)
-            sj = md == K.SJOINT
-            sarea = 2 * p[K.P_SR] * t
-            e_sj = np.where(sj, 0.5 * h[K.H_SFN] ** 2 / (p[K.P_SKN] * sarea)
-                            + 0.5 * h[K.H_SFS] ** 2 / (p[K.P_SKS] * sarea), 0.0)
+            e_lin = np.where(lin, 0.5 * h[:, K.KH_FNL] ** 2 / p[:, K.K_KN]
+                             + 0.5 * h[:, K.KH_FS] ** 2 / p[:, K.K_KS], 0.0)
+            bonded = self.cstate[pbr] == BONDED
+            e_pb = np.where(bonded, 0.5 * h[pbr, K.KH_PFN] ** 2 / p[pbr, K.K_KNA]
+                            + 0.5 * h[pbr, K.KH_PFS] ** 2 / p[pbr, K.K_KSA]
+                            + 0.5 * h[pbr, K.KH_PM] ** 2 / p[pbr, K.K_KNI], 0.0)
+            e_sj = (0.5 * h[sjr, K.KH_SFN] ** 2 / p[sjr, K.K_KNA]
+                    + 0.5 * h[sjr, K.KH_SFS] ** 2 / p[sjr, K.K_KSA])
         e_bc = 0.0
         if self.bc_p.size:
             kn = self.bpar[self.bc_b, K.BP_KN]
             ks = self.bpar[self.bc_b, K.BP_KS]
             e_bc = float(np.sum(0.5 * self.bc_fn ** 2 / kn + 0.5 * self.bc_fs ** 2 / ks))
         strain = float(e_lin.sum() + e_pb.sum() + e_sj.sum()) + e_bc
-        friction = float(h[K.H_FRIC].sum()) + self.fric_dyn + float(self.bfric.sum())
+        friction = float(h[:, K.KH_FRIC].sum()) + self.fric_dyn + float(self.bfric.sum())
         damping = -float(self.damp_work.sum())
         broken = self.brk_step_p >= 0
-        bond_break = float(self.brk_p[K.B_ENERGY, broken].sum())
+        bond_break = float(self._brk_p[broken, K.B_ENERGY].sum())
         boundary = float(self.bwork.sum()) - float(self.fixed_work.sum())
         return {"kinetic": kinetic, "strain": strain, "friction": friction, "damping": damping,
                 "bond_break": bond_break, "boundary_work": boundary}
 
     def set_particle_velocity(self, index, velocity=None, spin=None) -> None:
-        """Set velocities [m/s] and/or spins [rad/s] of particles ``index`` for the coming steps
-        (for fixed particles: their prescribed motion)."""
+        """Set velocities [m/s] and/or spins [rad/s] of particles ``index`` (model ids: int,
+        int array or (N,) bool mask) for the coming steps (for fixed particles: their
+        prescribed motion)."""
         if self._pending is None:
-            self._pending = (np.zeros(self.n, np.bool_), self.vel.copy(), self.omg.copy())
+            self._pending = (np.zeros(self.n, np.bool_), self._vel.copy(), self._omg.copy())
         mask, vel, omg = self._pending
-        mask[index] = True
+        internal = self._inv[np.arange(self.n)[index]]
+        mask[internal] = True
         if velocity is not None:
-            vel[index] = velocity
+            vel[internal] = velocity
         if spin is not None:
-            omg[index] = spin
+            omg[internal] = spin
 
     def _use_parallel(self) -> bool:
         """Threads only pay off on large systems; both paths give the same bits."""
@@ -553,24 +708,87 @@ class Simulation:
         out[self.p_order] = self.cstate_p
         return out
 
+    def state_model_order(self) -> dict:
+        """Particle state in the model's order: ``pos``, ``vel``, ``rot``, ``omg`` (copies)."""
+        return {"pos": self.pos, "vel": self.vel, "rot": self.rot, "omg": self.omg}
+
     # ------------------------------------------------------------------ checkpoint
     def get_state(self) -> dict:
-        """All mutable state as a dict of arrays (for checkpoints)."""
-        st = {k: np.asarray(getattr(self, k)).copy() for k in _STATE_FIELDS}
+        """All mutable state as a dict of numpy arrays (for checkpoints; ``np.savez`` can
+        write it). Restoring it with :meth:`set_state` into a Simulation built from the same
+        model and boundaries continues bitwise as if never interrupted."""
+        st = {k: np.array(getattr(self, attr), copy=True) for k, attr in _STATE_FIELDS.items()}
         st["scalars"] = np.array([self.step, self.time, self.dt, self.dt_critical,
                                   self.rebuilds], float)
         st["step_int"] = np.array(self.step, np.int64)
+        st["state_version"] = np.array(STATE_VERSION, np.int64)
+        st["perm"] = self._perm.copy()
         return st
 
     def set_state(self, st: dict) -> None:
-        """Restore a state saved by :meth:`get_state` (same model and boundaries)."""
-        for k in _STATE_FIELDS:
-            val = np.asarray(st[k])
-            setattr(self, k, val.copy() if val.ndim else float(val))
-        self.step = int(st["step_int"])
-        _, self.time, self.dt, self.dt_critical, rebuilds = (float(x) for x in st["scalars"])
+        """Restore a state saved by :meth:`get_state` (same model and boundaries).
+
+        Raises
+        ------
+        ValueError
+            If a key is missing, has the wrong shape or dtype kind, holds non-finite numbers
+            where finite ones are required, or the state belongs to another model (particle
+            count or internal order differ). The Simulation is left unchanged then.
+        """
+        def need(key):
+            if key not in st:
+                raise ValueError(f"checkpoint state: missing `{key}` (truncated or not an "
+                                 "egbm-dem checkpoint)")
+            return np.asarray(st[key])
+
+        version = int(need("state_version"))
+        if version != STATE_VERSION:
+            raise ValueError(f"checkpoint state: state_version {version}, this engine reads "
+                             f"{STATE_VERSION}")
+        perm = need("perm")
+        if perm.shape != self._perm.shape or not np.array_equal(perm, self._perm):
+            raise ValueError(f"checkpoint state: written for another model (particle order "
+                             f"of {perm.shape[0]} particles, this model has {self.n})")
+        fixed_shape = {"pos": (self.n, 2), "vel": (self.n, 2), "vel_prev": (self.n, 2),
+                       "pos0": (self.n, 2), "rot": (self.n,), "omg": (self.n,),
+                       "omg_prev": (self.n,), "damp_work": (self.n,), "fixed_work": (self.n,),
+                       "cstate_p": (self.n_persistent,), "kh_p": (self.n_persistent, K.N_KH),
+                       "brk_step_p": (self.n_persistent,),
+                       "brk_p": (self.n_persistent, K.N_BRK), "bpar": self.bpar.shape,
+                       "bwork": self.bwork.shape, "bfric": self.bfric.shape,
+                       "bdisp": self.bdisp.shape, "fric_dyn": ()}
+        new = {}
+        for k, attr in _STATE_FIELDS.items():
+            val = need(k)
+            want = fixed_shape.get(k)
+            if want is not None and val.shape != want:
+                raise ValueError(f"checkpoint state: `{k}` has shape {val.shape}, expected "
+                                 f"{want}")
+            if val.dtype.kind == "f" and not np.all(np.isfinite(val)):
+                raise ValueError(f"checkpoint state: `{k}` holds non-finite values")
+            new[attr] = val.copy() if val.ndim else float(val)
+        nd = new["d_ci"].shape[0]
+        if new["d_cj"].shape != (nd,) or new["d_kh"].shape != (nd, K.N_KH):
+            raise ValueError("checkpoint state: dynamic contact arrays d_ci, d_cj, d_kh "
+                             "disagree in length")
+        if nd and (new["d_ci"].min() < 0 or new["d_cj"].max() >= self.n):
+            raise ValueError("checkpoint state: `d_ci`/`d_cj` index particles out of range")
+        nbc = new["bc_p"].shape[0]
+        if any(new[k].shape != (nbc,) for k in ("bc_b", "bc_fs", "bc_fn")):
+            raise ValueError("checkpoint state: boundary contact arrays disagree in length")
+        scalars = need("scalars")
+        if scalars.shape != (5,) or not np.all(np.isfinite(scalars)):
+            raise ValueError("checkpoint state: `scalars` must hold 5 finite numbers")
+        for attr, val in new.items():
+            setattr(self, attr, val)
+        self.d_ci = self.d_ci.astype(np.int32)
+        self.d_cj = self.d_cj.astype(np.int32)
+        self.bc_p = self.bc_p.astype(np.int32)
+        self.bc_b = self.bc_b.astype(np.int32)
+        self.step = int(need("step_int"))
+        _, self.time, self.dt, self.dt_critical, rebuilds = (float(x) for x in scalars)
         self.rebuilds = int(rebuilds)
-        self._d_cpar = self._new_contact_params(self.d_ci, self.d_cj)
+        self._d_kp = self._new_contact_params(self.d_ci, self.d_cj)
         self.fresh = False
         self._pending = None
         self._assemble()

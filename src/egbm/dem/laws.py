@@ -1,7 +1,8 @@
 """Contact laws as small pure scalar functions (contact-laws.md sections 1 and 2).
 
-Each law takes the increments of one contact over one step and its stored history and
-returns the new history. The time loop in :mod:`egbm.dem.kernels` calls them per contact;
+Each law takes the increments of one contact over one step, its stored history and its
+per-contact constants (stiffness times area, strength times area: precomputed once, so the
+time loop streams fewer numbers per contact) and returns the new history. The time loop in :mod:`egbm.dem.kernels` calls them per contact;
 tests call the same functions through :func:`single_pbond` etc. and compare them with the
 plain-Python references in ``tests/dem/naive.py``.
 
@@ -41,46 +42,41 @@ def linear_update(overlap, ds, fs, kn, ks, mu):
 
 
 @inline
-def pbond_update(dn, ds, dtheta, fn, fs, mom, kn, ks, rbar, thick, ten, coh, tan_fa, mcf):
-    """Parallel bond increment and strength check (section 1.3).
+def pbond_update(dn, ds, dtheta, fn, fs, mom, kna, ksa, kni, ten_a, coh_a, tan_fa, cm):
+    """Parallel bond increment and strength check (section 1.3), on per-contact constants.
 
-    kn, ks per unit area [Pa/m]; rbar bond radius [m]; thick t [m]; ten, coh [Pa].
-    Returns (fn [N], fs [N], moment [N m], state) with state BONDED or a break code; on a
-    break the returned force and moment are zero.
+    kna = kbar_n A [N/m], ksa = kbar_s A [N/m], kni = kbar_n I [N m/rad]; ten_a = sigma_c A,
+    coh_a = c A [N]; tan_fa = tan(phi); cm = mcf Rbar A / I [1/m] (so that sigma_max A =
+    -fn + cm |M|). Returns (fn [N], fs [N], moment [N m], state) with state BONDED or a break
+    code; on a break the returned force and moment are zero.
     """
-    area = 2.0 * rbar * thick
-    inertia = (2.0 / 3.0) * rbar * rbar * rbar * thick
-    fn = fn + kn * area * dn
-    fs = fs - ks * area * ds
-    mom = mom - kn * inertia * dtheta
-    sigma_n = -fn / area
-    sigma_max = sigma_n + mcf * abs(mom) * rbar / inertia
-    if sigma_max >= ten:
+    fn = fn + kna * dn
+    fs = fs - ksa * ds
+    mom = mom - kni * dtheta
+    if -fn + cm * abs(mom) >= ten_a:
         return 0.0, 0.0, 0.0, BROKEN_TENSION
-    tau_c = coh - min(sigma_n, ten) * tan_fa
-    if abs(fs) / area >= tau_c:
+    # tau_c A = c A - min(sigma, sigma_c) A tan(phi), sigma = -fn / A
+    if abs(fs) >= coh_a - min(-fn, ten_a) * tan_fa:
         return 0.0, 0.0, 0.0, BROKEN_SHEAR
     return fn, fs, mom, BONDED
 
 
 @inline
-def sjoint_update(dn, ds, fn, fs, un, state, kn, ks, rbar, thick, ten, coh, tan_fa, mu):
-    """Smooth joint increment (section 2.2), dilation angle 0.
+def sjoint_update(dn, ds, fn, fs, un, state, kna, ksa, ten_a, coh_a, tan_fa, mu):
+    """Smooth joint increment (section 2.2), dilation angle 0, on per-contact constants.
 
     dn, ds: increments along and across the joint normal [m]; un joint-normal overlap [m];
-    kn, ks per unit area [Pa/m]. Returns (fn, fs, un, state, slip_work [J]).
+    kna = k_n A, ksa = k_s A [N/m]; ten_a = sigma_c A, coh_a = c A [N]. Returns
+    (fn, fs, un, state, slip_work [J]).
     """
-    area = 2.0 * rbar * thick
-    kna = kn * area
-    ksa = ks * area
     fn = fn + kna * dn
     trial = fs - ksa * ds
     un = un + dn
     if state == BONDED:
-        if fn <= -ten * area:
+        if fn <= -ten_a:
             return 0.0, 0.0, un, BROKEN_TENSION, 0.0
-        tau_c = coh + (fn / area) * tan_fa
-        if abs(trial) < tau_c * area:
+        # tau_c A = c A + (fn / A) tan(phi) A
+        if abs(trial) < coh_a + fn * tan_fa:
             return fn, trial, un, BONDED, 0.0
         state = BROKEN_SHEAR
     if un <= 0.0:
@@ -94,6 +90,15 @@ def sjoint_update(dn, ds, fn, fs, un, state, kn, ks, rbar, thick, ten, coh, tan_
     return fn, trial, un, state, 0.0
 
 
+@inline
+def pbond_constants(kn, ks, rbar, thick, ten, coh, mcf):
+    """(kna, ksa, kni, ten_a, coh_a, cm) of a parallel bond from its per-area stiffnesses
+    [Pa/m], radius [m], thickness [m], strengths [Pa] and moment-contribution factor."""
+    area = 2.0 * rbar * thick
+    inertia = (2.0 / 3.0) * rbar * rbar * rbar * thick
+    return kn * area, ks * area, kn * inertia, ten * area, coh * area, mcf * rbar * area / inertia
+
+
 @kernel
 def single_linear(overlap, ds, fs, kn, ks, mu):
     """One linear-contact update outside the time loop (for tests and diagnostics)."""
@@ -102,11 +107,14 @@ def single_linear(overlap, ds, fs, kn, ks, mu):
 
 @kernel
 def single_pbond(dn, ds, dtheta, fn, fs, mom, kn, ks, rbar, thick, ten, coh, tan_fa, mcf):
-    """One parallel-bond update outside the time loop (for tests and diagnostics)."""
-    return pbond_update(dn, ds, dtheta, fn, fs, mom, kn, ks, rbar, thick, ten, coh, tan_fa, mcf)
+    """One parallel-bond update from the model's raw parameters (for tests and diagnostics)."""
+    kna, ksa, kni, ten_a, coh_a, cm = pbond_constants(kn, ks, rbar, thick, ten, coh, mcf)
+    return pbond_update(dn, ds, dtheta, fn, fs, mom, kna, ksa, kni, ten_a, coh_a, tan_fa, cm)
 
 
 @kernel
 def single_sjoint(dn, ds, fn, fs, un, state, kn, ks, rbar, thick, ten, coh, tan_fa, mu):
-    """One smooth-joint update outside the time loop (for tests and diagnostics)."""
-    return sjoint_update(dn, ds, fn, fs, un, state, kn, ks, rbar, thick, ten, coh, tan_fa, mu)
+    """One smooth-joint update from the model's raw parameters (for tests and diagnostics)."""
+    area = 2.0 * rbar * thick
+    return sjoint_update(dn, ds, fn, fs, un, state, kn * area, ks * area, ten * area,
+                         coh * area, tan_fa, mu)
