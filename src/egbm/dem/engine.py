@@ -238,9 +238,10 @@ class Simulation:
         self.bc_fs = np.zeros(0)
         self.bc_fn = np.zeros(0)
         self.step = 0
-        self.time = 0.0
+        self._time_base = 0.0  # time and step of the last change of dt: the time is
+        self._step_base = 0  # recomputed from them, so it does not depend on chunking
         self.rebuilds = 0
-        self.dt = None
+        self._dt = None
         self.fresh = True
         self.parallel = parallel
         self._pending = None
@@ -248,6 +249,25 @@ class Simulation:
         self.rebuild()
         self.dt_critical = self.critical_dt()
         self.dt = self.dt_safety * self.dt_critical
+
+    @property
+    def dt(self):
+        """The time step [s]."""
+        return self._dt
+
+    @dt.setter
+    def dt(self, value):
+        if self._dt is not None:
+            self._time_base = self.time
+            self._step_base = self.step
+        self._dt = None if value is None else float(value)
+
+    @property
+    def time(self) -> float:
+        """Simulated time at the current step [s]."""
+        if self._dt is None:
+            return self._time_base
+        return self._time_base + (self.step - self._step_base) * self._dt
 
     # ------------------------------------------------------------------ model-order views
     pos = property(lambda self: _model_order(self._pos, self._inv),
@@ -554,7 +574,6 @@ class Simulation:
             self.fresh = False
             self._pending = None
             self.step += ndone
-            self.time += ndone * self.dt
             done += ndone
             if code == K.BAD_PARTICLE:
                 self._split()
@@ -718,8 +737,8 @@ class Simulation:
         write it). Restoring it with :meth:`set_state` into a Simulation built from the same
         model and boundaries continues bitwise as if never interrupted."""
         st = {k: np.array(getattr(self, attr), copy=True) for k, attr in _STATE_FIELDS.items()}
-        st["scalars"] = np.array([self.step, self.time, self.dt, self.dt_critical,
-                                  self.rebuilds], float)
+        st["scalars"] = np.array([self.step, self._time_base, self.dt, self.dt_critical,
+                                  self.rebuilds, self._step_base], float)
         st["step_int"] = np.array(self.step, np.int64)
         st["state_version"] = np.array(STATE_VERSION, np.int64)
         st["perm"] = self._perm.copy()
@@ -777,8 +796,8 @@ class Simulation:
         if any(new[k].shape != (nbc,) for k in ("bc_b", "bc_fs", "bc_fn")):
             raise ValueError("checkpoint state: boundary contact arrays disagree in length")
         scalars = need("scalars")
-        if scalars.shape != (5,) or not np.all(np.isfinite(scalars)):
-            raise ValueError("checkpoint state: `scalars` must hold 5 finite numbers")
+        if scalars.shape != (6,) or not np.all(np.isfinite(scalars)):
+            raise ValueError("checkpoint state: `scalars` must hold 6 finite numbers")
         for attr, val in new.items():
             setattr(self, attr, val)
         self.d_ci = self.d_ci.astype(np.int32)
@@ -786,7 +805,10 @@ class Simulation:
         self.bc_p = self.bc_p.astype(np.int32)
         self.bc_b = self.bc_b.astype(np.int32)
         self.step = int(need("step_int"))
-        _, self.time, self.dt, self.dt_critical, rebuilds = (float(x) for x in scalars)
+        _, time_base, dt, self.dt_critical, rebuilds, step_base = (float(x) for x in scalars)
+        self._dt = dt
+        self._time_base = time_base
+        self._step_base = int(step_base)
         self.rebuilds = int(rebuilds)
         self._d_kp = self._new_contact_params(self.d_ci, self.d_cj)
         self.fresh = False

@@ -1,0 +1,105 @@
+"""Checkpoint files of a DEM run: atomic, checksummed, with one previous generation kept.
+
+:func:`write_checkpoint` writes ``Simulation.get_state()`` (plus any extra arrays the caller
+adds, e.g. the driver's tables) to ``path`` through a temporary file and a rename, after
+moving the existing checkpoint to ``path.prev``; a SHA-256 over every array is stored with
+it. :func:`read_checkpoint` verifies that checksum; a truncated, corrupt or tampered file is
+never used silently: the previous generation is tried, and if that fails too a
+:class:`CheckpointError` names both files and why each was refused.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from egbm.io import atomic_path
+
+logger = logging.getLogger(__name__)
+
+_CHECKSUM_KEY = "checkpoint_sha256"
+
+
+class CheckpointError(ValueError):
+    """No usable checkpoint: the message names the files tried and what was wrong."""
+
+
+def _digest(state: dict) -> str:
+    h = hashlib.sha256()
+    for key in sorted(k for k in state if k != _CHECKSUM_KEY):
+        arr = np.ascontiguousarray(np.asarray(state[key]))
+        h.update(key.encode())
+        h.update(str(arr.dtype).encode())
+        h.update(str(arr.shape).encode())
+        h.update(arr.tobytes())
+    return h.hexdigest()
+
+
+def previous_path(path: str | os.PathLike) -> Path:
+    path = Path(path)
+    return path.with_name(path.name + ".prev")
+
+
+def write_checkpoint(path: str | os.PathLike, state: dict) -> Path:
+    """Write ``state`` (dict of arrays) atomically to ``path``; the old file becomes
+    ``path.prev``. Returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {k: np.asarray(v) for k, v in state.items()}
+    payload[_CHECKSUM_KEY] = np.array(_digest(payload))
+    with atomic_path(path, suffix=".npz") as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **payload)
+        if path.exists():
+            os.replace(path, previous_path(path))
+    return path
+
+
+def _read_one(path: Path) -> dict:
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            state = {k: npz[k] for k in npz.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise CheckpointError(f"{path}: unreadable ({type(exc).__name__}: {exc})") from None
+    if _CHECKSUM_KEY not in state:
+        raise CheckpointError(f"{path}: no checksum (not written by egbm.dem.checkpoint)")
+    if str(state[_CHECKSUM_KEY]) != _digest(state):
+        raise CheckpointError(f"{path}: checksum mismatch (file corrupt)")
+    del state[_CHECKSUM_KEY]
+    return state
+
+
+def read_checkpoint(path: str | os.PathLike) -> tuple[dict, Path]:
+    """The newest valid checkpoint state and the file it came from.
+
+    Tries ``path``, then ``path.prev`` (logging a warning when it falls back).
+
+    Raises
+    ------
+    FileNotFoundError
+        If neither file exists.
+    CheckpointError
+        If the files that exist are all unreadable or fail their checksum.
+    """
+    path = Path(path)
+    errors = []
+    for candidate in (path, previous_path(path)):
+        if not candidate.exists():
+            continue
+        try:
+            state = _read_one(candidate)
+        except CheckpointError as exc:
+            errors.append(str(exc))
+            logger.warning("checkpoint refused: %s", exc)
+            continue
+        if candidate != path:
+            logger.warning("falling back to the previous checkpoint %s", candidate)
+        return state, candidate
+    if not errors:
+        raise FileNotFoundError(f"no checkpoint at {path} or {previous_path(path)}")
+    raise CheckpointError("no usable checkpoint: " + "; ".join(errors))
