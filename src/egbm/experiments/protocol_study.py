@@ -19,8 +19,9 @@ import pandas as pd
 RUN_KEYS = ("dt_safety", "damping", "density_scale", "record_every", "max_steps")
 
 
-def run_case(model, settings: dict) -> dict:
-    """Run one SCB case; returns its row (P_max [N], quasi-static rel. difference, wall [s])."""
+def run_case(model, settings: dict, run_dir=None) -> dict:
+    """Run one SCB case; returns its row (P_max [N], quasi-static rel. difference, wall [s]).
+    With ``run_dir`` the run files (docs/run-format.md) are written there."""
     from egbm.dem.driver import run_simulation
     from egbm.experiments import get_experiment
 
@@ -28,7 +29,7 @@ def run_case(model, settings: dict) -> dict:
     run_settings = {k: v for k, v in settings.items() if k in RUN_KEYS}
     exp = get_experiment("scb", **exp_settings)
     t0 = time.perf_counter()
-    res = run_simulation(model, exp, circles=False, **run_settings)
+    res = run_simulation(model, exp, circles=False, out_dir=run_dir, **run_settings)
     wall = time.perf_counter() - t0
     s = res.summary
     qs = s["quasi_static"]
@@ -59,6 +60,7 @@ def main(argv=None) -> int:
     ap.add_argument("model")
     ap.add_argument("out")
     ap.add_argument("--case", default="case")
+    ap.add_argument("--run-dir", default=None, help="also write the run files here")
     ap.add_argument("settings", nargs="*", help="key=value (SI)")
     args = ap.parse_intermixed_args(argv)
     from egbm.dem.model_file import load_model
@@ -66,7 +68,7 @@ def main(argv=None) -> int:
     model = load_model(args.model)
     settings = {k: _value(v) for k, v in (item.split("=", 1) for item in args.settings)}
     row = {"case": args.case, "model": Path(args.model).name,
-           "load_avg_1min": os.getloadavg()[0], **run_case(model, settings)}
+           "load_avg_1min": os.getloadavg()[0], **run_case(model, settings, args.run_dir)}
     out = Path(args.out)
     frame = pd.DataFrame([row])
     frame.to_csv(out, mode="a", header=not out.exists(), index=False)

@@ -1,0 +1,102 @@
+# Calibration target (paper section 5.1) and the UCS test (Figure 11): separate targets, not part
+# of the default run. `snakemake -c2 calibration`, `snakemake -c2 ucs`.
+# Keys: calibration.* (specimen, k_ic_target_mpa_sqrt_m, optional youngs_modulus_target_gpa,
+# ucs_target_mpa, tolerance, max_runs) and ucs.* (r_min_mm, width_mm, height_mm,
+# grain_diameter_mm, composition, rate_m_s, ramp_transits, max_displacement_mm, min_cracks);
+# see docs/calibration.md.
+
+CALIBRATION_KEYS = ("calibration", "ucs", "microparameters", "dem", "loading", "scb", "particles",
+                    "seeds", "circles")
+
+
+def _ucs_cfg(key, default):
+    return config.get("ucs", {}).get(key, default)
+
+
+def _needs_ucs():
+    cal = config.get("calibration", {})
+    return cal.get("youngs_modulus_target_gpa") is not None or cal.get("ucs_target_mpa") is not None
+
+
+rule ucs_model:
+    output:
+        model="results/ucs/model.npz",
+        meta="results/ucs/build.json",
+    log:
+        "logs/calibration/ucs_model.log",
+    params:
+        cfg=RESOLVED_CONFIG,
+        trigger=lambda w: config_slice("ucs", "microparameters", "particles", "seeds"),
+    threads: 1
+    message:
+        "Building the rectangular UCS specimen"
+    shell:
+        "egbm ucs-model --config {params.cfg} --out {output.model} --report {output.meta} > {log} 2>&1"
+
+
+rule simulate_ucs:
+    input:
+        model="results/ucs/model.npz",
+    output:
+        summary="results/ucs/run/summary.json",
+        history="results/ucs/run/history.csv",
+    log:
+        "logs/calibration/simulate_ucs.log",
+    params:
+        out="results/ucs/run",
+        checkpoints="results/checkpoints/ucs",
+        trigger=lambda w: config_slice("ucs", "dem"),
+        rate=lambda w: _ucs_cfg("rate_m_s", 0.2),
+        ramp=lambda w: _ucs_cfg("ramp_transits", 2.0),
+        max_disp=lambda w: _ucs_cfg("max_displacement_mm", 1.0),
+        min_cracks=lambda w: _ucs_cfg("min_cracks", 10),
+        damping=config["dem"]["damping"],
+        safety=config["dem"]["timestep_safety"],
+        density_scale=config["dem"]["density_scale"],
+        stop=config["loading"]["stop_post_peak_fraction"],
+        record=config["loading"]["record_every_steps"],
+    threads: 1
+    message:
+        "UCS test"
+    shell:
+        "egbm --threads {threads} simulate {input.model} --experiment ucs --out {params.out}"
+        " --rate-m-s {params.rate} --ramp-transits {params.ramp} --damping {params.damping}"
+        " --dt-safety {params.safety} --density-scale {params.density_scale}"
+        " --stop-fraction {params.stop} --min-cracks {params.min_cracks}"
+        " --max-disp-mm {params.max_disp} --record-every {params.record}"
+        " --checkpoint-dir {params.checkpoints} --no-circles > {log} 2>&1"
+
+
+rule ucs:
+    input:
+        "results/ucs/run/summary.json",
+
+
+rule calibrate:
+    input:
+        model=lambda w: f"results/models/{config['calibration']['specimen']}/dfn-on.npz",
+        ucs=lambda w: ["results/ucs/model.npz"] if _needs_ucs() else [],
+    output:
+        parameters="results/calibration/parameters.yaml",
+        table="results/calibration/calibration.csv",
+        markdown="results/calibration/calibration.md",
+        search="results/calibration/search.json",
+    log:
+        "logs/calibration/calibrate.log",
+    params:
+        cfg=RESOLVED_CONFIG,
+        out="results/calibration",
+        trigger=lambda w: config_slice(*CALIBRATION_KEYS),
+        ucs=lambda w, input: f"--ucs-model {input.ucs[0]}" if input.ucs else "",
+    threads: 1
+    message:
+        "Calibration search on {config[calibration][specimen]}"
+    shell:
+        "egbm --threads {threads} calibrate --config {params.cfg} --model {input.model}"
+        " {params.ucs} --out {params.out} > {log} 2>&1"
+
+
+rule calibration:
+    input:
+        "results/calibration/parameters.yaml",
+        "results/calibration/calibration.csv",
