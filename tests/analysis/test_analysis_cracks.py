@@ -130,8 +130,8 @@ def test_crack_initiation_threshold_ignores_relaxation_breaks():
     cracks = pd.DataFrame(
         [
             crack_row(
-                0, 1, "intragranular", "tensile", 1, 1, step=1, load=1000 / 60 * 0.001, x=9e-3
-            ),  # relaxation
+                0, 1, "intragranular", "tensile", 1, 1, step=0, load=0.0, x=9e-3
+            ),  # relaxation: breaks before the roller loads the specimen
             crack_row(1, 2, "intergranular", "shear", 1, 2, step=27, load=450.0, x=1e-3, y=6e-3),
             crack_row(0, 1, "intragranular", "tensile", 1, 1, step=40, load=666.7, x=0.0, y=6e-3),
         ]
@@ -151,6 +151,14 @@ def test_crack_load_falls_back_to_history_interpolation():
     res = first_crack(cracks, ramp_history())
     assert res["first_crack_load_N"] == pytest.approx(500.0)
     assert res["crack_initiation_threshold"] == pytest.approx(0.5)
+
+
+def test_threshold_uses_the_history_load_not_the_noisy_step_load():
+    # A per-step reaction above the record-averaged peak must not give CIT > 1.
+    cracks = pd.DataFrame([crack_row(0, 1, "intragranular", "tensile", 1, 1, step=60, load=1019.0)])
+    res = first_crack(cracks, ramp_history())
+    assert res["crack_initiation_threshold"] == pytest.approx(1.0)
+    assert res["first_crack_load_N"] == pytest.approx(1000.0)
 
 
 def test_no_crack_gives_nan_threshold():

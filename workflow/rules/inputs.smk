@@ -31,6 +31,7 @@ rule synth_photo:
         composition=lambda w: photo_composition(w.photo),
         thresholds=lambda w: photo_thresholds(w.photo),
         pixel_size_mm=lambda w: config["photos"][w.photo]["pixel_size_mm"],
+        size_px=lambda w: config["photos"][w.photo]["synthetic"].get("size_px", 2400),
     wildcard_constraints:
         photo="|".join(synthetic_photo_names()) or "NONE",
     threads: 1
@@ -38,7 +39,7 @@ rule synth_photo:
         "Generating the stand-in photograph {wildcards.photo}"
     shell:
         "egbm synth photo --specimen {params.index} --seed {params.seed} --out {output.photo}"
-        " --pixel-size-mm {params.pixel_size_mm} --composition {params.composition}"
+        " --pixel-size-mm {params.pixel_size_mm} --size-px {params.size_px} --composition {params.composition}"
         " --thresholds {params.thresholds} > {log} 2>&1"
 
 

@@ -76,6 +76,7 @@ properties:
           properties:
             seed: {$ref: "#/$defs/seed"}
             index: {description: which Table 1 specimen the stand-in imitates (1-4), type: integer, minimum: 1, maximum: 4}
+            size_px: {description: "edge length of the square stand-in photo (px; default 2400 = 120 mm at 0.05 mm/px)", type: integer, minimum: 64}
             composition: {$ref: "#/$defs/composition"}
   imaging:
     type: object

@@ -181,8 +181,8 @@ def first_crack(
     The first crack is the earliest break (smallest step, then row order) whose load is at least
     ``min_load_fraction`` x P_max. Breaks below that load are not caused by the loading roller:
     they come from the relaxation of initial overlaps when the run starts, and would otherwise set
-    CIT to about 0. The load at a crack is ``cracks.load_N`` where logged, else the history load
-    interpolated at its step.
+    CIT to about 0. The load at a crack is the history load interpolated at its step (the same
+    series P_max is taken from; the per-step ``cracks.load_N`` is noisier and can exceed it).
 
     Parameters
     ----------
@@ -219,9 +219,9 @@ def first_crack(
     }
     if cracks.empty or peak <= 0:
         return empty
-    loads = cracks["load_N"].to_numpy(float) if "load_N" in cracks else np.full(len(cracks), np.nan)
-    fallback = load_at_steps(history, cracks["step"])
-    loads = np.where(np.isfinite(loads), loads, fallback)
+    # The load at a crack is read from the same (record-window averaged) history as P_max, so
+    # that CIT compares like with like; a single step's reaction is noisier than the history.
+    loads = load_at_steps(history, cracks["step"])
     ordered = np.argsort(cracks["step"].to_numpy(), kind="stable")
     qualifies = loads[ordered] >= min_load_fraction * peak
     if not qualifies.any():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import math
 import re
 from collections.abc import Iterable, Sequence
@@ -78,6 +79,8 @@ RUN_COLUMNS = [
     "stop_reason",
     "run_dir",
 ]
+
+logger = logging.getLogger(__name__)
 
 
 def read_results(paths: Iterable[str | Path]) -> list[dict]:
@@ -437,10 +440,20 @@ def compare_groups(
         a = runs.loc[runs[group_column] == first, metric].dropna().to_numpy(float)
         b = runs.loc[runs[group_column] == second, metric].dropna().to_numpy(float)
         if len(a) < 2 or len(b) < 2:
-            raise ValueError(
-                f"compare_groups: {metric}: need >= 2 values per group, got "
-                f"{first}={len(a)}, {second}={len(b)}"
-            )
+            # Too few runs for a bootstrap or a rank test: report the means, say why the rest is empty.
+            logger.warning("compare_groups: %s: %s=%d, %s=%d runs; need >= 2 per group for CIs and "
+                           "the rank test", metric, first, len(a), second, len(b))
+            nan = float("nan")
+            rows.append({"metric": metric, "group_first": first, "group_second": second,
+                         "n_first": len(a), "n_second": len(b),
+                         "mean_first": a.mean() if len(a) else nan, "ci_low_first": nan, "ci_high_first": nan,
+                         "mean_second": b.mean() if len(b) else nan, "ci_low_second": nan,
+                         "ci_high_second": nan,
+                         "mean_diff": (a.mean() - b.mean()) if len(a) and len(b) else nan,
+                         "ci_low_diff": nan, "ci_high_diff": nan, "mannwhitney_u": nan, "p_value": nan,
+                         "rank_biserial": nan, "confidence": confidence, "n_resamples": 0, "seed": seed,
+                         "note": "fewer than 2 runs in a group"})
+            continue
         rng = np.random.default_rng(seed)
         ci_a = _boot_ci((a,), np.mean, n_resamples, confidence, rng)
         ci_b = _boot_ci((b,), np.mean, n_resamples, confidence, rng)

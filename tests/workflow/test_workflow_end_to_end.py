@@ -1,0 +1,72 @@
+"""The whole chain on the quick profile with a reduced specimen set: photo to classification and report."""
+
+import json
+import math
+
+import pandas as pd
+import pytest
+import yaml
+from wfhelpers import ROOT, snakemake
+
+from egbm.config import deep_merge, load_config
+
+pytestmark = [pytest.mark.workflow, pytest.mark.slow, pytest.mark.xdist_group("workflow")]
+
+
+@pytest.fixture(scope="module")
+def finished_study(tmp_path_factory):
+    work = tmp_path_factory.mktemp("e2e")
+    (work / "config").mkdir()
+    cfg = deep_merge(yaml.safe_load((ROOT / "config" / "config.yaml").read_text()),
+                     yaml.safe_load((ROOT / "config" / "profiles" / "quick.yaml").read_text()))
+    photo = cfg["photos"]["granite-1"]
+    photo["synthetic"]["size_px"] = 1200  # 60 x 60 mm: room for two 50 mm windows
+    cfg["photos"] = {"granite-1": photo}
+    cfg["ablation"] = {"dfn_off": ["EGBM-1"], "alpha_sweep": {"values": [0.0, 0.8], "specimens": ["EGBM-2"]}}
+    cfg["calibration"]["specimen"] = "EGBM-1"
+    (work / "config" / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    (work / "config" / "specimens.tsv").write_text(
+        "id\tkind\tphoto\tcentre_x_mm\tcentre_y_mm\trotation_deg\tvoronoi\n"
+        "EGBM-1\timage\tgranite-1\t30\t28\t0\t\n"
+        "EGBM-2\timage\tgranite-1\t30\t57\t0\t\n"
+        "VGBM-1\tvoronoi\t\t\t\t\tVGBM-1\n")
+    load_config(work / "config" / "config.yaml")  # the test's own config is valid
+    run = snakemake(work, "-c2", timeout=900)
+    assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-4000:]
+    report = snakemake(work, "--report", "results/report.html", timeout=300)
+    assert report.returncode == 0, report.stdout[-3000:] + report.stderr[-3000:]
+    return work
+
+
+def test_runs_table_is_sane(finished_study):
+    runs = pd.read_csv(finished_study / "results" / "tables" / "scb_runs.csv")
+    assert sorted(runs["specimen"]) == ["EGBM-1", "EGBM-2", "VGBM-1"]
+    for _, row in runs.iterrows():
+        assert row["peak_load_N"] > 0 and math.isfinite(row["peak_load_N"])
+        assert row["k_ic_Pa_sqrt_m"] > 0
+        assert 0 < row["crack_initiation_threshold"] <= 1
+        assert row["n_cracks"] >= 1
+        assert row["n_cracks"] == row["n_intragranular"] + row["n_intergranular"]
+    assert set(runs["kind"]) == {"image", "voronoi"}
+
+
+def test_ablation_sweep_and_classification_exist(finished_study):
+    tables = finished_study / "results" / "tables"
+    ablation = pd.read_csv(tables / "dfn_ablation.csv")
+    assert list(ablation["specimen"]) == ["EGBM-1"]
+    sweep = pd.read_csv(tables / "alpha_sweep.csv")
+    assert sorted(sweep["alpha_m"].unique()) == [0.0, 0.8]
+    classes = pd.read_csv(tables / "classification.csv")
+    assert set(classes["specimen"]) == {"EGBM-1", "EGBM-2"}
+    assert set(classes["type"]).issubset({1, 2, 3, 4})
+    stats = json.loads((finished_study / "results" / "thinsection" / "stats.json").read_text())
+    assert stats["minerals"]["quartz"]["count"] == 1050
+
+
+def test_figures_and_report_exist(finished_study):
+    figures = finished_study / "results" / "figures"
+    for name in ("figure12_calibration.png", "figure13_egbm_vs_vgbm.png", "figure14_crack_maps.png",
+                 "figure17_toughness.png", "figure19_dfn_on_off.png", "figure20_classification.png"):
+        assert (figures / name).stat().st_size > 10_000, name
+    html = (finished_study / "results" / "report.html").read_text(errors="replace")
+    assert "Figure 14" in html and "Table 2" in html
