@@ -110,3 +110,27 @@ def test_scaling_is_linear_and_round_trips(small_model):
     back = params_from_config(block)
     assert back["minerals"]["quartz"]["pb_tensile"] == pytest.approx(78.2e6)
     assert back["smooth_joint"]["cohesion"] == pytest.approx(26e6)
+
+
+def test_calibrate_from_config_writes_a_usable_parameter_set(small_model_path, tmp_path):
+    from egbm.experiments.calibration import calibrate_from_config, params_for_config
+
+    micro = params_to_config(table_a1())
+    cfg = {"microparameters": dict(micro, parameter_set="table_a1"),
+           "calibration": {"k_ic_target_mpa_sqrt_m": 1.2, "tolerance": 0.01, "max_runs": 2},
+           "loading": {"rate_m_s": 0.1, "ramp_transits": 1.0, "record_every_steps": 25,
+                       "max_displacement_mm": 0.05},
+           "scb": {"roller_radius_mm": 2.0}}
+    res = calibrate_from_config(cfg, model=small_model_path, out=tmp_path / "cal")
+    # the tiny model's P_max is too noisy to converge on (see test above for the search);
+    # here: two runs, the closest one is chosen, and everything is written and readable
+    evals = res["k_ic_search"]["evaluations"]
+    assert len(evals) == 2 and evals[0]["x"] == 1.0
+    best = min(evals, key=lambda e: abs(e["value"] - 1.2e6))
+    assert res["strength_factor"] == best["x"]
+    assert res["before"]["k_ic_Pa_sqrt_m"] == evals[0]["value"]
+    assert {"parameters.yaml", "calibration.csv", "calibration.md", "search.json"} <= {
+        p.name for p in (tmp_path / "cal").iterdir()}
+    cfg2 = dict(cfg, microparameters={"parameter_set": str(tmp_path / "cal" / "parameters.yaml")})
+    calibrated = params_for_config(cfg2)
+    assert calibrated["smooth_joint"]["tensile"] == pytest.approx(14e6 * res["strength_factor"])

@@ -133,7 +133,8 @@ def secant_search(value_of: Callable[[float], float], target: float, *, start: f
     """Find x with value_of(x) = target for a function about proportional to x.
 
     First step proportional (x1 = x0 target / f(x0)), then secants through the last two
-    points (proportional again if they coincide); x is kept within ``bounds``. Stops when
+    points, or false position once two points bracket the target; every step changes x by at
+    most a factor of 2, and x is kept within ``bounds``. Stops when
     |f - target| <= tolerance |target|. Returns ``x``, ``value``, ``converged``,
     ``evaluations`` (list of {x, value}), ``best`` index.
     """
@@ -147,14 +148,26 @@ def secant_search(value_of: Callable[[float], float], target: float, *, start: f
         logger.info("calibration: factor %.5g -> %.5g (target %.5g)", x, v, target)
         if abs(v - target) <= tolerance * abs(target):
             break
-        if len(evals) >= 2 and evals[-1]["x"] != evals[-2]["x"] and \
-                evals[-1]["value"] != evals[-2]["value"]:
-            (x0, v0), (x1, v1) = ((e["x"], e["value"]) for e in evals[-2:])
+        below = [e for e in evals if e["value"] < target]
+        above = [e for e in evals if e["value"] > target]
+        if below and above:  # bracketed: false position between the closest pair
+            lo = min(below, key=lambda e: target - e["value"])
+            hi = min(above, key=lambda e: e["value"] - target)
+            pair = (lo, hi)
+        elif len(evals) >= 2:
+            pair = (evals[-2], evals[-1])
+        else:
+            pair = None
+        if pair is not None and pair[0]["x"] != pair[1]["x"] and \
+                pair[0]["value"] != pair[1]["value"]:
+            (x0, v0), (x1, v1) = ((e["x"], e["value"]) for e in pair)
             x_new = x1 + (target - v1) * (x1 - x0) / (v1 - v0)
         else:
             x_new = x * target / v if v > 0 else 2 * x
         if not math.isfinite(x_new) or x_new <= 0:
             x_new = x * target / v if v > 0 else 2 * x
+        # a step of at most x2 either way: K_IC(s) is only linear near the current point
+        x_new = min(max(x_new, 0.5 * x), 2.0 * x)
         x = float(np.clip(x_new, *bounds))
     errs = [abs(e["value"] - target) for e in evals]
     best = int(np.argmin(errs))
