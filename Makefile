@@ -40,3 +40,12 @@ bench: venv
 
 clean-results:
 	rm -rf results logs
+
+# A real single-node Slurm on localhost runs a workflow target through the executor and compares
+# its results with a local run (docs/slurm.md). SLURM_MODE=toy (default) or workflow.
+SLURM_MODE ?= toy
+SLURM_TARGETS ?=
+test-slurm: venv
+	$(BIN)/python -m pip install --quiet --require-hashes -r environment-slurm.lock
+	EGBM_TEST_SLURM=1 EGBM_SLURM_MODE=$(SLURM_MODE) EGBM_SLURM_TARGETS="$(SLURM_TARGETS)" \
+	  $(BIN)/python -m pytest tests/slurm/test_slurm_cluster.py -q

@@ -97,6 +97,7 @@ dem:
   damping: 0.7                   # local damping coefficient alpha
   timestep_safety: 0.4           # fraction of the critical time step
   density_scale: 1.0             # uniform mass scaling factor (1 = real density)
+  threads: 1                     # numba threads per DEM run; on a cluster raise it (docs/slurm.md)
 
 # SCB loading (paper Figure 10).
 loading:

@@ -6,6 +6,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from egbm import cluster
 from egbm.config import load_specimens, validate_config
 
 # Validate the merged config (config.yaml + --configfile overlays + --config) before any job runs.

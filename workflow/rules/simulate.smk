@@ -4,7 +4,7 @@ SIMULATE_KEYS = ("dem", "loading", "scb", "circles")
 
 
 def scb_threads(w):
-    return 1
+    return config["dem"].get("threads", 1)
 
 
 # An SCB test (Table 3, Figure 10): support rollers at +-s/2, the loading roller moving down.
@@ -35,8 +35,10 @@ rule simulate_scb:
         roller=config["scb"]["roller_radius_mm"],
     threads: scb_threads
     resources:
-        mem_mb=2000,
-        runtime=120,
+        mem_mb=lambda w, input, threads, attempt: cluster.scb_resources(
+            config, model_path=input.model, threads=threads, attempt=attempt)["mem_mb"],
+        runtime=lambda w, input, threads, attempt: cluster.scb_resources(
+            config, model_path=input.model, threads=threads, attempt=attempt)["runtime"],
     message:
         "SCB test of {wildcards.specimen} ({wildcards.variant})"
     shell:

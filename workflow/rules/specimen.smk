@@ -16,7 +16,8 @@ rule packing:
         trigger=lambda w: config_slice("particles", "scb", "seeds"),
     threads: 1
     resources:
-        mem_mb=2000,
+        mem_mb=lambda w, attempt: cluster.packing_resources(config, attempt=attempt)["mem_mb"],
+        runtime=lambda w, attempt: cluster.packing_resources(config, attempt=attempt)["runtime"],
     message:
         "Material genesis of the SCB packing ({wildcards.tag})"
     shell:
@@ -53,7 +54,8 @@ rule build_egbm:
         seed=lambda w: config["seeds"]["dfn"] + ALL_IDS.index(w.specimen),
     threads: 1
     resources:
-        mem_mb=2000,
+        mem_mb=lambda w, attempt: cluster.packing_resources(config, attempt=attempt)["mem_mb"],
+        runtime=lambda w, attempt: cluster.packing_resources(config, attempt=attempt)["runtime"],
     message:
         "Building the image-based model {wildcards.specimen}"
     shell:
@@ -86,7 +88,8 @@ rule build_vgbm:
         seed=lambda w: config["seeds"]["voronoi"] + ALL_IDS.index(w.specimen),
     threads: 1
     resources:
-        mem_mb=2000,
+        mem_mb=lambda w, attempt: cluster.packing_resources(config, attempt=attempt)["mem_mb"],
+        runtime=lambda w, attempt: cluster.packing_resources(config, attempt=attempt)["runtime"],
     message:
         "Building the Voronoi model {wildcards.specimen}"
     shell:

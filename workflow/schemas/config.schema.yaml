@@ -160,6 +160,7 @@ properties:
     additionalProperties: false
     required: [damping, timestep_safety, density_scale]
     properties:
+      threads: {description: "numba threads per DEM run (1 suits a 2-core machine running two runs at once)", type: integer, minimum: 1}
       damping: {description: "local damping coefficient in [0, 1)", type: number, minimum: 0, exclusiveMaximum: 1}
       timestep_safety: {description: fraction of the critical time step, type: number, exclusiveMinimum: 0, maximum: 1}
       density_scale: {type: number, minimum: 1}
