@@ -100,3 +100,16 @@ def test_tiny_scb_run_writes_every_file(small_model_path, tmp_path):
     hist = res.history
     assert hist["velocity_m_s"].iloc[0] < 0.5 * hist["velocity_m_s"].max()  # ramped start
     assert np.all(np.diff(hist["disp_m"]) >= 0)
+
+
+def test_loading_cap_holds_the_top_particles(small_model):
+    exp = SCBExperiment(cap_half_width=3e-3)
+    cap = exp.fixed_particles(small_model)
+    pos = small_model.particle_pos
+    assert cap.sum() >= 2 and np.all(np.abs(pos[cap, 0]) <= 3e-3)
+    assert pos[cap, 1].min() > 0.8 * small_model.meta["geometry"]["radius_m"]
+    assert SCBExperiment().fixed_particles(small_model) is None
+    load = exp.boundaries(small_model)[0]  # the roller rides clear of the cap
+    gap = np.hypot(pos[:, 0] - load.point[0], pos[:, 1] - load.point[1]) \
+        - small_model.particle_radius - load.radius
+    assert gap.min() > 0

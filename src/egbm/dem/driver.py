@@ -13,6 +13,8 @@ An *experiment* (see :mod:`egbm.experiments`) is any object with
 
 and optionally
 
+- ``fixed_particles(model) -> (N,) bool | None``: particles whose motion the experiment
+  prescribes (e.g. a loading cap),
 - ``prepare(sim)``: called once the :class:`Simulation` exists (e.g. to estimate time scales),
 - ``control(sim, history, nsteps)``: called before every record window of ``nsteps`` steps; may
   change boundary velocities (loading protocols). It must depend only on ``sim`` and ``history`` so that a resumed run
@@ -130,8 +132,9 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
         raise ValueError("record_every and max_steps must be >= 1")
     t_start = time.perf_counter()
     boundaries = experiment.boundaries(model)
+    fixed = experiment.fixed_particles(model) if hasattr(experiment, "fixed_particles") else None
     sim = Simulation(model, boundaries, damping=damping, dt_safety=dt_safety,
-                     density_scale=density_scale)
+                     density_scale=density_scale, fixed=fixed)
     sim.bdisp_total = np.zeros(len(boundaries))
     if hasattr(experiment, "prepare"):
         experiment.prepare(sim)

@@ -92,6 +92,14 @@ class SCBExperiment:
     ramp_transits : float
         Length of the velocity ramps (start, and fast-to-slow) in wave transit times
         (2R / c); 0: velocity steps (the old behaviour).
+    cap_half_width : float
+        0 (default): the loading roller pushes on the particles it touches. > 0: the particles
+        with |x| <= ``cap_half_width`` [m] within ``cap_depth`` of the curved surface form a
+        rigid loading cap that moves with the roller (a roller seated over a contact width
+        of 2 x cap_half_width); the load is then the window-mean force on the cap, from the
+        work the cap does (docs/decisions/experiments.md).
+    cap_depth : float, optional
+        Depth of the cap below the surface [m]; default two maximum particle diameters.
     stop_fraction : float
         Stop when the load has fallen below this fraction of P_max after the peak.
     max_disp : float
@@ -116,6 +124,8 @@ class SCBExperiment:
     switch_fraction: float = 0.6
     peak_estimate: float | None = None
     ramp_transits: float = 0.0
+    cap_half_width: float = 0.0
+    cap_depth: float | None = None
     stop_fraction: float = 0.7
     max_disp: float = 0.5e-3
     min_cracks: int = 1
@@ -147,8 +157,13 @@ class SCBExperiment:
             raise ValueError(f"scb: stop_fraction must lie in (0, 1), got {self.stop_fraction}")
         if self.ramp_transits < 0:
             raise ValueError(f"scb: ramp_transits must be >= 0, got {self.ramp_transits}")
+        if self.cap_half_width < 0:
+            raise ValueError(f"scb: cap_half_width must be >= 0 m, got {self.cap_half_width}")
         self.circle_columns = tuple(self.circle_columns)
         self._t_wave = None
+        self._cap = None
+        self._cap_work = 0.0
+        self._cap_velocity = 0.0
 
     # ------------------------------------------------------------------ geometry
     def geometry(self, model: Model) -> tuple[float, float, float]:
@@ -189,11 +204,28 @@ class SCBExperiment:
             return float(reach.min()) if reach.size else float(np.min(pos[:, 1] - rad)) - r
 
         v0 = 0.0 if self.ramp_transits > 0 else self._phase_rates()[0]
+        # with a cap the roller travels with the cap, clear of it: it only carries the travel
+        lift = 0.5 * r if self.cap_half_width > 0 else 0.0
         return [
-            Roller("load", (0.0, highest(0.0)), r, (0.0, -v0), **kw),
+            Roller("load", (0.0, highest(0.0) + lift), r, (0.0, -v0), **kw),
             Roller("support_left", (-span / 2, lowest(-span / 2)), r, **kw),
             Roller("support_right", (span / 2, lowest(span / 2)), r, **kw),
         ]
+
+    def fixed_particles(self, model: Model) -> np.ndarray | None:
+        """The loading cap (see ``cap_half_width``), or None."""
+        if self.cap_half_width <= 0:
+            return None
+        radius, _, _ = self.geometry(model)
+        pos, rad = model.particle_pos, model.particle_radius
+        depth = self.cap_depth if self.cap_depth is not None else 4.0 * float(rad.max())
+        surface = np.sqrt(np.maximum(radius**2 - pos[:, 0] ** 2, 0.0))
+        cap = (np.abs(pos[:, 0]) <= self.cap_half_width) & (pos[:, 1] >= surface - depth)
+        if cap.sum() < 2:
+            raise ValueError(f"scb: loading cap of half width {self.cap_half_width} m and depth "
+                             f"{depth} m holds {int(cap.sum())} particles; make it larger")
+        self._cap = np.flatnonzero(cap)
+        return cap
 
     # ------------------------------------------------------------------ protocol
     def _phase_rates(self) -> tuple[float, float]:
@@ -231,18 +263,32 @@ class SCBExperiment:
         """Set the roller speed for the coming window: the schedule at the window's middle."""
         t_switch = self.switch_time(history)
         t_mid = sim.time + 0.5 * sim.dt * nsteps
-        sim.set_boundary_velocity("load", (0.0, -self.velocity(t_mid, t_switch)))
+        v = self.velocity(t_mid, t_switch)
+        sim.set_boundary_velocity("load", (0.0, -v))
+        if self._cap is not None:
+            sim.set_particle_velocity(self._cap, velocity=(0.0, -v))
+            self._cap_work = float(np.sum(sim.fixed_work))
+            self._cap_velocity = v
 
     # ------------------------------------------------------------------ records
     def measure(self, sim: Simulation, reactions: np.ndarray) -> dict:
         """Window means of the vertical reactions: load (on the loading roller, positive
         pushing down) and the two supports (positive upward)."""
         mean = reactions.mean(axis=0)
-        return {"disp_m": float(sim.bdisp_total[0]), "load_N": float(-mean[0, 1]),
+        load = float(-mean[0, 1])
+        if self._cap is not None:
+            # the cap moves at (0, -v) for the whole window: W = sum F . v dt, so the mean
+            # force the specimen exerts on the cap, upward, is -W / (v n dt)
+            work = float(np.sum(sim.fixed_work)) - self._cap_work
+            n = reactions.shape[0]
+            load = -work / (self._cap_velocity * n * sim.dt) if self._cap_velocity > 0 else 0.0
+        return {"disp_m": float(sim.bdisp_total[0]), "load_N": load,
                 "support_left_N": float(mean[1, 1]), "support_right_N": float(mean[2, 1]),
                 "velocity_m_s": float(-sim.bpar[0, K.BP_VY])}
 
     def step_load(self, reactions: np.ndarray) -> np.ndarray:
+        if self._cap is not None:  # no per-step cap force: the analysis interpolates the history
+            return np.full(reactions.shape[0], np.nan)
         return -reactions[:, 0, 1]
 
     def stop(self, history: list[dict]) -> str | None:
