@@ -275,6 +275,7 @@ def scb_experiment_from_config(cfg: dict, **overrides):
         min_cracks=int(ld.get("min_cracks", 1)),
         max_disp=float(ld.get("max_displacement_mm", 0.5)) * 1e-3,
         roller_radius=float(scb.get("roller_radius_mm", 2.5)) * 1e-3,
+        cap_half_width=float(scb.get("loading_cap_half_width_mm", 0.0)) * 1e-3,
         circle_diameter=float(circ.get("diameter_mm", 1.25)) * 1e-3,
         circle_columns=tuple(x * 1e-3 for x in circ.get("column_offsets_mm", (-1.25, 0, 1.25))),
         support_columns=bool(circ.get("support_columns", True)))

@@ -38,6 +38,9 @@ def _register_simulate(subparsers) -> None:
                    help="estimated peak load [kN] for --switch-at load")
     p.add_argument("--ramp-transits", type=float, default=0.0,
                    help="velocity ramps (start, fast-to-slow) in wave transit times (0: steps)")
+    p.add_argument("--cap-half-width-mm", type=float, default=0.0,
+                   help="SCB: rigid loading cap of this half width under the roller [mm] "
+                        "(0: bare roller)")
     p.add_argument("--damping", type=float, default=0.7, help="local damping alpha")
     p.add_argument("--dt-safety", type=float, default=0.4, help="time-step safety factor")
     p.add_argument("--density-scale", type=float, default=1.0, help="uniform mass scaling")
@@ -69,7 +72,8 @@ def experiment_from_args(args):
                   ramp_transits=args.ramp_transits, stop_fraction=args.stop_fraction,
                   min_cracks=args.min_cracks, max_disp=args.max_disp_mm * 1e-3)
     if args.experiment == "scb":
-        return get_experiment("scb", roller_radius=args.roller_radius_mm * 1e-3, **common)
+        return get_experiment("scb", roller_radius=args.roller_radius_mm * 1e-3,
+                              cap_half_width=args.cap_half_width_mm * 1e-3, **common)
     return get_experiment(args.experiment, **common)
 
 
