@@ -63,6 +63,8 @@ scb:
   span_mm: 30.0                  # s, distance between the support rollers (s/2R = 0.6)
   thickness_m: 1.0               # B, PFC2D unit thickness (m)
   roller_radius_mm: 2.0          # radius of the loading and support rollers
+  loading_cap_half_width_mm: 1.0 # particles within this half width under the loading roller move rigidly with it
+                                 # (a seated roller; without it the top particle crushes first: docs/decisions/experiments.md)
 
 # Particles (Table A1).
 particles:
@@ -101,9 +103,12 @@ dem:
 
 # SCB loading (paper Figure 10).
 loading:
-  rate_m_s: 0.05                 # loading-roller velocity (m/s)
+  rate_m_s: 0.02                 # loading-roller velocity (m/s); fidelity knob (docs/fidelity.md)
+  ramp_transits: 5               # velocity ramps up from 0 over this many wave transit times (no start-up shock)
+  min_cracks: 20                 # breaks needed before the post-peak stop rule may fire
+  quasi_static_tolerance: 0.02   # |P - (S_left + S_right)| / P allowed at the peak (reported per run)
   stop_post_peak_fraction: 0.7   # stop when the load has fallen below this fraction of P_max after the peak
-  max_displacement_mm: 0.5       # hard stop on roller travel
+  max_displacement_mm: 0.05      # hard stop on roller travel (the peak comes at about 0.01-0.03 mm)
   record_every_steps: 200        # history sampling interval (steps)
   checkpoint_every_steps: 20000  # checkpoint interval (steps)
 

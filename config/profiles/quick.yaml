@@ -4,8 +4,12 @@ particles:
   r_min_mm: 0.36          # 4x the paper's radius: ~1,300 particles in the SCB model
 imaging:
   simplify_tolerance_px: 2.0
+scb:
+  loading_cap_half_width_mm: 2.0   # about two coarse particle diameters
 loading:
-  rate_m_s: 0.2
+  rate_m_s: 0.02
+  min_cracks: 5
+  max_displacement_mm: 0.1
   record_every_steps: 50
   checkpoint_every_steps: 5000
 thinsection:

@@ -15,7 +15,7 @@ rule segment_photo:
     log:
         "logs/imaging/segment_photo/{photo}.log",
     benchmark:
-        "benchmarks/imaging/segment_photo/{photo}.tsv"
+        "results/benchmarks/imaging/segment_photo/{photo}.tsv"
     params:
         pixel_size_mm=lambda w: config["photos"][w.photo]["pixel_size_mm"],
         thresholds=lambda w: photo_thresholds(w.photo),

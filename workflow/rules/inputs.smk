@@ -24,7 +24,7 @@ rule synth_photo:
     log:
         "logs/inputs/synth_photo/{photo}.log",
     benchmark:
-        "benchmarks/inputs/synth_photo/{photo}.tsv"
+        "results/benchmarks/inputs/synth_photo/{photo}.tsv"
     params:
         index=lambda w: config["photos"][w.photo]["synthetic"]["index"],
         seed=lambda w: config["photos"][w.photo]["synthetic"]["seed"],
@@ -52,7 +52,7 @@ rule synth_thinsections:
     log:
         "logs/inputs/synth_thinsections.log",
     benchmark:
-        "benchmarks/inputs/synth_thinsections.tsv"
+        "results/benchmarks/inputs/synth_thinsections.tsv"
     params:
         seed=config["seeds"]["synth_thinsections"],
     threads: 1

@@ -19,7 +19,7 @@ rule simulate_scb:
     log:
         "logs/simulate/simulate_scb/{specimen}-{variant}.log",
     benchmark:
-        "benchmarks/simulate/simulate_scb/{specimen}-{variant}.tsv"
+        "results/benchmarks/simulate/simulate_scb/{specimen}-{variant}.tsv"
     params:
         out="results/runs/{specimen}/{variant}",
         checkpoints="results/checkpoints/{specimen}-{variant}",
@@ -33,6 +33,10 @@ rule simulate_scb:
         record=config["loading"]["record_every_steps"],
         checkpoint=config["loading"]["checkpoint_every_steps"],
         roller=config["scb"]["roller_radius_mm"],
+        cap=config["scb"].get("loading_cap_half_width_mm", 0.0),
+        ramp=config["loading"].get("ramp_transits", 0.0),
+        min_cracks=config["loading"].get("min_cracks", 1),
+        qs_tol=config["loading"].get("quasi_static_tolerance", 0.02),
     threads: scb_threads
     resources:
         mem_mb=lambda w, input, threads, attempt: cluster.scb_resources(
@@ -47,4 +51,5 @@ rule simulate_scb:
         " --density-scale {params.density_scale} --stop-fraction {params.stop}"
         " --max-disp-mm {params.max_disp} --record-every {params.record}"
         " --checkpoint-every {params.checkpoint} --checkpoint-dir {params.checkpoints}"
-        " --roller-radius-mm {params.roller} > {log} 2>&1"
+        " --roller-radius-mm {params.roller} --cap-half-width-mm {params.cap} --ramp-transits {params.ramp}"
+        " --min-cracks {params.min_cracks} --quasi-static-tolerance {params.qs_tol} > {log} 2>&1"

@@ -10,7 +10,7 @@ rule packing:
     log:
         "logs/specimen/packing/{tag}.log",
     benchmark:
-        "benchmarks/specimen/packing/{tag}.tsv"
+        "results/benchmarks/specimen/packing/{tag}.tsv"
     params:
         cfg=RESOLVED_CONFIG,
         trigger=lambda w: config_slice("particles", "scb", "seeds"),
@@ -42,7 +42,7 @@ rule build_egbm:
     log:
         "logs/specimen/build_egbm/{specimen}.log",
     benchmark:
-        "benchmarks/specimen/build_egbm/{specimen}.tsv"
+        "results/benchmarks/specimen/build_egbm/{specimen}.tsv"
     wildcard_constraints:
         specimen="|".join(IMAGE_IDS) or "NONE",
     params:
@@ -78,7 +78,7 @@ rule build_vgbm:
     log:
         "logs/specimen/build_vgbm/{specimen}.log",
     benchmark:
-        "benchmarks/specimen/build_vgbm/{specimen}.tsv"
+        "results/benchmarks/specimen/build_vgbm/{specimen}.tsv"
     wildcard_constraints:
         specimen="|".join(VORONOI_IDS) or "NONE",
     params:

@@ -15,7 +15,7 @@ rule thinsection_stats:
     log:
         "logs/thinsection/thinsection_stats.log",
     benchmark:
-        "benchmarks/thinsection/thinsection_stats.tsv"
+        "results/benchmarks/thinsection/thinsection_stats.tsv"
     params:
         fmt=config["thinsection"]["traces_format"],
         unit=config["thinsection"]["traces_unit"],

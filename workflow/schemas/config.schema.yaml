@@ -103,6 +103,7 @@ properties:
     additionalProperties: false
     required: [diameter_mm, notch_length_mm, notch_width_mm, span_mm, thickness_m, roller_radius_mm]
     properties:
+      loading_cap_half_width_mm: {description: "half width of the rigid loading cap under the roller (mm; 0 = bare roller)", $ref: "#/$defs/nonneg"}
       diameter_mm: {$ref: "#/$defs/positive"}
       notch_length_mm: {$ref: "#/$defs/positive"}
       notch_width_mm: {$ref: "#/$defs/positive"}
@@ -169,6 +170,9 @@ properties:
     additionalProperties: false
     required: [rate_m_s, stop_post_peak_fraction, max_displacement_mm, record_every_steps, checkpoint_every_steps]
     properties:
+      ramp_transits: {description: "start-up velocity ramp, in wave transit times 2R/c", $ref: "#/$defs/nonneg"}
+      min_cracks: {description: "breaks needed before the post-peak stop may fire", type: integer, minimum: 1}
+      quasi_static_tolerance: {description: "allowed |P - (S_l + S_r)| / P at the peak", $ref: "#/$defs/positive"}
       rate_m_s: {$ref: "#/$defs/positive"}
       stop_post_peak_fraction: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
       max_displacement_mm: {$ref: "#/$defs/positive"}
