@@ -1,0 +1,497 @@
+"""Fidelity study: wall time against error for the numerical knobs of the SCB test.
+
+One knob is varied at a time from a base setting (:data:`BASE`); every setting is run, analysed
+with :func:`egbm.analysis.analyse_run` and compared with the knob's reference setting (the
+finest / slowest / smallest value, see :data:`DEFAULT_KNOBS`). Particle size is a model knob:
+its settings get their own packing and model (``egbm build packing`` + ``egbm build egbm|vgbm``);
+every other knob reuses the base model. Identical settings share one run (the base setting
+appears once per knob in the table but is run once).
+
+Errors of a setting against its reference (:func:`setting_errors`):
+``k_ic_rel_err`` (signed, fraction), ``cit_diff`` (CIT difference, fraction of P_max),
+``n_<type>_diff`` / ``n_<type>_rel_diff`` (crack counts by type, absolute and relative), and
+``path_mean_distance_m`` / ``path_hausdorff_m`` (main crack paths,
+:func:`egbm.analysis.crack_path_distance`).
+
+All values are SI inside: r_min and cap_half_width in m, rate in m/s.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from egbm.analysis import CRACK_TYPES, analyse_run, crack_path_distance
+from egbm.io import save_figure, write_csv, write_json
+
+logger = logging.getLogger(__name__)
+
+#: Base setting every knob is varied from (SI): r_min [m], rate [m/s], dt_safety, stop_fraction,
+#: damping, cap_half_width [m].
+BASE: dict = {
+    "r_min": 0.18e-3,
+    "rate": 0.02,
+    "dt_safety": 0.4,
+    "stop_fraction": 0.7,
+    "damping": 0.7,
+    "cap_half_width": 1.0e-3,
+}
+
+#: Settings held fixed in every run (the config's loading protocol, SI).
+FIXED: dict = {
+    "ramp_transits": 5.0,
+    "min_cracks": 20,
+    "max_disp": 5.0e-5,
+    "roller_radius": 2.0e-3,
+    "record_every": 100,
+}
+
+#: Knobs that need a new model (packing + build) per value.
+MODEL_KNOBS = ("r_min",)
+
+#: Display unit per knob: (label, factor from SI).
+KNOB_UNITS = {
+    "r_min": ("mm", 1e3),
+    "rate": ("m/s", 1.0),
+    "dt_safety": ("-", 1.0),
+    "stop_fraction": ("-", 1.0),
+    "damping": ("-", 1.0),
+    "cap_half_width": ("mm", 1e3),
+}
+
+
+@dataclass(frozen=True)
+class Knob:
+    """One knob of the study: the values tried and the reference they are compared with (SI)."""
+
+    name: str
+    values: tuple
+    reference: float
+
+    def __post_init__(self):
+        if self.name not in BASE:
+            raise ValueError(f"fidelity: unknown knob {self.name!r}; expected one of {sorted(BASE)}")
+
+
+#: The study's knobs, cheapest first (stop rule, safety and damping reuse one model).
+DEFAULT_KNOBS: tuple[Knob, ...] = (
+    Knob("stop_fraction", (0.9, 0.7, 0.5), 0.3),
+    Knob("dt_safety", (0.8, 0.6, 0.4), 0.2),
+    # damping has no converged limit: 0.7 (the paper's choice) is the reference, the rest is spread
+    Knob("damping", (0.9, 0.5, 0.3), 0.7),
+    Knob("cap_half_width", (0.0,), 1.0e-3),
+    Knob("rate", (0.1, 0.05, 0.02), 0.01),
+    Knob("r_min", (0.36e-3, 0.27e-3, 0.18e-3), 0.135e-3),
+)
+
+
+def expand_grid(base: Mapping, knobs: Iterable[Knob]) -> list[dict]:
+    """One row per (knob, value): the base with that knob replaced.
+
+    Each knob's values are its ``values`` then its ``reference`` (once), with the base value
+    added if neither lists it, so that every knob's rows include the base setting.
+
+    Returns
+    -------
+    list of dict
+        ``knob``, ``value`` (SI), ``is_reference``, ``is_base``, ``settings`` (full dict) and
+        ``run_id`` (a label shared by identical settings).
+    """
+    unknown = set(base) ^ set(BASE)
+    if unknown:
+        raise ValueError(f"fidelity: base setting keys {sorted(unknown)} do not match {sorted(BASE)}")
+    rows = []
+    for knob in knobs:
+        values = list(dict.fromkeys([*knob.values, knob.reference]))
+        if not any(math.isclose(v, base[knob.name]) for v in values):
+            values.insert(0, base[knob.name])
+        for value in values:
+            settings = {**base, knob.name: float(value)}
+            rows.append({
+                "knob": knob.name,
+                "value": float(value),
+                "is_reference": math.isclose(value, knob.reference),
+                "is_base": math.isclose(value, base[knob.name]),
+                "settings": settings,
+                "run_id": run_id(settings),
+            })
+    return rows
+
+
+def run_id(settings: Mapping) -> str:
+    """A directory-safe label of a setting, equal for equal settings (values in display units)."""
+    short = {"r_min": "r", "rate": "v", "dt_safety": "s", "stop_fraction": "f", "damping": "d",
+             "cap_half_width": "c"}
+    parts = []
+    for key in BASE:
+        factor = KNOB_UNITS[key][1]
+        parts.append(f"{short[key]}{settings[key] * factor:g}")
+    return "_".join(parts)
+
+
+# ----------------------------------------------------------------------------- errors
+
+
+def relative_error(value: float | None, reference: float | None) -> float:
+    """(value - reference) / reference; NaN when either is missing or the reference is 0."""
+    if value is None or reference is None or not reference:
+        return math.nan
+    return (float(value) - float(reference)) / float(reference)
+
+
+def setting_errors(result: Mapping, reference: Mapping) -> dict:
+    """Errors of one analysed run against the reference run (both :func:`analyse_run` dicts).
+
+    Returns
+    -------
+    dict
+        ``k_ic_rel_err`` (signed fraction), ``abs_k_ic_rel_err``, ``p_max_rel_err``,
+        ``cit_diff`` (crack initiation threshold difference, fraction of P_max),
+        ``n_<type>_diff`` and ``n_<type>_rel_diff`` for ``cracks`` (all) and each crack type,
+        ``path_mean_distance_m`` and ``path_hausdorff_m`` (NaN without a main crack path).
+    """
+    k_err = relative_error(result.get("k_ic_Pa_sqrt_m"), reference.get("k_ic_Pa_sqrt_m"))
+    out = {
+        "k_ic_rel_err": k_err,
+        "abs_k_ic_rel_err": abs(k_err),
+        "p_max_rel_err": relative_error(result.get("peak_load_N"), reference.get("peak_load_N")),
+    }
+    cit, cit_ref = result.get("crack_initiation_threshold"), reference.get(
+        "crack_initiation_threshold")
+    out["cit_diff"] = (float(cit) - float(cit_ref)) if cit is not None and cit_ref is not None \
+        else math.nan
+    for name, key in [("cracks", "n_cracks")] + [(t, f"n_{t}") for t in CRACK_TYPES]:
+        n, n_ref = result.get(key), reference.get(key)
+        if n is None or n_ref is None:
+            out[f"n_{name}_diff"] = math.nan
+            out[f"n_{name}_rel_diff"] = math.nan
+            continue
+        out[f"n_{name}_diff"] = int(n) - int(n_ref)
+        out[f"n_{name}_rel_diff"] = relative_error(n, n_ref)
+    path = (result.get("main_crack") or {}).get("path_xy") or []
+    path_ref = (reference.get("main_crack") or {}).get("path_xy") or []
+    if len(path) and len(path_ref):
+        d = crack_path_distance(path, path_ref)
+        out["path_mean_distance_m"] = d["mean_distance_m"]
+        out["path_hausdorff_m"] = d["hausdorff_m"]
+    else:
+        out["path_mean_distance_m"] = math.nan
+        out["path_hausdorff_m"] = math.nan
+    return out
+
+
+def pareto_front(cost: Sequence[float], error: Sequence[float]) -> np.ndarray:
+    """Mask of the points no other point beats on both cost and error (both minimised).
+
+    A point is on the front when no other point has cost <= and error <= with one strictly
+    smaller. NaN errors are never on the front.
+    """
+    c = np.asarray(cost, dtype=float)
+    e = np.asarray(error, dtype=float)
+    ok = np.isfinite(c) & np.isfinite(e)
+    mask = np.zeros(len(c), dtype=bool)
+    for i in np.flatnonzero(ok):
+        others = ok & (c <= c[i]) & (e <= e[i]) & ((c < c[i]) | (e < e[i]))
+        mask[i] = not others.any()
+    return mask
+
+
+def cheapest_within(table: pd.DataFrame, *, tolerance: float = 0.02) -> pd.DataFrame:
+    """Per knob, the cheapest value whose |K_IC error| is within ``tolerance`` for every specimen.
+
+    Cost is the mean wall time over specimens. Returns one row per knob: ``knob``, ``value``,
+    ``wall_s`` (mean), ``max_abs_k_ic_rel_err``; knobs with no value within tolerance get NaN.
+    """
+    rows = []
+    for knob, group in table.groupby("knob", sort=False):
+        per_value = group.groupby("value").agg(wall_s=("wall_s", "mean"),
+                                               max_abs_k_ic_rel_err=("abs_k_ic_rel_err", "max"))
+        good = per_value[per_value["max_abs_k_ic_rel_err"] <= tolerance]
+        if len(good):
+            value = good["wall_s"].idxmin()
+            rows.append({"knob": knob, "value": value, **good.loc[value].to_dict()})
+        else:
+            rows.append({"knob": knob, "value": math.nan, "wall_s": math.nan,
+                         "max_abs_k_ic_rel_err": math.nan})
+    return pd.DataFrame(rows)
+
+
+# ----------------------------------------------------------------------------- models
+
+
+@dataclass
+class SpecimenSpec:
+    """How to build one specimen's model at any particle size (paths to the workflow inputs).
+
+    ``kind`` "image": ``grains``, ``boundaries``, ``centre_mm`` (x, y), ``rotation_deg``;
+    ``kind`` "voronoi": ``composition`` (config key or mineral=percent list), ``grain_sizes``.
+    ``stats`` is the thin-section stats.json (DFN), ``config`` the config YAML.
+    """
+
+    specimen: str
+    kind: str
+    config: str
+    stats: str | None = None
+    seed: int | None = None
+    grains: str | None = None
+    boundaries: str | None = None
+    centre_mm: tuple[float, float] | None = None
+    rotation_deg: float = 0.0
+    composition: str | None = None
+    grain_sizes: str | None = None
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.kind not in ("image", "voronoi"):
+            raise ValueError(f"fidelity: specimen {self.specimen}: kind must be 'image' or "
+                             f"'voronoi', got {self.kind!r}")
+        need = ("grains", "boundaries", "centre_mm") if self.kind == "image" \
+            else ("composition", "grain_sizes")
+        missing = [k for k in need if getattr(self, k) is None]
+        if missing:
+            raise ValueError(f"fidelity: specimen {self.specimen} ({self.kind}) needs {missing}")
+
+
+def _egbm(argv: list[str]) -> None:
+    from egbm.cli import main
+
+    rc = main([str(a) for a in argv])
+    if rc:
+        raise RuntimeError(f"egbm {' '.join(map(str, argv))} exited with {rc}")
+
+
+def build_packing(r_min: float, out: str | Path, *, config: str, seed: int | None = None) -> Path:
+    """``egbm build packing`` at ``r_min`` [m] into ``out`` (skipped when it exists)."""
+    out = Path(out)
+    if not out.exists():
+        argv = ["build", "packing", "--config", config, "--r-min-mm", f"{r_min * 1e3:g}",
+                "--out", out]
+        if seed is not None:
+            argv += ["--seed", seed]
+        _egbm(argv)
+    return out
+
+
+def build_model(spec: SpecimenSpec, packing: str | Path, out: str | Path) -> Path:
+    """``egbm build egbm`` / ``egbm build vgbm`` of ``spec`` on ``packing`` into ``out``
+    (skipped when it exists)."""
+    out = Path(out)
+    if out.exists():
+        return out
+    argv = ["build", "egbm" if spec.kind == "image" else "vgbm", "--packing", packing,
+            "--config", spec.config, "--specimen", spec.specimen, "--out", out]
+    if spec.stats:
+        argv += ["--stats", spec.stats]
+    else:
+        argv += ["--no-dfn"]
+    if spec.seed is not None:
+        argv += ["--seed", spec.seed]
+    if spec.kind == "image":
+        argv += ["--grains", spec.grains, "--boundaries", spec.boundaries, "--centre-mm",
+                 *spec.centre_mm, "--rotation-deg", spec.rotation_deg]
+    else:
+        argv += ["--composition", spec.composition, "--grain-sizes", spec.grain_sizes]
+    _egbm(argv)
+    return out
+
+
+def model_path_for(spec: SpecimenSpec, r_min: float, out_dir: str | Path, *,
+                   packing_seed: int | None = None) -> Path:
+    """The model of ``spec`` at ``r_min`` [m] under ``out_dir`` (built when missing)."""
+    out_dir = Path(out_dir)
+    tag = f"r{r_min * 1e3:g}"
+    packing = build_packing(r_min, out_dir / "packings" / f"{tag}.npz", config=spec.config,
+                            seed=packing_seed)
+    return build_model(spec, packing, out_dir / "models" / spec.specimen / f"{tag}.npz")
+
+
+# ----------------------------------------------------------------------------- runs
+
+
+def run_setting(*, model: str | Path, settings: Mapping, run_dir: str | Path,
+                fixed: Mapping | None = None, lab_k_ic: float | None = None) -> dict:
+    """Run one SCB setting on ``model`` and analyse it; reuse a finished run in ``run_dir``.
+
+    Parameters
+    ----------
+    model : path
+        Model NPZ.
+    settings : mapping
+        The knob values (keys of :data:`BASE`, SI). ``r_min`` only labels the run.
+    run_dir : path
+        Run directory (docs/run-format.md) plus ``analysis.json`` and ``fidelity_settings.json``.
+    fixed : mapping, optional
+        Loading protocol held fixed (keys of :data:`FIXED`, SI); default :data:`FIXED`.
+
+    Returns
+    -------
+    dict
+        The :func:`analyse_run` result with ``wall_s`` (simulation only, from summary.json),
+        ``steps``, ``n_particles``, ``dt_s`` and ``settings`` added.
+    """
+    from egbm.dem.driver import run_simulation
+    from egbm.dem.model_file import load_model
+    from egbm.experiments import get_experiment
+
+    fixed = {**FIXED, **(fixed or {})}
+    run_dir = Path(run_dir)
+    record = {"settings": dict(settings), "fixed": fixed, "model": str(model)}
+    marker = run_dir / "fidelity_settings.json"
+    analysis_path = run_dir / "analysis.json"
+    if not (marker.exists() and analysis_path.exists()
+            and json.loads(marker.read_text()) == json.loads(json.dumps(record))):
+        experiment = get_experiment(
+            "scb", rate=settings["rate"], ramp_transits=fixed["ramp_transits"],
+            cap_half_width=settings["cap_half_width"], stop_fraction=settings["stop_fraction"],
+            min_cracks=int(fixed["min_cracks"]), max_disp=fixed["max_disp"],
+            roller_radius=fixed["roller_radius"])
+        t0 = time.perf_counter()
+        run_simulation(load_model(model), experiment, dt_safety=settings["dt_safety"],
+                       damping=settings["damping"], record_every=int(fixed["record_every"]),
+                       circles=False, out_dir=run_dir, checkpoint_dir=None)
+        logger.info("%s: %.1f s", run_dir, time.perf_counter() - t0)
+        kwargs = {} if lab_k_ic is None else {"lab_k_ic": lab_k_ic}
+        write_json(analysis_path, analyse_run(run_dir, model=model, **kwargs))
+        write_json(marker, record)
+    result = json.loads(analysis_path.read_text())
+    summary = json.loads((run_dir / "summary.json").read_text())
+    result.update(wall_s=summary["wall_s"], steps=summary["steps"],
+                  n_particles=summary["particles"], dt_s=summary.get("dt_s"),
+                  qs_rel_diff=(summary.get("quasi_static") or {}).get("rel_diff"),
+                  settings=dict(settings))
+    return result
+
+
+def table_rows(grid: Sequence[dict], results: Mapping[str, dict], specimen: str) -> list[dict]:
+    """Rows of the fidelity table for one specimen: each grid row with its run's measures and
+    its errors against its knob's reference. ``results`` maps run_id -> :func:`run_setting`."""
+    refs = {row["knob"]: results[row["run_id"]] for row in grid if row["is_reference"]}
+    rows = []
+    for row in grid:
+        res = results[row["run_id"]]
+        unit, factor = KNOB_UNITS[row["knob"]]
+        rows.append({
+            "knob": row["knob"],
+            "value": row["value"] * factor,
+            "unit": unit,
+            "specimen": specimen,
+            "is_reference": row["is_reference"],
+            "is_base": row["is_base"],
+            "run_id": row["run_id"],
+            "wall_s": res["wall_s"],
+            "steps": res["steps"],
+            "n_particles": res["n_particles"],
+            "P_max_N": res.get("peak_load_N"),
+            "K_IC_Pa_sqrt_m": res.get("k_ic_Pa_sqrt_m"),
+            "CIT": res.get("crack_initiation_threshold"),
+            "n_cracks": res.get("n_cracks"),
+            **{f"n_{t}": res.get(f"n_{t}") for t in CRACK_TYPES},
+            "qs_rel_diff": res.get("qs_rel_diff"),
+            "stop_reason": res.get("stop_reason"),
+            **setting_errors(res, refs[row["knob"]]),
+        })
+    return rows
+
+
+def run_study(*, specimens: Sequence[SpecimenSpec], out_dir: str | Path,
+              knobs: Sequence[Knob] = DEFAULT_KNOBS, base: Mapping | None = None,
+              fixed: Mapping | None = None, packing_seed: int | None = None,
+              table: str | Path | None = None, figure: str | Path | None = None,
+              only_knobs: Sequence[str] | None = None) -> pd.DataFrame:
+    """Run the whole study (one run at a time; finished runs are reused) and write the table.
+
+    Runs go to ``out_dir/runs/<specimen>/<run_id>``, models to ``out_dir/models``, packings to
+    ``out_dir/packings``. ``table`` (CSV) and ``figure`` (PNG) are written after all runs
+    (the table is also rewritten after each knob, so an interrupted study keeps its rows).
+    """
+    base = dict(BASE if base is None else base)
+    knobs = [k for k in knobs if only_knobs is None or k.name in only_knobs]
+    out_dir = Path(out_dir)
+    all_rows: list[dict] = []
+    for knob in knobs:
+        grid = expand_grid(base, [knob])
+        for spec in specimens:
+            results = {}
+            for row in grid:
+                if row["run_id"] in results:
+                    continue
+                s = row["settings"]
+                model = model_path_for(spec, s["r_min"], out_dir, packing_seed=packing_seed)
+                results[row["run_id"]] = run_setting(
+                    model=model, settings=s, fixed=fixed,
+                    run_dir=out_dir / "runs" / spec.specimen / row["run_id"])
+            all_rows += table_rows(grid, results, spec.specimen)
+        frame = pd.DataFrame(all_rows)
+        if table is not None:
+            write_csv(table, frame)
+    frame = pd.DataFrame(all_rows)
+    if figure is not None and len(frame):
+        pareto_figure(frame, figure)
+    return frame
+
+
+# ----------------------------------------------------------------------------- figure
+
+KNOB_LABELS = {
+    "r_min": "particle size R_min",
+    "rate": "loading rate",
+    "dt_safety": "time-step safety",
+    "stop_fraction": "stop fraction after peak",
+    "damping": "damping alpha",
+    "cap_half_width": "loading cap half width",
+}
+
+
+def pareto_figure(table: pd.DataFrame, out: str | Path, *, tolerance: float = 0.02) -> None:
+    """Wall time against |K_IC error| per specimen: one marker per setting (colour = knob),
+    references as open markers, the Pareto front as a step line, the tolerance line dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    specimens = list(dict.fromkeys(table["specimen"]))
+    fig, axes = plt.subplots(1, len(specimens), figsize=(6.0 * len(specimens), 4.8),
+                             squeeze=False, sharey=True)
+    colours = dict(zip(KNOB_LABELS, plt.cm.tab10.colors, strict=False))
+    for ax, specimen in zip(axes[0], specimens, strict=True):
+        t = table[(table["specimen"] == specimen) & ~table["is_reference"]]
+        # one marker per distinct run (the base appears under every knob)
+        t = t.drop_duplicates(["knob", "run_id"])
+        err = 100 * t["abs_k_ic_rel_err"]
+        for knob, g in t.groupby("knob", sort=False):
+            ax.scatter(g["wall_s"], 100 * g["abs_k_ic_rel_err"], color=colours.get(knob),
+                       label=KNOB_LABELS.get(knob, knob), s=36, zorder=3)
+            for _, r in g.iterrows():
+                ax.annotate(f"{r['value']:g}", (r["wall_s"], 100 * r["abs_k_ic_rel_err"]),
+                            textcoords="offset points", xytext=(4, 3), fontsize=7)
+        front = t.drop_duplicates("run_id")
+        mask = pareto_front(front["wall_s"], front["abs_k_ic_rel_err"])
+        f = front[mask].sort_values("wall_s")
+        ax.step(f["wall_s"], 100 * f["abs_k_ic_rel_err"], where="post", color="k", lw=1,
+                label="Pareto front", zorder=2)
+        refs = table[(table["specimen"] == specimen) & table["is_reference"]]
+        ax.scatter(refs["wall_s"], np.zeros(len(refs)), facecolors="none",
+                   edgecolors=[colours.get(k) for k in refs["knob"]], s=60, marker="o",
+                   label="references (error 0)", zorder=3)
+        ax.axhline(100 * tolerance, color="tab:red", ls="--", lw=1,
+                   label=f"{100 * tolerance:g} % tolerance")
+        ax.set_xscale("log")
+        ax.set_yscale("symlog", linthresh=1.0)
+        ax.set_ylim(bottom=0, top=max(100.0, float(np.nanmax(err)) * 1.5 if len(err) else 100))
+        ax.set_xlabel("wall time per run [s] (1 thread, loaded 2-core machine)")
+        ax.set_title(specimen)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0][0].set_ylabel("|K_IC error| against the knob's reference [%]")
+    axes[0][-1].legend(fontsize=7, loc="upper right")
+    fig.suptitle("SCB fidelity: run cost against K_IC error, one knob varied at a time")
+    fig.tight_layout()
+    save_figure(out, fig, dpi=150)

@@ -1,0 +1,153 @@
+"""Fidelity study: error metrics, Pareto front, knob grid (synthetic run results, no DEM)."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from egbm.experiments.fidelity import (
+    BASE,
+    Knob,
+    cheapest_within,
+    expand_grid,
+    pareto_front,
+    run_id,
+    setting_errors,
+    table_rows,
+)
+
+
+def _result(k_ic, *, cit=0.5, counts=(10, 2, 5, 3), path=((0.0, 0.0125), (0.0, 0.025)), peak=None):
+    n = dict(zip(("intra_tensile", "intra_shear", "inter_tensile", "inter_shear"), counts,
+                 strict=True))
+    return {
+        "k_ic_Pa_sqrt_m": k_ic,
+        "peak_load_N": peak if peak is not None else k_ic * 1e-2,
+        "crack_initiation_threshold": cit,
+        "n_cracks": sum(counts),
+        **{f"n_{t}": v for t, v in n.items()},
+        "main_crack": {"path_xy": [list(p) for p in path]},
+    }
+
+
+def test_known_k_ic_values_give_known_relative_errors():
+    ref = _result(1.25e6)
+    assert setting_errors(_result(1.25e6), ref)["k_ic_rel_err"] == 0.0
+    e = setting_errors(_result(1.30e6), ref)
+    assert e["k_ic_rel_err"] == pytest.approx(0.04)
+    assert e["abs_k_ic_rel_err"] == pytest.approx(0.04)
+    e = setting_errors(_result(1.0e6), ref)
+    assert e["k_ic_rel_err"] == pytest.approx(-0.2)
+    assert e["abs_k_ic_rel_err"] == pytest.approx(0.2)
+
+
+def test_cit_and_crack_count_differences():
+    ref = _result(1e6, cit=0.6, counts=(10, 2, 5, 0))
+    e = setting_errors(_result(1e6, cit=0.45, counts=(15, 2, 4, 3)), ref)
+    assert e["cit_diff"] == pytest.approx(-0.15)
+    assert e["n_cracks_diff"] == 7 and e["n_cracks_rel_diff"] == pytest.approx(7 / 17)
+    assert e["n_intra_tensile_diff"] == 5 and e["n_intra_tensile_rel_diff"] == pytest.approx(0.5)
+    assert e["n_intra_shear_diff"] == 0 and e["n_intra_shear_rel_diff"] == 0.0
+    assert e["n_inter_tensile_rel_diff"] == pytest.approx(-0.2)
+    # a type the reference has none of: absolute difference only
+    assert e["n_inter_shear_diff"] == 3 and math.isnan(e["n_inter_shear_rel_diff"])
+
+
+def test_identical_paths_have_zero_distance_and_a_shifted_path_its_offset():
+    ref = _result(1e6)
+    e = setting_errors(_result(1e6), ref)
+    assert e["path_mean_distance_m"] == pytest.approx(0.0, abs=1e-15)
+    assert e["path_hausdorff_m"] == pytest.approx(0.0, abs=1e-15)
+    shifted = _result(1e6, path=((0.002, 0.0125), (0.002, 0.025)))
+    e = setting_errors(shifted, ref)
+    assert e["path_mean_distance_m"] == pytest.approx(0.002)
+    assert e["path_hausdorff_m"] == pytest.approx(0.002)
+
+
+def test_missing_path_gives_nan_not_zero():
+    e = setting_errors(_result(1e6, path=()), _result(1e6))
+    assert math.isnan(e["path_mean_distance_m"]) and math.isnan(e["path_hausdorff_m"])
+
+
+def test_pareto_front_on_a_small_table():
+    cost = [10, 20, 30, 40, 15, 25]
+    error = [0.10, 0.05, 0.05, 0.0, 0.12, 0.01]
+    # 10/0.10 front; 15/0.12 dominated by 10/0.10; 20/0.05 front; 30/0.05 dominated by 20/0.05;
+    # 25/0.01 front; 40/0.0 front
+    assert pareto_front(cost, error).tolist() == [True, True, False, True, False, True]
+
+
+def test_pareto_front_ignores_nan_and_keeps_ties():
+    mask = pareto_front([1, 2, 2, 3], [np.nan, 0.1, 0.1, 0.2])
+    assert mask.tolist() == [False, True, True, False]
+
+
+def test_grid_expansion_one_knob_at_a_time_with_reference_and_base():
+    knobs = [Knob("rate", (0.1, 0.05), 0.01), Knob("damping", (0.7, 0.3), 0.7)]
+    grid = expand_grid(BASE, knobs)
+    rates = [r for r in grid if r["knob"] == "rate"]
+    # the base rate (0.02) is not listed: it is added first; the reference comes last
+    assert [r["value"] for r in rates] == [0.02, 0.1, 0.05, 0.01]
+    assert [r["is_reference"] for r in rates] == [False, False, False, True]
+    assert [r["is_base"] for r in rates] == [True, False, False, False]
+    for r in grid:
+        changed = {k for k in BASE if r["settings"][k] != BASE[k]}
+        assert changed <= {r["knob"]}
+    damp = [r for r in grid if r["knob"] == "damping"]
+    # reference equal to a listed value and to the base: listed once
+    assert [r["value"] for r in damp] == [0.7, 0.3]
+    assert damp[0]["is_reference"] and damp[0]["is_base"]
+    # equal settings share a run id, different ones do not
+    base_ids = {r["run_id"] for r in grid if r["is_base"]}
+    assert base_ids == {run_id(BASE)}
+    assert len({r["run_id"] for r in grid}) == 5
+
+
+def test_unknown_knob_and_bad_base_are_refused():
+    with pytest.raises(ValueError, match="unknown knob"):
+        Knob("gravity", (1.0,), 0.0)
+    with pytest.raises(ValueError, match="base setting keys"):
+        expand_grid({"rate": 0.02}, [Knob("rate", (0.1,), 0.01)])
+
+
+def test_table_rows_and_cheapest_within_tolerance():
+    grid = expand_grid(BASE, [Knob("rate", (0.1, 0.05), 0.01)])
+    k = {0.02: 1.01e6, 0.1: 1.2e6, 0.05: 1.015e6, 0.01: 1.0e6}
+    wall = {0.02: 20.0, 0.1: 4.0, 0.05: 8.0, 0.01: 40.0}
+    results = {}
+    for r in grid:
+        v = r["value"]
+        results[r["run_id"]] = {**_result(k[v]), "wall_s": wall[v], "steps": int(wall[v] * 1000),
+                                "n_particles": 3000}
+    rows = pd.DataFrame(table_rows(grid, results, "EGBM-1"))
+    assert rows.loc[rows["value"] == 0.1, "k_ic_rel_err"].item() == pytest.approx(0.2)
+    assert rows.loc[rows["is_reference"], "abs_k_ic_rel_err"].item() == 0.0
+    best = cheapest_within(rows, tolerance=0.02)
+    # 0.05 m/s (1.5 %) is the cheapest within 2 %; 0.1 m/s (20 %) is cheaper but out
+    assert best["value"].item() == 0.05 and best["wall_s"].item() == 8.0
+    # a second specimen on which 0.05 fails moves the choice to 0.02
+    rows2 = rows.copy()
+    rows2["specimen"] = "VGBM-1"
+    rows2.loc[rows2["value"] == 0.05, "abs_k_ic_rel_err"] = 0.03
+    best = cheapest_within(pd.concat([rows, rows2]), tolerance=0.02)
+    assert best["value"].item() == 0.02
+
+
+def test_cli_grid_and_bad_base(capsys):
+    import argparse
+
+    from egbm.experiments import fidelity_cli
+
+    parser = argparse.ArgumentParser()
+    fidelity_cli.register(parser.add_subparsers())
+    args = parser.parse_args(["fidelity", "grid", "--base", "rate=0.05"])
+    assert args.func(args) == 0
+    lines = capsys.readouterr().out.splitlines()
+    rate_rows = [line.split() for line in lines if line.startswith("rate ")]
+    assert [r[1] for r in rate_rows] == ["0.1", "0.05", "0.02", "0.01"]
+    # the base rate 0.05 is listed: no extra row; the r_min rows label the run with R_min in mm
+    assert any(line.startswith("r_min 0.36 r0.36_v0.05_") for line in lines)
+    args = parser.parse_args(["fidelity", "grid", "--base", "speed=3"])
+    with pytest.raises(ValueError, match="--base 'speed=3'"):
+        args.func(args)

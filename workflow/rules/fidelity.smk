@@ -1,0 +1,104 @@
+# Fidelity study (issue 10, docs/fidelity.md): wall time against error, one knob at a time.
+# Not part of the default run: `snakemake -c2 fidelity`. Everything lives under results/fidelity/
+# except the study table and figure. Specimens: config fidelity.specimens (default EGBM-1, VGBM-1).
+
+from egbm.experiments.fidelity import BASE, DEFAULT_KNOBS, KNOB_UNITS, expand_grid
+
+FIDELITY_SPECIMENS = [s for s in config.get("fidelity", {}).get("specimens", ["EGBM-1", "VGBM-1"])
+                      if s in ALL_IDS]
+FIDELITY_GRID = {}  # run_id -> (knob, value in display units, r_min in mm)
+for _row in expand_grid(BASE, DEFAULT_KNOBS):
+    FIDELITY_GRID.setdefault(_row["run_id"], (
+        _row["knob"], _row["value"] * KNOB_UNITS[_row["knob"]][1], _row["settings"]["r_min"] * 1e3))
+
+
+def fidelity_runs():
+    return [f"results/fidelity/runs/{s}/{r}/analysis.json"
+            for s in FIDELITY_SPECIMENS for r in FIDELITY_GRID]
+
+
+# A packing at one particle size (the particle-size knob); seed and geometry from the config.
+rule fidelity_packing:
+    output:
+        "results/fidelity/packings/r{rmin}.npz",
+    log:
+        "logs/fidelity/packing-r{rmin}.log",
+    params:
+        cfg=RESOLVED_CONFIG,
+    shell:
+        "egbm build packing --config {params.cfg} --r-min-mm {wildcards.rmin} --out {output} > {log} 2>&1"
+
+
+def fidelity_model_inputs(w):
+    inputs = {"packing": f"results/fidelity/packings/r{w.rmin}.npz",
+              "stats": "results/thinsection/stats.json"}
+    if w.specimen in IMAGE_IDS:
+        photo = image_row(w)["photo"]
+        inputs["grains"] = f"results/imaging/{photo}/grains.npz"
+        inputs["boundaries"] = f"results/imaging/{photo}/boundaries.csv"
+    else:
+        inputs["grain_sizes"] = "results/imaging/grain_sizes.json"
+    return inputs
+
+
+def fidelity_model_args(w, input):
+    seed = config["seeds"]["dfn" if w.specimen in IMAGE_IDS else "voronoi"] + ALL_IDS.index(w.specimen)
+    if w.specimen in IMAGE_IDS:
+        row = image_row(w)
+        return (f"egbm --grains {input.grains} --boundaries {input.boundaries}"
+                f" --centre-mm {row['centre_x_mm']} {row['centre_y_mm']}"
+                f" --rotation-deg {row['rotation_deg']} --seed {seed}")
+    return (f"vgbm --grain-sizes {input.grain_sizes}"
+            f" --composition {SPECIMENS.loc[w.specimen, 'voronoi']} --seed {seed}")
+
+
+# One specimen's model at one particle size (same build as specimen.smk, other packing).
+rule fidelity_model:
+    input:
+        unpack(fidelity_model_inputs),
+    output:
+        "results/fidelity/models/{specimen}/r{rmin}.npz",
+    log:
+        "logs/fidelity/model-{specimen}-r{rmin}.log",
+    params:
+        cfg=RESOLVED_CONFIG,
+        args=fidelity_model_args,
+    shell:
+        "egbm build {params.args} --packing {input.packing} --stats {input.stats}"
+        " --config {params.cfg} --specimen {wildcards.specimen} --out {output} > {log} 2>&1"
+
+
+# One setting of the grid: the base with one knob changed, run and analysed.
+rule fidelity_run:
+    input:
+        model=lambda w: f"results/fidelity/models/{w.specimen}/r{FIDELITY_GRID[w.run_id][2]:g}.npz",
+    output:
+        "results/fidelity/runs/{specimen}/{run_id}/analysis.json",
+    log:
+        "logs/fidelity/run-{specimen}-{run_id}.log",
+    params:
+        out="results/fidelity/runs/{specimen}/{run_id}",
+        knob=lambda w: FIDELITY_GRID[w.run_id][0],
+        value=lambda w: FIDELITY_GRID[w.run_id][1],
+    threads: 1
+    shell:
+        "egbm fidelity run --model {input.model} --knob {params.knob} --value {params.value}"
+        " --out {params.out} > {log} 2>&1"
+
+
+# Errors against each knob's reference, the table and the speed-against-error figure.
+rule fidelity_table:
+    input:
+        fidelity_runs(),
+    output:
+        table="results/tables/fidelity.csv",
+        figure="results/figures/fidelity_pareto.png",
+    log:
+        "logs/fidelity/table.log",
+    shell:
+        "egbm fidelity table --runs {input} --out {output.table} --figure {output.figure} > {log} 2>&1"
+
+
+rule fidelity:
+    input:
+        rules.fidelity_table.output,
