@@ -89,7 +89,8 @@ DEFAULT_KNOBS: tuple[Knob, ...] = (
     Knob("damping", (0.9, 0.5, 0.3), 0.7),
     Knob("cap_half_width", (0.0,), 1.0e-3),
     Knob("rate", (0.1, 0.05, 0.02), 0.01),
-    Knob("r_min", (0.36e-3, 0.27e-3, 0.18e-3), 0.135e-3),
+    # the paper resolution (R_min 0.09 mm, 13,585 particles) is the finest affordable reference
+    Knob("r_min", (0.36e-3, 0.27e-3, 0.18e-3, 0.135e-3), 0.09e-3),
 )
 
 
