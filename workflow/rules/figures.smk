@@ -162,8 +162,8 @@ rule figure_groups:
 
 
 def _final_figures_and_tables():
-    outs = [
-        "results/figures/inputs_photos_truth.png",
+    outs = ["results/figures/inputs_photos_truth.png"] if synthetic_photo_names() else []
+    outs += [
         "results/tables/scb_runs.csv",
         "results/figures/figure12_calibration.png",
         "results/figures/figure14_crack_maps.png",

@@ -43,23 +43,25 @@ rule synth_photo:
         " --thresholds {params.thresholds} > {log} 2>&1"
 
 
-# Two stand-in thin sections: mineral maps and 1,110 traced microcracks (Table 2 counts).
-rule synth_thinsections:
-    output:
-        traces="resources/thinsections/traces.csv",
-        areas="resources/thinsections/areas.csv",
-        manifest="resources/thinsections/thinsections.json",
-    log:
-        "logs/inputs/synth_thinsections.log",
-    benchmark:
-        "results/benchmarks/inputs/synth_thinsections.tsv"
-    params:
-        seed=config["seeds"]["synth_thinsections"],
-    threads: 1
-    message:
-        "Generating the stand-in thin sections"
-    shell:
-        "egbm synth thinsections --seed {params.seed} --out-dir resources/thinsections > {log} 2>&1"
+if config["thinsection"]["synthetic"]:
+
+    # Two stand-in thin sections: mineral maps and 1,110 traced microcracks (Table 2 counts).
+    rule synth_thinsections:
+        output:
+            traces="resources/thinsections/traces.csv",
+            areas="resources/thinsections/areas.csv",
+            manifest="resources/thinsections/thinsections.json",
+        log:
+            "logs/inputs/synth_thinsections.log",
+        benchmark:
+            "results/benchmarks/inputs/synth_thinsections.tsv"
+        params:
+            seed=config["seeds"]["synth_thinsections"],
+        threads: 1
+        message:
+            "Generating the stand-in thin sections"
+        shell:
+            "egbm synth thinsections --seed {params.seed} --out-dir resources/thinsections > {log} 2>&1"
 
 
 # The stand-in photographs beside their truth maps (a look at the inputs).
