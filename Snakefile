@@ -20,6 +20,8 @@ include: "workflow/rules/specimen.smk"
 include: "workflow/rules/simulate.smk"
 include: "workflow/rules/analysis.smk"
 include: "workflow/rules/figures.smk"
+# Separate targets, not part of the default run.
+include: "workflow/rules/calibration.smk"
 
 
 report: "workflow/report/workflow.rst"

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from conftest import PIXEL, stats_dict, synthetic_photo
+from specimen_helpers import PIXEL, stats_dict, synthetic_photo
 
 from egbm.cli import main
 from egbm.dem.model_file import load_model

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import CELL_H, CELL_W, PIXEL, stats_dict
+from specimen_helpers import CELL_H, CELL_W, PIXEL, stats_dict
 
 from egbm.dem.model_file import load_model
 from egbm.specimen import build_egbm, build_egbm_arrays, table_a1

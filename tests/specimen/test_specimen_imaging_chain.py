@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import stats_dict
+from specimen_helpers import stats_dict
 
 from egbm.specimen import build_egbm, table_a1
 from egbm.specimen.fabric import load_boundary_pairs, load_boundary_segments

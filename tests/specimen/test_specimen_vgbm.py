@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import stats_dict
+from specimen_helpers import stats_dict
 
 from egbm.specimen import build_vgbm_arrays, table_a1
 

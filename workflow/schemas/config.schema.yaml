@@ -218,8 +218,27 @@ properties:
       cit_cutoff: {$ref: "#/$defs/fraction"}
       sensitivity: {type: number, minimum: 0, maximum: 1}
   calibration:
+    description: the calibration target (section 5.1; docs/calibration.md)
     type: object
     additionalProperties: false
     properties:
       specimen: {type: string}
       k_ic_target_mpa_sqrt_m: {$ref: "#/$defs/positive"}
+      youngs_modulus_target_gpa: {description: "E target (GPa); needs the UCS model", $ref: "#/$defs/positive"}
+      ucs_target_mpa: {description: "UCS target (MPa), reported before and after", $ref: "#/$defs/positive"}
+      tolerance: {description: "relative K_IC tolerance", $ref: "#/$defs/positive"}
+      max_runs: {description: "SCB runs at most", type: integer, minimum: 1}
+  ucs:
+    description: the UCS test of Figure 11 (a separate target; docs/calibration.md)
+    type: object
+    additionalProperties: false
+    properties:
+      r_min_mm: {$ref: "#/$defs/positive"}
+      width_mm: {$ref: "#/$defs/positive"}
+      height_mm: {$ref: "#/$defs/positive"}
+      grain_diameter_mm: {$ref: "#/$defs/positive"}
+      composition: {$ref: "#/$defs/composition"}
+      rate_m_s: {$ref: "#/$defs/positive"}
+      ramp_transits: {$ref: "#/$defs/nonneg"}
+      max_displacement_mm: {$ref: "#/$defs/positive"}
+      min_cracks: {type: integer, minimum: 1}

@@ -47,23 +47,10 @@ MODULUS_ARRAYS = ("contact_kn", "contact_ks", "pb_kn", "pb_ks", "sj_kn", "sj_ks"
 
 # ---------------------------------------------------------------------------- parameter sets
 def params_for_config(cfg: dict, *, where: str = "config") -> dict:
-    """The SI microparameters the config names: ``microparameters.parameter_set`` is
-    ``table_a1`` (the config's own Table A1 block) or the path of a YAML file holding a
-    ``microparameters`` block in the config's units (what :func:`write_parameter_set` writes)."""
-    from egbm.specimen.params import params_from_config
+    """The SI microparameters the config names (see :func:`egbm.specimen.params.params_for_config`)."""
+    from egbm.specimen.params import params_for_config as _params
 
-    micro = cfg["microparameters"]
-    chosen = micro.get("parameter_set", "table_a1")
-    if chosen in (None, "table_a1"):
-        return params_from_config(micro, where=f"{where}: microparameters")
-    path = Path(chosen)
-    if not path.exists():
-        raise FileNotFoundError(f"{where}: microparameters.parameter_set: {path} not found "
-                                "(expected 'table_a1' or a calibrated parameters.yaml)")
-    data = yaml.safe_load(path.read_text()) or {}
-    if "microparameters" not in data:
-        raise ValueError(f"{path}: expected a top-level 'microparameters' block")
-    return params_from_config(data["microparameters"], where=f"{path}: microparameters")
+    return _params(cfg, where=where)
 
 
 def scale_params(params: dict, *, strength_factor: float = 1.0,

@@ -134,10 +134,11 @@ def _read_json(path, what):
 
 
 def _common(args):
-    from egbm.specimen.params import params_from_config
+    from egbm.specimen.params import params_for_config
 
     cfg = _config(args.config)
-    params = params_from_config(cfg["microparameters"], where=f"{args.config}: microparameters")
+    # microparameters.parameter_set names Table A1 (the config's block) or a calibrated set.
+    params = params_for_config(cfg, where=str(args.config))
     dfn = _dfn_settings(args, cfg)
     stats = _read_json(args.stats, "thin-section stats") if args.stats else None
     if dfn["enabled"] and stats is None:

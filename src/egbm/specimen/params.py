@@ -32,6 +32,9 @@ The SI dict that every builder takes (``params``)::
 from __future__ import annotations
 
 import copy
+from pathlib import Path
+
+import yaml
 
 from egbm.minerals import NAMES, code_of
 
@@ -113,3 +116,21 @@ def validate_params(params: dict, *, where: str = "params") -> None:
     for key in JOINT_KEYS:
         if key not in params["smooth_joint"]:
             raise ValueError(f"{where}.smooth_joint: missing {key!r}")
+
+
+def params_for_config(cfg: dict, *, where: str = "config") -> dict:
+    """The SI microparameters the config names: ``microparameters.parameter_set`` is
+    ``table_a1`` (the config's own Table A1 block) or the path of a YAML file holding a
+    ``microparameters`` block in the config's units (what :func:`write_parameter_set` writes)."""
+    micro = cfg["microparameters"]
+    chosen = micro.get("parameter_set", "table_a1")
+    if chosen in (None, "table_a1"):
+        return params_from_config(micro, where=f"{where}: microparameters")
+    path = Path(chosen)
+    if not path.exists():
+        raise FileNotFoundError(f"{where}: microparameters.parameter_set: {path} not found "
+                                "(expected 'table_a1' or a calibrated parameters.yaml)")
+    data = yaml.safe_load(path.read_text()) or {}
+    if "microparameters" not in data:
+        raise ValueError(f"{path}: expected a top-level 'microparameters' block")
+    return params_from_config(data["microparameters"], where=f"{path}: microparameters")
