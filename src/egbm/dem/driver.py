@@ -39,6 +39,7 @@ import numpy as np
 import pandas as pd
 
 from egbm.dem import kernels as K
+from egbm.dem.checkpoint import CheckpointError, previous_path, read_checkpoint, write_checkpoint
 from egbm.dem.engine import Simulation
 from egbm.dem.model_file import Model
 from egbm.io import atomic_path, provenance, write_csv, write_json
@@ -144,14 +145,19 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
     circle_rows: list[dict] = []
     ck_every = max(record_every, (checkpoint_every // record_every) * record_every)
     ck_path = _checkpoint_path(checkpoint_dir)
-    if ck_path is not None and ck_path.exists():
-        with np.load(ck_path, allow_pickle=False) as npz:
-            state = {k: npz[k] for k in npz.files}
-        sim.set_state(state)
-        sim.bdisp_total = state["bdisp_total"].copy()
-        tables = json.loads(str(state["tables_json"]))
-        history, cracks, circle_rows = tables["history"], tables["cracks"], tables["circles"]
-        logger.info("resumed from %s at step %d", ck_path, sim.step)
+    if ck_path is not None and (ck_path.exists() or previous_path(ck_path).exists()):
+        try:
+            state, used = read_checkpoint(ck_path)
+            sim.set_state(state)
+        except (CheckpointError, ValueError, KeyError) as exc:
+            # A run is deterministic, so starting again gives the same result; continuing from
+            # a state we cannot trust would not.
+            logger.warning("cannot resume (%s); starting the run from step 0", exc)
+        else:
+            sim.bdisp_total = state["bdisp_total"].copy()
+            tables = json.loads(str(state["tables_json"]))
+            history, cracks, circle_rows = tables["history"], tables["cracks"], tables["circles"]
+            logger.info("resumed from %s at step %d", used, sim.step)
     step_load_of = getattr(experiment, "step_load", None) or _default_step_load
     stop_reason = None if not history else experiment.stop(history)
     last_progress = time.perf_counter()
@@ -226,8 +232,9 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
     result = RunResult(hist, crack_df, circ_df, summary, sim)
     if out_dir is not None:
         write_run(out_dir, result, circle_list)
-    if ck_path is not None and ck_path.exists():
-        ck_path.unlink()
+    if ck_path is not None:
+        for done in (ck_path, previous_path(ck_path)):
+            done.unlink(missing_ok=True)
     return result
 
 
@@ -268,9 +275,7 @@ def _write_checkpoint(path: Path, sim: Simulation, history, cracks, circle_rows)
     state["tables_json"] = np.array(json.dumps(
         {"history": history, "cracks": cracks, "circles": circle_rows},
         default=lambda o: o.item() if hasattr(o, "item") else str(o)))
-    with atomic_path(path, suffix=".npz") as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **state)
+    write_checkpoint(path, state)
 
 
 def write_run(out_dir, result: RunResult, circle_list: list[dict]) -> None:
@@ -283,9 +288,10 @@ def write_run(out_dir, result: RunResult, circle_list: list[dict]) -> None:
     write_csv(out / "cracks.csv", result.cracks)
     write_csv(out / "circles.csv", result.circles)
     write_json(out / "circles.json", circle_list)
-    write_json(out / "summary.json", result.summary)
     with atomic_path(out / "final_state.npz") as tmp:
         with open(tmp, "wb") as fh:
             np.savez_compressed(fh, particle_pos=sim.pos, particle_rot=sim.rot,
                                 contact_state=sim.contact_state_model_order(),
                                 contact_i=sim.model.contact_i, contact_j=sim.model.contact_j)
+    # summary.json last: a run directory that has it is complete.
+    write_json(out / "summary.json", result.summary)
