@@ -145,7 +145,7 @@ def test_cli_grid_and_bad_base(capsys):
     assert args.func(args) == 0
     lines = capsys.readouterr().out.splitlines()
     rate_rows = [line.split() for line in lines if line.startswith("rate ")]
-    assert [r[1] for r in rate_rows] == ["0.1", "0.05", "0.02", "0.01"]
+    assert [r[1] for r in rate_rows] == ["0.1", "0.05", "0.02", "0.01", "0.005"]
     # the base rate 0.05 is listed: no extra row; the r_min rows label the run with R_min in mm
     assert any(line.startswith("r_min 0.36 r0.36_v0.05_") for line in lines)
     args = parser.parse_args(["fidelity", "grid", "--base", "speed=3"])

@@ -88,7 +88,8 @@ DEFAULT_KNOBS: tuple[Knob, ...] = (
     # damping has no converged limit: 0.7 (the paper's choice) is the reference, the rest is spread
     Knob("damping", (0.9, 0.5, 0.3), 0.7),
     Knob("cap_half_width", (0.0,), 1.0e-3),
-    Knob("rate", (0.1, 0.05, 0.02), 0.01),
+    # P_max still moves between 0.02 and 0.01 m/s (docs/fidelity.md): 0.005 is the reference
+    Knob("rate", (0.1, 0.05, 0.02, 0.01), 0.005),
     # the paper resolution (R_min 0.09 mm, 13,585 particles) is the finest affordable reference
     Knob("r_min", (0.36e-3, 0.27e-3, 0.18e-3, 0.135e-3), 0.09e-3),
 )
@@ -390,6 +391,8 @@ def table_rows(grid: Sequence[dict], results: Mapping[str, dict], specimen: str)
             "wall_s": res["wall_s"],
             "steps": res["steps"],
             "n_particles": res["n_particles"],
+            # load-independent cost: wall times on the shared machine vary with its load
+            "particle_steps": int(res["steps"]) * int(res["n_particles"]),
             "P_max_N": res.get("peak_load_N"),
             "K_IC_Pa_sqrt_m": res.get("k_ic_Pa_sqrt_m"),
             "CIT": res.get("crack_initiation_threshold"),
@@ -460,7 +463,7 @@ def pareto_figure(table: pd.DataFrame, out: str | Path, *, tolerance: float = 0.
     import matplotlib.pyplot as plt
 
     specimens = list(dict.fromkeys(table["specimen"]))
-    fig, axes = plt.subplots(1, len(specimens), figsize=(6.0 * len(specimens), 4.8),
+    fig, axes = plt.subplots(1, len(specimens), figsize=(6.0 * len(specimens) + 1.8, 4.8),
                              squeeze=False, sharey=True)
     colours = dict(zip(KNOB_LABELS, plt.cm.tab10.colors, strict=False))
     for ax, specimen in zip(axes[0], specimens, strict=True):
@@ -492,7 +495,7 @@ def pareto_figure(table: pd.DataFrame, out: str | Path, *, tolerance: float = 0.
         ax.set_title(specimen)
         ax.grid(True, which="both", alpha=0.3)
     axes[0][0].set_ylabel("|K_IC error| against the knob's reference [%]")
-    axes[0][-1].legend(fontsize=7, loc="upper right")
+    axes[0][-1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.suptitle("SCB fidelity: run cost against K_IC error, one knob varied at a time")
     fig.tight_layout()
     save_figure(out, fig, dpi=150)
