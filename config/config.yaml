@@ -97,7 +97,7 @@ dfn:
 # DEM numerics (contact-laws.md section 3). Fidelity knobs: see docs/fidelity.md.
 dem:
   damping: 0.7                   # local damping coefficient alpha
-  timestep_safety: 0.4           # fraction of the critical time step
+  timestep_safety: 0.8           # fraction of the critical time step; 0.8 halves the cost of 0.4 at <= 0.5 % K_IC change (docs/fidelity.md)
   density_scale: 1.0             # uniform mass scaling factor (1 = real density)
   threads: 1                     # numba threads per DEM run; on a cluster raise it (docs/slurm.md)
 

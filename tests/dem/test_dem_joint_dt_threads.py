@@ -1,6 +1,7 @@
 """Verification 4 (smooth joint), 5 (hardest time step) and 6 (determinism, threads)."""
 
 import math
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -87,12 +88,20 @@ def hardest_model(kratio=1.0):
                         ten=1e15, coh=1e15, density=2650.0)
 
 
-def test_hardest_timestep_stable_at_default_safety():
+def _config_safety():
+    import yaml
+
+    cfg = Path(__file__).resolve().parents[2] / "config" / "config.yaml"
+    return float(yaml.safe_load(cfg.read_text())["dem"]["timestep_safety"])
+
+
+@pytest.mark.parametrize("safety", sorted({0.4, _config_safety()}))
+def test_hardest_timestep_stable_at_default_safety(safety):
     model = hardest_model()
     fixed = np.ones(7, bool)
     fixed[0] = False
     rng = np.random.default_rng(0)
-    sim = Simulation(model, damping=0.0, dt_safety=0.4, fixed=fixed)
+    sim = Simulation(model, damping=0.0, dt_safety=safety, fixed=fixed)
     # the estimate reproduces contact-laws.md: rotation limits, below the translational value
     assert sim.dt_critical < 1.2e-8
     sim.set_particle_velocity(0, rng.normal(0, 1e-3, 2), 50.0)
