@@ -22,6 +22,7 @@ include: "workflow/rules/analysis.smk"
 include: "workflow/rules/figures.smk"
 # Separate targets, not part of the default run.
 include: "workflow/rules/calibration.smk"
+include: "workflow/rules/fidelity.smk"
 
 
 report: "workflow/report/workflow.rst"

@@ -24,6 +24,7 @@ STAGE_COMMANDS = [
     "egbm.specimen.cli",
     "egbm.dem.cli",
     "egbm.experiments.cli",
+    "egbm.experiments.fidelity_cli",
     "egbm.analysis.cli",
     "egbm.plots.cli",
 ]

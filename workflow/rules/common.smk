@@ -96,7 +96,7 @@ RESOLVED_CONFIG = _write_if_changed("results/config/resolved.yaml",
 
 def config_slice(*keys):
     """A JSON string of config sections (used as a params rerun trigger)."""
-    return json.dumps({k: config[k] for k in keys}, sort_keys=True)
+    return json.dumps({k: config.get(k) for k in keys}, sort_keys=True)
 
 
 for _name, _photo in config["photos"].items():

@@ -242,3 +242,9 @@ properties:
       ramp_transits: {$ref: "#/$defs/nonneg"}
       max_displacement_mm: {$ref: "#/$defs/positive"}
       min_cracks: {type: integer, minimum: 1}
+  fidelity:
+    description: the speed-against-error study (a separate target; docs/fidelity.md)
+    type: object
+    additionalProperties: false
+    properties:
+      specimens: {description: specimen ids from the sheet, type: array, items: {type: string}, uniqueItems: true}
