@@ -32,6 +32,20 @@ onstart:
     print(f"egbm: {len(SPECIMENS)} specimens, profile particles r_min = {config['particles']['r_min_mm']} mm")
 
 
+onsuccess:
+    # Provenance beside every result directory: resolved config, seeds, package version, commit.
+    from egbm.io import write_provenance
+
+    _dirs = [Path("results")] + [p for pattern in ("thinsection", "imaging/*", "specimen/*", "models/*",
+                                                     "runs/*/*", "tables", "figures")
+                                 for p in Path("results").glob(pattern) if p.is_dir()]
+    for _d in _dirs:
+        if (_d / "provenance.json").exists() and _d != Path("results"):
+            continue  # the stage wrote its own (with its inputs)
+        write_provenance(_d, dict(config), seed=config["seeds"]["packing"], seeds=config["seeds"])
+    print(f"egbm: provenance written to {len(_dirs)} result directories")
+
+
 onerror:
     print("egbm: a job failed; its log is under logs/ (see the message above).")
 
