@@ -68,5 +68,8 @@ def test_figures_and_report_exist(finished_study):
     for name in ("figure12_calibration.png", "figure13_egbm_vs_vgbm.png", "figure14_crack_maps.png",
                  "figure17_toughness.png", "figure19_dfn_on_off.png", "figure20_classification.png"):
         assert (figures / name).stat().st_size > 10_000, name
+    for directory in ("results", "results/models/EGBM-1", "results/runs/EGBM-1/dfn-on", "results/tables"):
+        prov = json.loads((finished_study / directory / "provenance.json").read_text())
+        assert {"egbm_version", "git_commit", "config_hash", "config"} <= set(prov), directory
     html = (finished_study / "results" / "report.html").read_text(errors="replace")
     assert "Figure 14" in html and "Table 2" in html
