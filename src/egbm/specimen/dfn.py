@@ -16,7 +16,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from egbm.minerals import CODES, NAMES, code_of
-from egbm.specimen.fabric import segments_intersect
+from egbm.specimen.fabric import _split_segments, segments_intersect
 from egbm.specimen.genesis import inside_scb
 
 logger = logging.getLogger(__name__)
@@ -83,17 +83,12 @@ def _draw(rng, n, st, box):
 
 def _clip(traces, region, spacing):
     """Clipped length of each trace and the inside pieces (runs of inside samples)."""
-    length = np.hypot(traces[:, 2] - traces[:, 0], traces[:, 3] - traces[:, 1])
-    ns = np.maximum(1, np.ceil(length / spacing).astype(np.int64))
-    owner = np.repeat(np.arange(traces.shape[0]), ns)
-    first = np.cumsum(ns) - ns
-    k = np.arange(owner.size) - np.repeat(first, ns)
-    t0 = k / ns[owner]
-    t1 = (k + 1) / ns[owner]
-    p0 = traces[owner, :2] + (traces[owner, 2:] - traces[owner, :2]) * t0[:, None]
-    p1 = traces[owner, :2] + (traces[owner, 2:] - traces[owner, :2]) * t1[:, None]
+    pieces, owner = _split_segments(traces, spacing)
+    p0, p1 = pieces[:, :2], pieces[:, 2:]
     inside = region.contains(0.5 * (p0 + p1))
-    piece_len = (length / ns)[owner]
+    length = np.hypot(traces[:, 2] - traces[:, 0], traces[:, 3] - traces[:, 1])
+    pieces_per_trace = np.bincount(owner, minlength=traces.shape[0])
+    piece_len = (length / pieces_per_trace)[owner]
     clipped = np.bincount(owner, weights=piece_len * inside, minlength=traces.shape[0])
     return clipped, owner, p0, p1, inside
 
