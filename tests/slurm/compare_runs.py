@@ -94,6 +94,10 @@ def file_digest(path: Path, ignored: set[str] | None = None) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+#: results/<this>/ holds Snakemake's benchmark files (job timings), excluded from the comparison.
+TIMING_DIR = "benchmarks"
+
+
 def tree_digests(root: Path, paths: list[str], ignored: set[str]) -> dict[str, str]:
     """Digest of every file under ``root/path`` for each of ``paths``, keyed by relative path."""
     out = {}
@@ -101,6 +105,8 @@ def tree_digests(root: Path, paths: list[str], ignored: set[str]) -> dict[str, s
         base = root / rel
         files = [base] if base.is_file() else sorted(p for p in base.rglob("*") if p.is_file())
         for f in files:
+            if TIMING_DIR in f.relative_to(root).parts[:2]:
+                continue  # Snakemake's per-job benchmark TSVs: wall times, different by nature
             out[str(f.relative_to(root))] = file_digest(f, ignored)
     return out
 
