@@ -16,6 +16,8 @@ and optionally
 - ``fixed_particles(model) -> (N,) bool | None``: particles whose motion the experiment
   prescribes (e.g. a loading cap),
 - ``prepare(sim)``: called once the :class:`Simulation` exists (e.g. to estimate time scales),
+- ``transit_time() -> float``: the wave transit time [s] over the specimen (after ``prepare``),
+  needed for relative damping (``damping_memory_transits`` > 0),
 - ``control(sim, history, nsteps)``: called before every record window of ``nsteps`` steps; may
   change boundary velocities (loading protocols). It must depend only on ``sim`` and ``history`` so that a resumed run
   continues exactly,
@@ -98,7 +100,7 @@ def _checkpoint_path(checkpoint_dir) -> Path | None:
 
 
 def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, density_scale=1.0,
-                   max_steps=10_000_000, record_every=200, circles=True, checkpoint_dir=None,
+                   damping_memory_transits=0.0, mass_scaling_quantile=None, max_steps=10_000_000, record_every=200, circles=True, checkpoint_dir=None,
                    checkpoint_every=20_000, progress_every_s=10.0, out_dir=None,
                    specimen=None, quasi_static_tolerance=0.02) -> RunResult:
     """Run ``experiment`` on ``model`` until its stop rule fires or ``max_steps``.
@@ -110,6 +112,12 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
         See the module docstring (e.g. :class:`egbm.experiments.scb.SCBExperiment`).
     dt_safety, damping, density_scale : float
         Time-step safety factor (<= 1), local damping alpha, uniform mass scaling.
+    mass_scaling_quantile : float, optional
+        Per-particle density scaling to this quantile of the particles' stable steps
+        (:class:`Simulation`); None: off.
+    damping_memory_transits : float
+        0: classic local damping. > 0: relative local damping whose running-mean memory is
+        this many wave transit times (:meth:`Simulation.set_damping_memory`).
     max_steps, record_every : int
         Step budget; history/circle sampling interval (steps). Stop rules are checked at
         every record.
@@ -135,10 +143,18 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
     boundaries = experiment.boundaries(model)
     fixed = experiment.fixed_particles(model) if hasattr(experiment, "fixed_particles") else None
     sim = Simulation(model, boundaries, damping=damping, dt_safety=dt_safety,
-                     density_scale=density_scale, fixed=fixed)
+                     density_scale=density_scale, fixed=fixed,
+                     mass_scaling_quantile=mass_scaling_quantile)
     sim.bdisp_total = np.zeros(len(boundaries))
     if hasattr(experiment, "prepare"):
         experiment.prepare(sim)
+    if damping_memory_transits < 0:
+        raise ValueError(f"damping_memory_transits must be >= 0, got {damping_memory_transits}")
+    if damping_memory_transits > 0:
+        if not hasattr(experiment, "transit_time"):
+            raise ValueError(f"experiment {experiment.name!r} has no transit_time(); relative "
+                             "damping (damping_memory_transits > 0) needs one")
+        sim.set_damping_memory(damping_memory_transits * experiment.transit_time())
     circle_list = experiment.circles(model) if circles else []
     history: list[dict] = []
     cracks: list[dict] = []
@@ -222,8 +238,12 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
         "peak_load_N": float(peak["load_N"]) if peak is not None else None,
         "disp_at_peak_m": float(peak["disp_m"]) if peak is not None else None,
         "stop_reason": stop_reason, "quasi_static": quasi, "broken": sim.broken_count(),
+        "added_mass_fraction": sim.added_mass_fraction,
         "settings": dict(experiment.settings, dt_safety=dt_safety, damping=damping,
-                         density_scale=density_scale, record_every=record_every,
+                         density_scale=density_scale,
+                         damping_memory_transits=damping_memory_transits,
+                         damping_memory_s=sim.damping_memory,
+                         mass_scaling_quantile=mass_scaling_quantile, record_every=record_every,
                          max_steps=max_steps),
         "provenance": provenance(None, model=model.source),
     }

@@ -110,8 +110,9 @@ _STATE_FIELDS = {
     "d_kh": "d_kh", "bpar": "bpar", "bc_p": "bc_p", "bc_b": "bc_b", "bc_fs": "bc_fs",
     "bc_fn": "bc_fn", "bwork": "bwork", "bfric": "bfric", "bdisp": "bdisp",
     "damp_work": "damp_work", "fixed_work": "fixed_work", "fric_dyn": "fric_dyn",
+    "vel_ref": "_vel_ref", "omg_ref": "_omg_ref",
 }
-STATE_VERSION = 2
+STATE_VERSION = 3
 
 # rows of the model-orientation history view ``Simulation.chist_p`` (format of version 1)
 H_FS, H_PFN, H_PFS, H_PM, H_SFN, H_SFS, H_SUN, H_FRIC, H_FNL = range(9)
@@ -159,6 +160,10 @@ class Simulation:
     parallel : bool, optional
         Force the threaded (True) or single-thread (False) path; default: threaded when numba
         has more than one thread and N >= 4000. Both give bitwise the same results.
+    mass_scaling_quantile : float, optional
+        Per-particle density scaling (off by default): particles whose stable step is below
+        this quantile of all particles' steps get the mass that lifts them to it (see
+        :meth:`_scale_masses`).
     reorder : bool
         Store particles in Morton order internally (default True; results differ from the
         model order only by the summation order of the contact forces).
@@ -166,7 +171,8 @@ class Simulation:
 
     def __init__(self, model: Model, boundaries=(), *, damping=0.7, dt_safety=0.4,
                  density_scale=1.0, skin=None, fixed=None, velocity=None, spin=None,
-                 overlap_limit=0.5, speed_limit=0.05, parallel=None, reorder=True):
+                 overlap_limit=0.5, speed_limit=0.05, parallel=None, reorder=True,
+                 mass_scaling_quantile=None):
         if not 0.0 <= damping < 1.0:
             raise ValueError(f"damping must lie in [0, 1), got {damping}")
         if not (0.0 < dt_safety <= MAX_SAFETY):
@@ -212,6 +218,10 @@ class Simulation:
         self._rot = np.zeros(n)
         self._vel_prev = self._vel.copy()
         self._omg_prev = self._omg.copy()
+        # running mean velocities for relative local damping (zero: classic local damping)
+        self._vel_ref = np.zeros((n, 2))
+        self._omg_ref = np.zeros(n)
+        self.damping_memory = 0.0
         self._fixed = (np.zeros(n, np.bool_) if fixed is None
                        else np.asarray(fixed, np.bool_)[perm].copy())
         self.skin = float(skin) if skin is not None else 0.2 * float(self._radius.min())
@@ -247,6 +257,10 @@ class Simulation:
         self._pending = None
         self._no_pending = (np.zeros(0, np.bool_), np.zeros((0, 2)), np.zeros(0))
         self.rebuild()
+        self.added_mass_fraction = 0.0
+        self.mass_scaling_quantile = None
+        if mass_scaling_quantile is not None:
+            self._scale_masses(float(mass_scaling_quantile))
         self.dt_critical = self.critical_dt()
         self.dt = self.dt_safety * self.dt_critical
 
@@ -505,6 +519,34 @@ class Simulation:
             dtr = np.sqrt(self._inertia / kr)
         return np.minimum(dtt, dtr)
 
+    def _scale_masses(self, quantile: float) -> None:
+        """Per-particle density scaling: raise the mass and inertia of every particle whose
+        stable step is below the ``quantile`` of all particles' steps so that it reaches it.
+
+        The global step is then that quantile instead of the minimum, so the few smallest or
+        stiffest particles no longer set the cost of every step. The added inertia only
+        matters where accelerations do, so it is acceptable for quasi-static tests when the
+        load/support balance at the peak still holds; :attr:`added_mass_fraction` reports
+        the mass added over the real total.
+        """
+        if not 0.0 < quantile <= 1.0:
+            raise ValueError(f"mass_scaling_quantile must lie in (0, 1], got {quantile}")
+        dts = self._particle_timesteps_internal()
+        free = ~self._fixed & np.isfinite(dts)
+        if not np.any(free):
+            return
+        target = float(np.quantile(dts[free], quantile))
+        factor = np.ones(self.n)
+        low = free & (dts < target)
+        factor[low] = (target / dts[low]) ** 2
+        real = float(self._mass.sum())
+        self._mass = self._mass * factor
+        self._inertia = self._inertia * factor
+        self._inv_mass = 1.0 / self._mass
+        self._inv_inertia = 1.0 / self._inertia
+        self.added_mass_fraction = float(self._mass.sum()) / real - 1.0
+        self.mass_scaling_quantile = quantile
+
     def particle_timesteps(self) -> np.ndarray:
         """Per-particle stable step min(sqrt(m/K_t), sqrt(I/K_r)) [s] (inf if unconnected),
         model order."""
@@ -555,6 +597,31 @@ class Simulation:
         finally:
             numba.set_num_threads(threads)
 
+    def set_damping_memory(self, seconds: float) -> None:
+        """Use *relative* local damping: the damping sign comes from each particle's velocity
+        relative to its own running mean over about ``seconds`` [s] (exponential memory),
+        not from the velocity itself; 0 restores the classic law (PFC's local damping).
+
+        Classic local damping F_d = -alpha |F| sign(v) acts as a drag of alpha |F| on every
+        particle that drifts steadily (sign(v) fixed) while its unbalanced force flickers, as
+        in any slowly loaded specimen; taking the sign from the fluctuation v - <v> damps the
+        flicker the same way without resisting the drift (docs/decisions/dem.md).
+        """
+        if not (seconds >= 0 and math.isfinite(seconds)):
+            raise ValueError(f"damping memory must be a finite time >= 0 s, got {seconds}")
+        if seconds > 0 and self.damping_memory == 0:
+            self._vel_ref[:] = self._vel
+            self._omg_ref[:] = self._omg
+        elif seconds == 0:
+            self._vel_ref[:] = 0.0
+            self._omg_ref[:] = 0.0
+        self.damping_memory = float(seconds)
+
+    def _ref_rate(self) -> float:
+        if self.damping_memory <= 0:
+            return 0.0
+        return min(1.0, self.dt / self.damping_memory)
+
     def _run(self, nsteps, prange_kernels, threaded):
         nb = len(self.boundaries)
         log = np.zeros((nsteps, nb, 2))
@@ -570,7 +637,7 @@ class Simulation:
                 self._moment, self._pos0, 0.5 * self.skin, self.damp_work, self.fixed_work,
                 self.speed_frac, self.overlap_limit, log[done:], self._vel_prev,
                 self._omg_prev, self.fresh and done == 0, *self._pending_velocity(),
-                prange_kernels, threaded)
+                prange_kernels, threaded, self._vel_ref, self._omg_ref, self._ref_rate())
             self.fresh = False
             self._pending = None
             self.step += ndone
@@ -771,6 +838,7 @@ class Simulation:
         fixed_shape = {"pos": (self.n, 2), "vel": (self.n, 2), "vel_prev": (self.n, 2),
                        "pos0": (self.n, 2), "rot": (self.n,), "omg": (self.n,),
                        "omg_prev": (self.n,), "damp_work": (self.n,), "fixed_work": (self.n,),
+                       "vel_ref": (self.n, 2), "omg_ref": (self.n,),
                        "cstate_p": (self.n_persistent,), "kh_p": (self.n_persistent, K.N_KH),
                        "brk_step_p": (self.n_persistent,),
                        "brk_p": (self.n_persistent, K.N_BRK), "bpar": self.bpar.shape,

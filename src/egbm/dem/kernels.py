@@ -378,8 +378,11 @@ def _sign(v):
 
 def _integrate(dt, alpha, pos, vel, rot, omg, inv_mass, inv_inertia, fixed, force, moment,
                pos0, half_skin2, damp_work, fixed_work, radius, speed_frac, vel_prev, omg_prev,
-               store_prev):
-    """Leapfrog with local damping. Returns (particles beyond half the skin, first bad particle
+               store_prev, vel_ref, omg_ref, ref_rate):
+    """Leapfrog with local damping. The damping sign is taken from the velocity relative to
+    ``vel_ref``/``omg_ref``, a running mean of each particle's own velocity that relaxes by the
+    fraction ``ref_rate`` (= dt / memory time) per step; ``ref_rate`` 0 with zero references is
+    the classic local damping, bit for bit. Returns (particles beyond half the skin, first bad particle
     or -1). Fixed particles keep their prescribed velocity; their work is accumulated. A
     particle is bad when its velocity is non-finite or it would travel more than
     ``speed_frac`` x its radius (spin: ``speed_frac`` rad) in one step. ``store_prev``: keep
@@ -402,9 +405,9 @@ def _integrate(dt, alpha, pos, vel, rot, omg, inv_mass, inv_inertia, fixed, forc
         if fixed[p]:
             fixed_work[p] += (fx * vx + fy * vy + m * w) * dt
         else:
-            dfx = -alpha * abs(fx) * _sign(vx)
-            dfy = -alpha * abs(fy) * _sign(vy)
-            dm = -alpha * abs(m) * _sign(w)
+            dfx = -alpha * abs(fx) * _sign(vx - vel_ref[p, 0])
+            dfy = -alpha * abs(fy) * _sign(vy - vel_ref[p, 1])
+            dm = -alpha * abs(m) * _sign(w - omg_ref[p])
             vx_new = vx + dt * (fx + dfx) * inv_mass[p]
             vy_new = vy + dt * (fy + dfy) * inv_mass[p]
             w_new = w + dt * (m + dm) * inv_inertia[p]
@@ -413,6 +416,10 @@ def _integrate(dt, alpha, pos, vel, rot, omg, inv_mass, inv_inertia, fixed, forc
             vel[p, 0] = vx_new
             vel[p, 1] = vy_new
             omg[p] = w_new
+            if ref_rate > 0.0:
+                vel_ref[p, 0] += ref_rate * (vx_new - vel_ref[p, 0])
+                vel_ref[p, 1] += ref_rate * (vy_new - vel_ref[p, 1])
+                omg_ref[p] += ref_rate * (w_new - omg_ref[p])
             vx = vx_new
             vy = vy_new
             w = w_new
@@ -497,7 +504,7 @@ def run_steps(nsteps, step0, dt, alpha, thick, pos, vel, rot, omg, radius, inv_m
               adj_ptr, adj_idx, bpar, bc_p, bc_b, bc_fs, bc_fn, breact, bfric, bwork, bdisp,
               force, moment, pos0, half_skin, damp_work, fixed_work, speed_frac, overlap_limit,
               react_log, vel_prev, omg_prev, fresh, new_mask, new_vel, new_omg, parallel,
-              gather):
+              gather, vel_ref, omg_ref, ref_rate):
     """Advance up to ``nsteps`` steps inside one compiled call.
 
     Returns (code, steps_done, index): code OK, NEEDS_REBUILD (some particle or boundary moved
@@ -543,12 +550,12 @@ def run_steps(nsteps, step0, dt, alpha, thick, pos, vel, rot, omg, radius, inv_m
             far, bad_p = integrate_par(dt, alpha, pos, vel, rot, omg, inv_mass, inv_inertia,
                                        fixed, force, moment, pos0, half_skin2, damp_work,
                                        fixed_work, radius, speed_frac, vel_prev, omg_prev,
-                                       last)
+                                       last, vel_ref, omg_ref, ref_rate)
         else:
             far, bad_p = integrate_ser(dt, alpha, pos, vel, rot, omg, inv_mass, inv_inertia,
                                        fixed, force, moment, pos0, half_skin2, damp_work,
                                        fixed_work, radius, speed_frac, vel_prev, omg_prev,
-                                       last)
+                                       last, vel_ref, omg_ref, ref_rate)
         if bad_p >= 0:
             return BAD_PARTICLE, s + 1, bad_p
         move_boundaries(dt, bpar, breact, bwork, bdisp)

@@ -232,6 +232,12 @@ class SCBExperiment:
         first = self.fast_rate if self.fast_rate is not None else self.rate
         return first, self.rate
 
+    def transit_time(self) -> float:
+        """Wave transit time [s] estimated in :meth:`prepare`."""
+        if self._t_wave is None:
+            raise ValueError(f"{self.name}: transit_time() needs prepare(sim) first")
+        return self._t_wave
+
     def prepare(self, sim: Simulation) -> None:
         radius, _, _ = self.geometry(sim.model)
         self._t_wave = wave_transit_time(sim.model, length=2 * radius,

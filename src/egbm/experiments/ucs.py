@@ -135,6 +135,12 @@ class UCSExperiment:
         return [Wall("top", (0.0, y1), (0.0, -1.0), (0.0, -v), **kw),
                 Wall("bottom", (0.0, y0), (0.0, 1.0), (0.0, v), **kw)]
 
+    def transit_time(self) -> float:
+        """Wave transit time [s] estimated in :meth:`prepare`."""
+        if self._t_wave is None:
+            raise ValueError(f"{self.name}: transit_time() needs prepare(sim) first")
+        return self._t_wave
+
     def prepare(self, sim: Simulation) -> None:
         x0, x1, y0, y1 = self._box or self.extent(sim.model)
         self._t_wave = wave_transit_time(sim.model, length=y1 - y0,
