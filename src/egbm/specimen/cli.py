@@ -26,6 +26,14 @@ def register(sub) -> None:
     pk.add_argument("--porosity", type=float, default=0.16, help="initial box porosity (P&C 2004: 0.16)")
     pk.add_argument("--isotropic-stress-mpa", type=float, default=0.1, help="target isotropic stress (MPa)")
     pk.add_argument("--seed", type=int, default=None, help="seed (default config seeds.packing)")
+    pk.add_argument("--grading-fine-half-width-mm", type=float, default=None,
+                    help="graded packing: half width of the fine zone about the ligament x = 0 (mm); "
+                         "give all three --grading-* flags or none (default config particles.grading, "
+                         "else no grading)")
+    pk.add_argument("--grading-transition-mm", type=float, default=None,
+                    help="graded packing: width of the half-cosine rise of the size scale (mm)")
+    pk.add_argument("--grading-coarse-factor", type=float, default=None,
+                    help="graded packing: radius factor far from the ligament (>= 1)")
     pk.set_defaults(func=_packing)
 
     def common(q):
@@ -104,15 +112,59 @@ def _packing(args) -> int:
     width = args.notch_width_mm if args.notch_width_mm is not None else scb.get("notch_width_mm")
     width = float(width) * 1e-3 if width is not None else 2 * (r_min + r_min * ratio)  # two mean diameters
     seed = args.seed if args.seed is not None else cfg.get("seeds", {}).get("packing", 0)
+    grading = _grading(args, parts, where=args.config)
     pk = make_packing(args.out, r_min=r_min, r_max=r_min * ratio, radius=diameter / 2, notch_length=notch,
                       notch_width=width, seed=int(seed), porosity=args.porosity,
                       isotropic_stress=args.isotropic_stress_mpa * 1e6,
-                      thickness=float(scb.get("thickness_m", 1.0)))
+                      thickness=float(scb.get("thickness_m", 1.0)), grading=grading)
     m = pk.meta
+    graded = ""
+    if grading is not None:
+        zones = m["grading_diagnostics"]
+        graded = (f", graded (fine {zones['fine_zone']['n_particles']}, coarse "
+                  f"{zones['coarse_zone']['n_particles']} particles)")
     print(f"{args.out}: {m['n_particles']} particles, {m['n_contacts']} contacts, porosity "
           f"{m['specimen_porosity']:.4f}, stress {m['isotropic_stress_pa'] / 1e6:.3g} MPa, "
-          f"{m['genesis_seconds']:.1f} s")
+          f"{m['genesis_seconds']:.1f} s{graded}")
     return 0
+
+
+_GRADING_KEYS = (("fine_half_width_mm", "grading_fine_half_width_mm", 1e-3),
+                 ("transition_mm", "grading_transition_mm", 1e-3),
+                 ("coarse_factor", "grading_coarse_factor", 1.0))
+
+
+def _grading(args, parts, *, where):
+    """The packing grading from the three --grading-* flags, else config particles.grading, else None."""
+    from egbm.specimen.genesis import Grading
+
+    flags = {key: getattr(args, attr) for key, attr, _ in _GRADING_KEYS}
+    given = [key for key, value in flags.items() if value is not None]
+    if given:
+        if len(given) < len(flags):
+            missing = [f"--{attr.replace('_', '-')}" for key, attr, _ in _GRADING_KEYS if flags[key] is None]
+            raise ValueError(f"build packing: the --grading-* flags go together; missing {', '.join(missing)}")
+        values, source = flags, "--grading-* flags"
+    else:
+        section = parts.get("grading")
+        if section is None:
+            return None
+        source = f"{where}: particles.grading"
+        if not isinstance(section, dict):
+            raise ValueError(f"{source}: expected a mapping with keys "
+                             f"{', '.join(k for k, _, _ in _GRADING_KEYS)}, got {section!r}")
+        missing = [key for key, _, _ in _GRADING_KEYS if section.get(key) is None]
+        unknown = sorted(set(section) - {key for key, _, _ in _GRADING_KEYS})
+        if missing or unknown:
+            raise ValueError(f"{source}: missing keys {missing}, unknown keys {unknown}; expected "
+                             f"{', '.join(k for k, _, _ in _GRADING_KEYS)}")
+        values = section
+    try:
+        si = {key: float(values[key]) * factor for key, _, factor in _GRADING_KEYS}
+        return Grading(fine_half_width=si["fine_half_width_mm"], transition=si["transition_mm"],
+                       coarse_factor=si["coarse_factor"])
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{source}: {exc}") from None
 
 
 def _dfn_settings(args, cfg):

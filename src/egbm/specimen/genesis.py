@@ -19,6 +19,13 @@ The procedure is a frictionless quasi-static stand-in for PFC's genesis:
 5. the semicircle of radius R and the notch slot (flat edge at y = 0, centre at the origin,
    slot along +y up to y = a with a round tip of radius width/2) are carved by deleting the
    disks whose centres lie outside the semicircle or inside the slot.
+
+Optional grading (:class:`Grading`, off by default): step 1 then draws the centres with a
+density proportional to 1 / s(x)^2 and the radii as s(centre) x uniform[R_min, R_max], where
+the size scale s(x) is 1 in a fine zone around the ligament (|x| <= fine half width) and rises
+over a transition band to ``coarse_factor``. Steps 2 to 5 are unchanged (the servo scales all
+radii by one factor, so it keeps the grading). Without grading the packing is bitwise the one
+built before grading existed.
 """
 
 from __future__ import annotations
@@ -39,6 +46,71 @@ logger = logging.getLogger(__name__)
 
 PACKING_FORMAT = "egbm-packing"
 PACKING_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Grading:
+    """Coarser particles away from the ligament above the notch (the vertical band around x = 0).
+
+    The local size scale is ``s(x) = 1`` for ``|x| <= fine_half_width``, rises as a half cosine
+    over ``transition`` and is ``coarse_factor`` beyond ``fine_half_width + transition``. It
+    multiplies the radius range, and the centre density goes as ``1 / s^2``, so that every zone
+    is filled at the same porosity.
+
+    Attributes
+    ----------
+    fine_half_width : float
+        Half width of the fine zone about x = 0 [m] (holds the notch tip, the ligament and the
+        loading cap).
+    transition : float
+        Width of the band over which the scale rises from 1 to ``coarse_factor`` [m]; 0 gives a
+        step.
+    coarse_factor : float
+        Size scale far from the ligament (>= 1; 1 is no grading at all).
+    """
+
+    fine_half_width: float
+    transition: float
+    coarse_factor: float
+
+    def __post_init__(self):
+        for name in ("fine_half_width", "transition", "coarse_factor"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+                raise ValueError(f"Grading: {name} must be a number, got {value!r}")
+            if not np.isfinite(value):
+                raise ValueError(f"Grading: {name} must be finite, got {value!r}")
+        if self.fine_half_width < 0:
+            raise ValueError(f"Grading: fine_half_width must be >= 0 m, got {self.fine_half_width}")
+        if self.transition < 0:
+            raise ValueError(f"Grading: transition must be >= 0 m, got {self.transition}")
+        if self.coarse_factor < 1:
+            raise ValueError(f"Grading: coarse_factor must be >= 1 (coarser away from the ligament), "
+                             f"got {self.coarse_factor}")
+
+    def scale(self, x: np.ndarray) -> np.ndarray:
+        """Size scale s >= 1 at abscissae ``x`` [m] (any shape)."""
+        distance = np.abs(np.asarray(x, dtype=float)) - self.fine_half_width
+        if self.transition > 0:
+            ramp = np.clip(distance / self.transition, 0.0, 1.0)
+            rise = 0.5 * (1.0 - np.cos(np.pi * ramp))
+        else:
+            rise = (distance > 0).astype(float)
+        return 1.0 + (self.coarse_factor - 1.0) * rise
+
+    def count_factor(self, *, radius: float, n_samples: int = 20001) -> float:
+        """Expected particle count in the semicircle of ``radius`` [m] relative to no grading.
+
+        The area-weighted mean of ``1 / s^2`` over the semicircle (the centre density), by the
+        midpoint rule over x.
+        """
+        x = (np.arange(n_samples) + 0.5) / n_samples * 2 * radius - radius
+        height = np.sqrt(np.maximum(radius * radius - x * x, 0.0))
+        return float(np.sum(height / self.scale(x) ** 2) / np.sum(height))
+
+    def to_meta(self) -> dict:
+        return {"fine_half_width_m": float(self.fine_half_width), "transition_m": float(self.transition),
+                "coarse_factor": float(self.coarse_factor), "profile": "half-cosine in |x|"}
 
 
 @dataclass
@@ -127,16 +199,24 @@ class _Relaxer:
     reach, and the forces are converted to stresses with the real stiffness afterwards.
     """
 
-    def __init__(self, pos, radius, box):
+    def __init__(self, pos, radius, box, *, per_pair_cutoff: bool = False):
         self.pos = np.ascontiguousarray(pos, dtype=np.float64)
         self.radius = np.ascontiguousarray(radius, dtype=np.float64)
         self.box = np.asarray(box, dtype=np.float64)
         self.skin = 0.3
+        # graded packings: with one global cutoff 2 R_max + skin, a fine disk would carry every
+        # coarse-sized neighbourhood in its pair list; R_i + R_j + skin is as safe (the kernel
+        # asks for a rebuild once a disk moved 0.45 skin) and keeps the list short
+        self.per_pair_cutoff = per_pair_cutoff
         self._build()
 
     def _build(self):
         cutoff = 2 * self.radius.max() + self.skin
         pairs = cKDTree(self.pos).query_pairs(r=cutoff, output_type="ndarray").astype(np.int64)
+        if self.per_pair_cutoff and pairs.size:
+            d = self.pos[pairs[:, 1]] - self.pos[pairs[:, 0]]
+            reach = self.radius[pairs[:, 0]] + self.radius[pairs[:, 1]] + self.skin
+            pairs = pairs[np.einsum("ij,ij->i", d, d) < reach * reach]
         self.pi = np.ascontiguousarray(pairs[:, 0])
         self.pj = np.ascontiguousarray(pairs[:, 1])
         self.ref = self.pos.copy()
@@ -181,6 +261,11 @@ def _independent(relaxer: _Relaxer, floaters: np.ndarray) -> np.ndarray:
     """Floaters of which no two are neighbours (greedy), so that each grows into its own cage."""
     tree = cKDTree(relaxer.pos)
     reach = 2 * float(relaxer.radius.max()) * 1.3
+    if relaxer.per_pair_cutoff:
+        # graded: 1.3 (R_f + R_max) per floater, so a fine floater is not kept apart from
+        # every other floater within two coarse diameters (still symmetric: a pair closer
+        # than 1.3 (R_f + R_g) is seen from both sides)
+        reach = 1.3 * (relaxer.radius[floaters] + float(relaxer.radius.max()))
     is_floater = np.zeros(relaxer.pos.shape[0], bool)
     is_floater[floaters] = True
     taken = np.zeros_like(is_floater)
@@ -263,7 +348,7 @@ def make_packing(out: str | Path | None = None, *, r_min: float, r_max: float, r
                  min_contacts: int = 3, max_floater_fraction: float = 0.01,
                  gap_install: float = 0.0, thickness: float = 1.0,
                  max_floater_rounds: int = 4, floater_growth: float = 0.25,
-                 max_steps: int = 200000) -> Packing:
+                 max_steps: int = 200000, grading: Grading | None = None) -> Packing:
     """Build (and optionally write) the carved SCB packing.
 
     Parameters
@@ -302,6 +387,10 @@ def make_packing(out: str | Path | None = None, *, r_min: float, r_max: float, r
         Largest relative radius growth allowed for a floater; larger cages keep their floater.
     max_steps : int
         Limit of FIRE steps per relaxation.
+    grading : Grading, optional
+        Coarser particles away from the ligament (see :class:`Grading`); None (default) gives
+        the uniform packing, bitwise as without this option. The grading and zone diagnostics
+        are recorded in ``meta["grading"]`` and ``meta["grading_diagnostics"]``.
 
     Returns
     -------
@@ -318,20 +407,34 @@ def make_packing(out: str | Path | None = None, *, r_min: float, r_max: float, r
                          "(expected at least ten particles across the radius)")
     if not 0 < porosity < 0.5:
         raise ValueError(f"make_packing: porosity {porosity} outside (0, 0.5)")
+    if grading is not None and not isinstance(grading, Grading):
+        raise ValueError(f"make_packing: grading must be a Grading or None, got {type(grading).__name__}")
+    if grading is not None and grading.coarse_factor * r_max > radius / 5:
+        raise ValueError(f"make_packing: coarse radius {grading.coarse_factor} x r_max = "
+                         f"{grading.coarse_factor * r_max} m is too large for radius {radius} m "
+                         "(expected at least five coarse particles across the radius)")
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
     box_area = 2 * radius * radius
-    mean_area = np.pi * (r_min * r_min + r_min * r_max + r_max * r_max) / 3
-    n_guess = int((1 - porosity) * box_area / mean_area * 1.05) + 16
-    radii = rng.uniform(r_min, r_max, size=n_guess)
-    n = int(np.searchsorted(np.cumsum(np.pi * radii**2), (1 - porosity) * box_area)) + 1
-    radii = radii[:n]
-    unit = float(radii.mean())
-    r_red = radii / unit
-    box = (-radius / unit, radius / unit, 0.0, radius / unit)
-    pos = np.column_stack([rng.uniform(box[0] + r_red, box[1] - r_red),
-                           rng.uniform(box[2] + r_red, box[3] - r_red)])
-    relaxer = _Relaxer(pos, r_red.copy(), box)
+    if grading is None:
+        mean_area = np.pi * (r_min * r_min + r_min * r_max + r_max * r_max) / 3
+        n_guess = int((1 - porosity) * box_area / mean_area * 1.05) + 16
+        radii = rng.uniform(r_min, r_max, size=n_guess)
+        n = int(np.searchsorted(np.cumsum(np.pi * radii**2), (1 - porosity) * box_area)) + 1
+        radii = radii[:n]
+        unit = float(radii.mean())
+        r_red = radii / unit
+        box = (-radius / unit, radius / unit, 0.0, radius / unit)
+        pos = np.column_stack([rng.uniform(box[0] + r_red, box[1] - r_red),
+                               rng.uniform(box[2] + r_red, box[3] - r_red)])
+        relaxer = _Relaxer(pos, r_red.copy(), box)
+    else:
+        pos_fill, radii = _graded_fill(rng, grading, r_min=r_min, r_max=r_max, radius=radius,
+                                       solid_area=(1 - porosity) * box_area)
+        n = radii.size
+        unit = float(radii.mean())
+        box = (-radius / unit, radius / unit, 0.0, radius / unit)
+        relaxer = _Relaxer(pos_fill / unit, radii / unit, box, per_pair_cutoff=True)
 
     # target overlap (reduced) from sigma_0: sigma ~ (2(1-n)/pi) E* delta/R for a dense packing;
     # it sets the force tolerance, the servo measures the real stress.
@@ -399,7 +502,8 @@ def make_packing(out: str | Path | None = None, *, r_min: float, r_max: float, r
     loose = counts == 0
     n_deleted_rattlers = int(loose.sum())
     if n_deleted_rattlers:
-        relaxer = _Relaxer(relaxer.pos[~loose], relaxer.radius[~loose], relaxer.box)
+        relaxer = _Relaxer(relaxer.pos[~loose], relaxer.radius[~loose], relaxer.box,
+                           per_pair_cutoff=relaxer.per_pair_cutoff)
         n = relaxer.pos.shape[0]
     counts = relaxer.contact_counts()
     floater_fraction = float(np.mean(counts < min_contacts))
@@ -437,12 +541,73 @@ def make_packing(out: str | Path | None = None, *, r_min: float, r_max: float, r
         "gap_install_m": float(gap_install), "thickness_m": float(thickness),
         "genesis_seconds": t_pack,
     }
+    if grading is not None:
+        meta["grading"] = grading.to_meta()
+        meta["grading_diagnostics"] = _grading_diagnostics(grading, pos_m, rad_m, ci, cj, radius=radius,
+                                                            notch_length=notch_length,
+                                                            notch_width=notch_width)
     logger.info("genesis: %d particles, %d contacts, box porosity %.4f, stress %.3g Pa, %.1f s",
                 rad_m.size, ci.size, box_porosity, sigma, t_pack)
     packing = Packing(pos_m, rad_m, ci, cj, geometry, meta)
     if out is not None:
         save_packing(out, packing)
     return packing
+
+
+def _graded_fill(rng: np.random.Generator, grading: Grading, *, r_min: float, r_max: float,
+                 radius: float, solid_area: float) -> tuple[np.ndarray, np.ndarray]:
+    """Step 1 with grading: centres of density ~ 1/s^2, radii s(centre) x uniform[r_min, r_max].
+
+    Centres are proposed uniformly in the box (x in [-R, R], y in [0, R]) and kept with
+    probability 1/s^2 (rejection sampling); each proposal thus adds on average the ungraded mean
+    disk area, whatever s, so every zone is filled at the same porosity. Disks are drawn until
+    their area reaches ``solid_area`` [m^2]. A centre closer to a wall than its radius is moved
+    inside, as in the ungraded fill. Returns positions (N, 2) and radii (N,) [m].
+    """
+    mean_area = np.pi * (r_min * r_min + r_min * r_max + r_max * r_max) / 3
+    xs, ys, rs = [], [], []
+    filled = 0.0
+    while filled < solid_area:
+        n_proposals = int((solid_area - filled) / mean_area * 1.05) + 16
+        x = rng.uniform(-radius, radius, size=n_proposals)
+        y = rng.uniform(0.0, radius, size=n_proposals)
+        s = grading.scale(x)
+        kept = rng.uniform(size=n_proposals) * s * s < 1.0
+        r = s[kept] * rng.uniform(r_min, r_max, size=int(kept.sum()))
+        xs.append(x[kept])
+        ys.append(y[kept])
+        rs.append(r)
+        filled += float(np.sum(np.pi * r * r))
+    x, y, radii = np.concatenate(xs), np.concatenate(ys), np.concatenate(rs)
+    n = int(np.searchsorted(np.cumsum(np.pi * radii**2), solid_area)) + 1
+    x, y, radii = x[:n], y[:n], radii[:n]
+    pos = np.column_stack([np.clip(x, -radius + radii, radius - radii), np.clip(y, radii, radius - radii)])
+    return pos, radii
+
+
+def _grading_diagnostics(grading: Grading, pos: np.ndarray, rad: np.ndarray, ci: np.ndarray,
+                         cj: np.ndarray, *, radius: float, notch_length: float, notch_width: float) -> dict:
+    """Counts, mean radii and coordination of the fine and coarse zones of a carved packing.
+
+    Coordination is taken over interior disks only (at least two of the zone's largest diameters
+    away from the arc, the flat edge and the notch slot), so that the carved boundary does not
+    dilute it.
+    """
+    ax = np.abs(pos[:, 0])
+    fine = ax <= grading.fine_half_width
+    coarse = ax >= grading.fine_half_width + grading.transition
+    contacts = np.bincount(ci, minlength=rad.size) + np.bincount(cj, minlength=rad.size)
+
+    def zone(mask):
+        margin = 4 * float(rad[mask].max()) if mask.any() else 0.0  # two of the zone's largest diameters
+        inner = mask & (np.hypot(pos[:, 0], pos[:, 1]) < radius - margin) & (pos[:, 1] > margin) \
+            & ~((ax < notch_width / 2 + margin) & (pos[:, 1] < notch_length + margin))
+        return {"n_particles": int(mask.sum()),
+                "mean_radius_m": float(rad[mask].mean()) if mask.any() else None,
+                "coordination_interior": float(contacts[inner].mean()) if inner.any() else None}
+
+    return {"fine_zone": zone(fine), "coarse_zone": zone(coarse),
+            "expected_count_factor": grading.count_factor(radius=radius)}
 
 
 def _notch_area(length: float, width: float, tip_r: float) -> float:
