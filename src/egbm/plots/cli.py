@@ -9,30 +9,49 @@ def _zoom(args):
     return None if args.full else args.zoom
 
 
-def _maps(p, *, runs_name="--runs"):
-    p.add_argument(runs_name, nargs="+", required=True, dest="runs", help="run directories")
-    p.add_argument(
-        "--models", nargs="+", help="model files, one per run (mineral background, checks)"
-    )
+def _view(p) -> None:
+    """Panel labels and the view window (read back with :func:`_zoom`)."""
     p.add_argument("--labels", nargs="+", help="panel labels, one per run (default: specimen id)")
     p.add_argument(
         "--zoom", type=float, default=0.6, help="half-width of the view as a fraction of R (0.6)"
     )
     p.add_argument("--full", action="store_true", help="show the whole specimen")
+
+
+def _maps(p, *, runs_name="--runs"):
+    p.add_argument(runs_name, nargs="+", required=True, dest="runs", help="run directories")
+    p.add_argument(
+        "--models", nargs="+", help="model files, one per run (mineral background, checks)"
+    )
+    _view(p)
     p.add_argument("--ncols", type=int, default=5)
     p.add_argument("--out", required=True, help="figure file (.png, .svg, .pdf)")
+
+
+def _single_run(sub, name: str, help: str):
+    """A figure of one run: the run directory, its model file and a label."""
+    p = sub.add_parser(name, help=help)
+    p.add_argument("run_dir")
+    p.add_argument("--model")
+    p.add_argument("--label")
+    return p
+
+
+def _from_table(sub, name: str, draw, help: str, table_help: str) -> None:
+    """A figure drawn from one CSV table: ``draw(table, out)``."""
+    p = sub.add_parser(name, help=help)
+    p.add_argument("--table", required=True, help=table_help)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=lambda a: draw(a.table, a.out) or 0)
 
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser("plot", help="draw the study's figures", description=__doc__)
     sub = parser.add_subparsers(dest="figure", metavar="FIGURE", required=True)
 
-    p = sub.add_parser(
-        "fig12", help="load-displacement and crack pattern of the calibration specimen"
+    p = _single_run(
+        sub, "fig12", help="load-displacement and crack pattern of the calibration specimen"
     )
-    p.add_argument("run_dir")
-    p.add_argument("--model")
-    p.add_argument("--label")
     p.add_argument("--lab-curve", help="CSV with disp_m, load_N of a laboratory test (optional)")
     p.add_argument("--min-load-fraction", type=float, default=0.01)
     p.add_argument("--out", required=True)
@@ -68,15 +87,12 @@ def register(subparsers) -> None:
         )
     )
 
-    p = sub.add_parser("fig15", help="stacked percentages of crack types per model")
-    p.add_argument("--table", required=True, help="runs CSV from `egbm analyse table`")
-    p.add_argument("--out", required=True)
-    p.set_defaults(func=lambda a: F.fig15_crack_type_shares(a.table, a.out) or 0)
+    _from_table(
+        sub, "fig15", F.fig15_crack_type_shares,
+        "stacked percentages of crack types per model", "runs CSV from `egbm analyse table`",
+    )
 
-    p = sub.add_parser("fig16", help="y-stress along the measurement columns")
-    p.add_argument("run_dir")
-    p.add_argument("--model")
-    p.add_argument("--label")
+    p = _single_run(sub, "fig16", help="y-stress along the measurement columns")
     p.add_argument("--load-levels", type=float, nargs="+", default=[0.25, 0.5, 0.75, 1.0])
     p.add_argument("--out", required=True)
     p.set_defaults(
@@ -88,10 +104,9 @@ def register(subparsers) -> None:
         )
     )
 
-    p = sub.add_parser("fig17", help="K_IC of EGBMs and VGBMs with the paper's range")
-    p.add_argument("--table", required=True, help="runs CSV")
-    p.add_argument("--out", required=True)
-    p.set_defaults(func=lambda a: F.fig17_toughness(a.table, a.out) or 0)
+    _from_table(
+        sub, "fig17", F.fig17_toughness, "K_IC of EGBMs and VGBMs with the paper's range", "runs CSV"
+    )
 
     p = sub.add_parser("fig18", help="cracks in DFN-weakened bonds in a second colour")
     _maps(p)
@@ -109,9 +124,7 @@ def register(subparsers) -> None:
     p.add_argument("--without-dfn", nargs="+", required=True, help="the DFN-off runs, same order")
     p.add_argument("--models-with", nargs="+")
     p.add_argument("--models-without", nargs="+")
-    p.add_argument("--labels", nargs="+")
-    p.add_argument("--zoom", type=float, default=0.6)
-    p.add_argument("--full", action="store_true")
+    _view(p)
     p.add_argument("--pairs-per-row", type=int, default=5)
     p.add_argument("--out", required=True)
     p.set_defaults(
@@ -136,10 +149,10 @@ def register(subparsers) -> None:
     p.add_argument("--out", required=True)
     p.set_defaults(func=lambda a: F.fig20_classification(a.classes, a.out, cuts=a.cuts) or 0)
 
-    p = sub.add_parser("alpha-sweep", help="K_IC and crack counts against alpha_m")
-    p.add_argument("--table", required=True, help="CSV from `egbm analyse alpha-sweep`")
-    p.add_argument("--out", required=True)
-    p.set_defaults(func=lambda a: F.fig_alpha_sweep(a.table, a.out) or 0)
+    _from_table(
+        sub, "alpha-sweep", F.fig_alpha_sweep,
+        "K_IC and crack counts against alpha_m", "CSV from `egbm analyse alpha-sweep`",
+    )
 
     p = sub.add_parser("groups", help="EGBM vs VGBM statistics")
     p.add_argument("--table", required=True, help="runs CSV")

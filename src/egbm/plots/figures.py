@@ -136,6 +136,19 @@ def _grid(n, ncols, aspect=1.0, panel_size=2.2):
     return fig, axes.flat
 
 
+def _map_grid(run_dirs, models, labels, *, zoom, ncols, background=True):
+    """One panel per run on a grid, each with its specimen (and minerals) drawn in its window.
+
+    Returns the figure and the ``(axis, panel)`` pairs, ready for the cracks.
+    """
+    panels = _panels(run_dirs, models, labels)
+    fig, axes = _grid(len(panels), ncols, _window_aspect(default_window(panels[0].geo, zoom)))
+    drawn = list(zip(axes, panels))
+    for ax, p in drawn:
+        p.base(ax, default_window(p.geo, zoom), background=background)
+    return fig, drawn
+
+
 def _centre_on_axes(fig, title: str, legend=None) -> None:
     """Centre the title (and a figure legend) over the visible axes after a fixed-aspect layout.
 
@@ -243,11 +256,8 @@ def fig14_crack_maps(
 ) -> None:
     """Figure 14: crack maps of all models, one colour per crack type, notch and outline drawn."""
     apply_style()
-    panels = _panels(run_dirs, models, labels)
-    fig, axes = _grid(len(panels), ncols, _window_aspect(default_window(panels[0].geo, zoom)))
-    for ax, p in zip(axes, panels):
-        window = default_window(p.geo, zoom)
-        p.base(ax, window, background=background)
+    fig, drawn = _map_grid(run_dirs, models, labels, zoom=zoom, ncols=ncols, background=background)
+    for ax, p in drawn:
         draw_cracks_by_type(ax, p.cracks)
         ax.set_title(f"{p.label}  (n = {len(p.cracks)})")
     legend = crack_type_legend(fig, loc="outside lower center", ncol=4)
@@ -266,11 +276,8 @@ def fig18_dfn_cracks(
 ) -> None:
     """Figure 18: cracks in DFN-weakened bonds in green, all other cracks dark grey."""
     apply_style()
-    panels = _panels(run_dirs, models, labels)
-    fig, axes = _grid(len(panels), ncols, _window_aspect(default_window(panels[0].geo, zoom)))
-    for ax, p in zip(axes, panels):
-        window = default_window(p.geo, zoom)
-        p.base(ax, window)
+    fig, drawn = _map_grid(run_dirs, models, labels, zoom=zoom, ncols=ncols)
+    for ax, p in drawn:
         flag = "model_weakened" if "model_weakened" in p.cracks else "dfn_weakened"
         weak = p.cracks[flag].astype(bool).to_numpy() if len(p.cracks) else np.zeros(0, bool)
         draw_cracks(ax, p.cracks[~weak], PLAIN_CRACK_COLOUR, linewidth=1.1)
