@@ -105,7 +105,8 @@ def register(subparsers) -> None:
     )
 
     _from_table(
-        sub, "fig17", F.fig17_toughness, "K_IC of EGBMs and VGBMs with the paper's range", "runs CSV"
+        sub, "fig17", F.fig17_toughness,
+        "K_IC of EGBMs and VGBMs with the paper's range", "runs CSV",
     )
 
     p = sub.add_parser("fig18", help="cracks in DFN-weakened bonds in a second colour")
