@@ -5,15 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from egbm.analysis.study import (
-    ablation_table,
-    alpha_sweep_table,
-    classification_sensitivity,
-    classify_patterns,
-    compare_groups,
-    dfn_quartz_share,
-    runs_table,
-)
+from egbm.analysis import study
 
 LAB = 1.279e6
 
@@ -51,14 +43,14 @@ def test_classification_with_known_cutoffs():
             },
         ]
     )
-    table, cuts = classify_patterns(runs, k_cut=1.0, cit_cut=0.5)
+    table, cuts = study.classify_patterns(runs, k_cut=1.0, cit_cut=0.5)
     assert table["specimen"].tolist() == ["EGBM-1", "EGBM-3", "EGBM-2", "EGBM-4"]  # VGBM left out
     assert table["type"].tolist() == [1, 2, 3, 4]
     assert table["paper_type"].tolist() == [1, 2, 3, 4]  # these four sit where the paper put them
     assert cuts["k_rule"] == "fixed"
     assert (cuts["n_with_paper_type"], cuts["n_agree_with_paper"]) == (4, 4)
     # a value on the cut-off counts as high
-    on_cut, _ = classify_patterns(runs, k_cut=1.1, cit_cut=0.3)
+    on_cut, _ = study.classify_patterns(runs, k_cut=1.1, cit_cut=0.3)
     assert on_cut["type"].tolist()[1] == 1
 
 
@@ -74,7 +66,7 @@ def test_median_rule_splits_sixteen_into_halves():
             for n in range(1, 17)
         ]
     )
-    table, cuts = classify_patterns(runs)
+    table, cuts = study.classify_patterns(runs)
     assert cuts["k_rule"] == cuts["cit_rule"] == "median"
     assert cuts["k_cut"] == pytest.approx(np.median(runs["k_ic_Pa_sqrt_m"] / LAB))
     assert table["type"].isin([1, 2]).sum() == 8 and table["type"].isin([1, 3]).sum() == 8
@@ -96,7 +88,8 @@ def test_sensitivity_table_reports_the_specimens_that_move():
             {"specimen": "C", "k_ic_Pa_sqrt_m": 0.5 * LAB, "crack_initiation_threshold": 0.1},
         ]
     )
-    sens = classification_sensitivity(runs, k_cut=1.0, cit_cut=0.5).set_index(["moved", "factor"])
+    sens = study.classification_sensitivity(runs, k_cut=1.0, cit_cut=0.5)
+    sens = sens.set_index(["moved", "factor"])
     assert sens.loc[("base", 1.0), "n_changed"] == 0
     assert sens.loc[("k_cut", 1.1), "changes"] == "A:1->3"
     assert sens.loc[("k_cut", 0.9), "n_changed"] == 0
@@ -109,7 +102,7 @@ def test_sensitivity_table_reports_the_specimens_that_move():
 def test_classification_without_cit_is_an_error():
     runs = frame([{"specimen": "A", "crack_initiation_threshold": np.nan}])
     with pytest.raises(ValueError, match=r"\['A'\] have no crack initiation threshold"):
-        classify_patterns(runs)
+        study.classify_patterns(runs)
 
 
 def test_ablation_deltas():
@@ -122,14 +115,14 @@ def test_ablation_deltas():
     off = frame(
         [{"specimen": "EGBM-5", "peak_load_N": 63.972e3, "n_cracks": 90, "n_inter_shear": 25}]
     )
-    table = ablation_table(on, off)
+    table = study.ablation_table(on, off)
     assert table["specimen"].tolist() == ["EGBM-5"]
     assert table["peak_load_change_pct"].iloc[0] == pytest.approx(6.62)
     assert table["delta_n_cracks"].iloc[0] == -10
     assert table["delta_n_inter_shear"].iloc[0] == 5
     assert table["delta_n_intra_tensile"].iloc[0] == 0
     with pytest.raises(ValueError, match=r"\['EGBM-9'\] have no DFN-on run"):
-        ablation_table(on, frame([{"specimen": "EGBM-9"}]))
+        study.ablation_table(on, frame([{"specimen": "EGBM-9"}]))
 
 
 def test_pooled_quartz_share_skips_runs_without_quartz_cracks():
@@ -146,10 +139,10 @@ def test_pooled_quartz_share_skips_runs_without_quartz_cracks():
             },
         ]
     )
-    share = dfn_quartz_share(on)
+    share = study.dfn_quartz_share(on)
     assert share["share"] == pytest.approx(10 / 30)
     assert share["specimens"] == ["A", "B"] and share["excluded"] == ["C"]
-    assert math.isnan(dfn_quartz_share(on[on.specimen == "C"])["share"])
+    assert math.isnan(study.dfn_quartz_share(on[on.specimen == "C"])["share"])
 
 
 def test_alpha_sweep_change_is_relative_to_least_weakened():
@@ -165,11 +158,11 @@ def test_alpha_sweep_change_is_relative_to_least_weakened():
             for a, k in ((0.0, 0.9e6), (0.4, 1.0e6), (0.8, 1.2e6))
         ]
     )
-    table = alpha_sweep_table(runs)
+    table = study.alpha_sweep_table(runs)
     assert table["alpha_m"].tolist() == [0.0, 0.4, 0.8]
     assert table["k_ic_change_pct"].tolist() == pytest.approx([-25.0, -100 / 6, 0.0])
     with pytest.raises(ValueError, match="duplicate"):
-        alpha_sweep_table(pd.concat([runs, runs]))
+        study.alpha_sweep_table(pd.concat([runs, runs]))
 
 
 def test_group_comparison_is_reproducible_and_exact_for_separated_groups():
@@ -185,15 +178,16 @@ def test_group_comparison_is_reproducible_and_exact_for_separated_groups():
     runs = frame(egbm + vgbm)
     runs.loc[:15, "inter_share"] += rng.normal(0, 0.02, 16)
     runs.loc[16:, "inter_share"] += rng.normal(0, 0.02, 3)
-    a = compare_groups(runs, n_resamples=2000, seed=7)
-    b = compare_groups(runs, n_resamples=2000, seed=7)
+    a = study.compare_groups(runs, n_resamples=2000, seed=7)
+    b = study.compare_groups(runs, n_resamples=2000, seed=7)
     pd.testing.assert_frame_equal(a, b)
     k = a.set_index("metric").loc["k_ic_Pa_sqrt_m"]
     assert k["mannwhitney_u"] == 48.0 and k["rank_biserial"] == 1.0
     assert k["p_value"] == pytest.approx(2 / math.comb(19, 3))
     assert k["ci_low_first"] <= k["mean_first"] <= k["ci_high_first"]
     assert k["ci_low_diff"] > 0
-    other = compare_groups(runs, n_resamples=2000, seed=8).set_index("metric").loc["k_ic_Pa_sqrt_m"]
+    other = study.compare_groups(runs, n_resamples=2000, seed=8)
+    other = other.set_index("metric").loc["k_ic_Pa_sqrt_m"]
     assert other["ci_low_first"] != k["ci_low_first"]
 
 
@@ -216,7 +210,7 @@ def test_runs_table_and_cli_study_commands(synthetic_case, tmp_path, egbm_cli):
     table = pd.read_csv(table_csv)
     assert len(table) == 2 and table["k_ic_Pa_sqrt_m"].notna().all()
     assert table["tag_variant"].tolist()[1] == "dfn_off"
-    assert runs_table([json.loads(results[0].read_text())])["specimen"].tolist() == ["EGBM-4"]
+    assert study.runs_table([json.loads(results[0].read_text())])["specimen"].tolist() == ["EGBM-4"]
     abl = tmp_path / "abl.csv"
     share = tmp_path / "share.json"
     assert (
@@ -251,4 +245,4 @@ def test_runs_table_and_cli_study_commands(synthetic_case, tmp_path, egbm_cli):
 def test_alpha_sweep_refuses_dfn_off_runs():
     runs = frame([{"specimen": "A", "alpha_m": 0.8, "dfn_enabled": False}])
     with pytest.raises(ValueError, match="DFN disabled"):
-        alpha_sweep_table(runs)
+        study.alpha_sweep_table(runs)

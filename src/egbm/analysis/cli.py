@@ -12,19 +12,10 @@ import pandas as pd
 
 from egbm.io import write_csv, write_json
 
+from . import study
 from .cracks import crack_path_distance
 from .run import analyse_run
 from .runio import ScbGeometry, load_model_info, load_run, resolve_geometry
-from .study import (
-    ablation_table,
-    alpha_sweep_table,
-    classification_sensitivity,
-    classify_patterns,
-    compare_groups,
-    dfn_quartz_share,
-    read_results,
-    runs_table,
-)
 from .toughness import LAB_K_IC
 
 
@@ -52,7 +43,7 @@ def runs_frame(paths: list[str]) -> pd.DataFrame:
             raise ValueError(f"{path}: no 'specimen' column; write it with `egbm analyse table`")
         frame["specimen"] = frame["specimen"].astype(str)
         return frame
-    return runs_table(read_results(paths))
+    return study.runs_table(study.read_results(paths))
 
 
 def _cmd_run(args) -> int:
@@ -86,15 +77,15 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_table(args) -> int:
-    write_csv(args.out, runs_table(read_results(args.runs)))
+    write_csv(args.out, study.runs_table(study.read_results(args.runs)))
     return 0
 
 
 def _cmd_ablation(args) -> int:
     on = runs_frame(args.with_dfn)
     off = runs_frame(args.without_dfn)
-    table = ablation_table(on, off)
-    share = dfn_quartz_share(
+    table = study.ablation_table(on, off)
+    share = study.dfn_quartz_share(
         on, min_quartz_cracks=args.min_quartz_cracks, kind=None if args.kind == "all" else args.kind
     )
     write_csv(args.out, table)
@@ -104,7 +95,8 @@ def _cmd_ablation(args) -> int:
 
 
 def _cmd_alpha(args) -> int:
-    write_csv(args.out, alpha_sweep_table(runs_frame(args.runs), alpha_column=args.alpha_column))
+    table = study.alpha_sweep_table(runs_frame(args.runs), alpha_column=args.alpha_column)
+    write_csv(args.out, table)
     return 0
 
 
@@ -112,12 +104,12 @@ def _cmd_classify(args) -> int:
     runs = runs_frame(args.runs)
     kind = None if args.kind == "all" else args.kind
     lab = args.lab_kic_mpa * 1e6
-    table, cuts = classify_patterns(
+    table, cuts = study.classify_patterns(
         runs, k_cut=args.k_cut, cit_cut=args.cit_cut, kind=kind, lab_k_ic=lab
     )
     sens = None
     if args.sensitivity_out:
-        sens = classification_sensitivity(
+        sens = study.classification_sensitivity(
             runs,
             k_cut=args.k_cut,
             cit_cut=args.cit_cut,
@@ -134,7 +126,7 @@ def _cmd_classify(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    table = compare_groups(
+    table = study.compare_groups(
         runs_frame(args.runs),
         metrics=args.metrics,
         groups=tuple(args.groups),
@@ -149,7 +141,7 @@ def _cmd_compare(args) -> int:
 def _cmd_path_distance(args) -> int:
     paths = []
     for name in (args.a, args.b):
-        data = read_results([name])[0]
+        data = study.read_results([name])[0]
         path = (data.get("main_crack") or {}).get("path_xy") or []
         if not path:
             raise ValueError(f"{name}: the run has no main crack path")
