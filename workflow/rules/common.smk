@@ -33,7 +33,11 @@ wildcard_constraints:
 def packing_tag():
     """One packing per particle-size setting, shared by every specimen."""
     p = config["particles"]
-    return f"r{p['r_min_mm']:g}-x{p['size_ratio']:g}-seed{config['seeds']['packing']}"
+    tag = f"r{p['r_min_mm']:g}-x{p['size_ratio']:g}-seed{config['seeds']['packing']}"
+    g = p.get("grading")
+    if g:  # graded packings get their own file
+        tag += f"-g{g['fine_half_width_mm']:g}-{g['transition_mm']:g}-{g['coarse_factor']:g}"
+    return tag
 
 
 def alpha_variants(specimen):
@@ -104,3 +108,27 @@ for _name, _photo in config["photos"].items():
         raise ValueError(f"config: photos.{_name}.file: a synthetic photo is generated at "
                          f"resources/photos/{_name}.png; expected that path (got {_photo['file']!r}), "
                          f"or drop `synthetic` to use a real photo")
+
+
+def dem_flags():
+    """The `egbm simulate` flags of the config's DEM numerics (dem.*), one place for all runs."""
+    dem = config["dem"]
+    flags = [f"--damping {dem['damping']}", f"--dt-safety {dem['timestep_safety']}",
+             f"--density-scale {dem['density_scale']}",
+             f"--damping-memory-transits {dem.get('damping_memory_transits', 0.0)}"]
+    if dem.get("mass_scaling_quantile") is not None:
+        flags.append(f"--mass-scaling-quantile {dem['mass_scaling_quantile']}")
+    return " ".join(flags)
+
+
+def loading_phase_flags():
+    """The `egbm simulate` flags of an optional fast elastic phase (loading.fast_rate_m_s)."""
+    ld = config["loading"]
+    if ld.get("fast_rate_m_s") is None:
+        return ""
+    flags = [f"--fast-rate-m-s {ld['fast_rate_m_s']}",
+             f"--switch-at {ld.get('switch_at', 'crack')}",
+             f"--switch-fraction {ld.get('switch_fraction', 0.6)}"]
+    if ld.get("peak_estimate_kn") is not None:
+        flags.append(f"--peak-estimate-kn {ld['peak_estimate_kn']}")
+    return " ".join(flags)

@@ -117,6 +117,15 @@ properties:
     properties:
       r_min_mm: {description: minimum particle radius (mm), $ref: "#/$defs/positive"}
       size_ratio: {description: R_max / R_min, type: number, minimum: 1}
+      grading:
+        description: "coarser particles away from the ligament (docs/decisions/specimen.md); null or absent: uniform"
+        type: ["object", "null"]
+        additionalProperties: false
+        required: [fine_half_width_mm, transition_mm, coarse_factor]
+        properties:
+          fine_half_width_mm: {description: "half width of the fine band around x = 0", $ref: "#/$defs/nonneg"}
+          transition_mm: {description: "width over which the radius scale rises", $ref: "#/$defs/nonneg"}
+          coarse_factor: {description: "radius scale beyond the transition", type: number, minimum: 1}
   microparameters:
     type: object
     additionalProperties: false
@@ -165,6 +174,8 @@ properties:
       damping: {description: "local damping coefficient in [0, 1)", type: number, minimum: 0, exclusiveMaximum: 1}
       timestep_safety: {description: fraction of the critical time step, type: number, exclusiveMinimum: 0, maximum: 1}
       density_scale: {type: number, minimum: 1}
+      damping_memory_transits: {description: "relative local damping: running-mean memory in wave transit times (0: classic local damping)", $ref: "#/$defs/nonneg"}
+      mass_scaling_quantile: {description: "per-particle density scaling to this quantile of the stable steps (null: off)", type: ["number", "null"], exclusiveMinimum: 0, maximum: 1}
   loading:
     type: object
     additionalProperties: false
@@ -174,6 +185,10 @@ properties:
       min_cracks: {description: "breaks needed before the post-peak stop may fire", type: integer, minimum: 1}
       quasi_static_tolerance: {description: "allowed |P - (S_l + S_r)| / P at the peak", $ref: "#/$defs/positive"}
       rate_m_s: {$ref: "#/$defs/positive"}
+      fast_rate_m_s: {description: "velocity of a fast elastic phase before the first crack (null: none)", type: ["number", "null"], exclusiveMinimum: 0}
+      switch_at: {description: "end of the fast phase: first bond break or a load fraction", enum: [crack, load]}
+      switch_fraction: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+      peak_estimate_kn: {type: ["number", "null"], exclusiveMinimum: 0}
       stop_post_peak_fraction: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
       max_displacement_mm: {$ref: "#/$defs/positive"}
       record_every_steps: {type: integer, minimum: 1}
@@ -248,3 +263,4 @@ properties:
     additionalProperties: false
     properties:
       specimens: {description: specimen ids from the sheet, type: array, items: {type: string}, uniqueItems: true}
+      base_r_min_mm: {description: "particle size of the study's base setting (the other knobs vary on it)", $ref: "#/$defs/positive"}

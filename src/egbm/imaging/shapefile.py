@@ -7,46 +7,30 @@ ignored. Attributes come from the dBASE table beside the .shp file.
 from __future__ import annotations
 
 import os
-import struct
 from pathlib import Path
 
 import numpy as np
 import shapely
 
+from egbm.shapefile import DbfField, read_dbf_rows, read_shp_records, record_parts
+
 _POLYGON_TYPES = {5, 15, 25}
 
 
+def _dbf_value(field: DbfField, text: str):
+    if field.type in "NF":
+        return (float(text) if field.decimals or "." in text else int(text)) if text else None
+    return text
+
+
 def _read_dbf(path: Path) -> list[dict]:
-    data = path.read_bytes()
-    if len(data) < 32:
-        raise ValueError(f"{path}: truncated dBASE header; expected at least 32 bytes")
-    n_records, header_len, record_len = struct.unpack("<IHH", data[4:12])
-    fields = []
-    pos = 32
-    while pos < header_len - 1 and data[pos] != 0x0D:
-        desc = data[pos:pos + 32]
-        name = desc[:11].split(b"\x00", 1)[0].decode("ascii", "replace")
-        fields.append((name, chr(desc[11]), desc[16], desc[17]))
-        pos += 32
-    if header_len + n_records * record_len > len(data):
-        raise ValueError(f"{path}: truncated dBASE records; expected {n_records} records of {record_len} bytes")
-    cpg = path.with_suffix(".cpg")
-    encoding = cpg.read_text().strip() if cpg.is_file() else "latin-1"
-    records = []
-    for k in range(n_records):
-        rec = data[header_len + k * record_len: header_len + (k + 1) * record_len]
-        if rec[:1] == b"*":
-            continue
-        off, row = 1, {}
-        for name, ftype, length, decimals in fields:
-            raw = rec[off:off + length].decode(encoding, "replace").strip()
-            off += length
-            if ftype in "NF":
-                row[name] = (float(raw) if decimals or "." in raw else int(raw)) if raw else None
-            else:
-                row[name] = raw
-        records.append(row)
-    return records
+    """Live records of the dBASE table (deleted ones left out), text in the .cpg's encoding."""
+    fields, rows = read_dbf_rows(path)
+    return [
+        {f.name: _dbf_value(f, text) for f, text in zip(fields, texts)}
+        for texts in rows
+        if texts is not None
+    ]
 
 
 def _assemble(rings: list[np.ndarray], where: str):
@@ -93,32 +77,21 @@ def read_polygon_shapefile(path: str | os.PathLike) -> tuple[list, list[dict]]:
         shp = shp.with_suffix(".shp")
     if not shp.is_file():
         raise FileNotFoundError(f"shapefile {shp}: no such file")
-    data = shp.read_bytes()
-    if len(data) < 100 or struct.unpack(">i", data[:4])[0] != 9994:
-        raise ValueError(f"{shp}: not a shapefile (bad header); expected file code 9994")
-    shape_type = struct.unpack("<i", data[32:36])[0]
+    shape_type, shp_records = read_shp_records(shp)
     if shape_type not in _POLYGON_TYPES:
         raise ValueError(f"{shp}: shape type {shape_type}; expected a polygon shapefile (5, 15 or 25)")
     geometries = []
-    pos = 100
-    while pos + 8 <= len(data):
-        number, length_words = struct.unpack(">ii", data[pos:pos + 8])
-        content = data[pos + 8: pos + 8 + 2 * length_words]
-        pos += 8 + 2 * length_words
-        if len(content) < 2 * length_words:
-            raise ValueError(f"{shp}: record {number} truncated")
-        rtype = struct.unpack("<i", content[:4])[0]
-        if rtype == 0:
+    for record in shp_records:
+        if record.shape_type == 0:
             geometries.append(shapely.Polygon())
             continue
-        if rtype not in _POLYGON_TYPES:
-            raise ValueError(f"{shp}: record {number} has shape type {rtype}; expected a polygon")
-        n_parts, n_points = struct.unpack("<ii", content[36:44])
-        parts = list(struct.unpack(f"<{n_parts}i", content[44:44 + 4 * n_parts])) + [n_points]
-        start = 44 + 4 * n_parts
-        pts = np.frombuffer(content, dtype="<f8", count=2 * n_points, offset=start).reshape(-1, 2)
-        rings = [pts[parts[i]:parts[i + 1]] for i in range(n_parts)]
-        geometries.append(_assemble(rings, f"{shp} record {number}"))
+        if record.shape_type not in _POLYGON_TYPES:
+            raise ValueError(
+                f"{shp}: record {record.number} has shape type {record.shape_type}; "
+                "expected a polygon"
+            )
+        rings = record_parts(record.content)
+        geometries.append(_assemble(rings, f"{shp} record {record.number}"))
     dbf = shp.with_suffix(".dbf")
     records = _read_dbf(dbf) if dbf.is_file() else [{} for _ in geometries]
     if len(records) != len(geometries):

@@ -18,9 +18,17 @@ from egbm.specimen.build import (
     with_weakening,
     write_model,
 )
-from egbm.specimen.genesis import Packing, inside_scb, load_packing, make_packing, save_packing
+from egbm.specimen.genesis import (
+    Grading,
+    Packing,
+    inside_scb,
+    load_packing,
+    make_packing,
+    save_packing,
+)
 from egbm.specimen.params import params_from_config, table_a1
 
-__all__ = ["make_packing", "load_packing", "save_packing", "Packing", "inside_scb", "build_egbm",
+__all__ = ["make_packing", "load_packing", "save_packing", "Packing", "Grading", "inside_scb",
+           "build_egbm",
            "build_egbm_arrays", "build_vgbm", "build_vgbm_arrays", "make_variant", "with_weakening",
            "read_model_arrays", "write_model", "params_from_config", "table_a1"]

@@ -139,7 +139,8 @@ def _meta(*, specimen, kind, packing, extra, params, dfn_meta, span, seed, input
         geometry["span_m"] = float(span)
     return {"specimen": specimen, "kind": kind, "geometry": geometry, "dfn": dfn_meta,
             "packing": {k: packing.meta.get(k) for k in ("seed", "r_min_m", "r_max_m", "n_particles",
-                                                          "specimen_porosity", "isotropic_stress_pa")},
+                                                          "specimen_porosity", "isotropic_stress_pa",
+                                                          "grading")},
             "params": params, **extra,
             "provenance": provenance({"inputs": inputs, "dfn": dfn_meta.get("alpha_m")}, seed=seed)}
 

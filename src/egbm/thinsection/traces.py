@@ -221,6 +221,31 @@ def read_traces_csv(path, *, scale_m: float, mineral: str | None = None,
 MINERAL_PROPERTIES = ("mineral", "Mineral", "MINERAL", "phase", "name")
 
 
+def _feature_rows(path: Path, index: int, parts, props: dict, *, names_to_try, mineral,
+                  section, scale_m: float, bad_part: str) -> tuple[list[dict], list[Problem]]:
+    """Trace rows of one feature (GeoJSON feature or shapefile record), one per part.
+
+    The mineral is the first of ``names_to_try`` set in ``props`` (else ``mineral``), the section
+    ``props['section']`` (else ``section``, else the file stem). A part with fewer than two
+    finite [x, y] positions becomes a problem described by ``bad_part``.
+    """
+    name = next((props[p] for p in names_to_try if props.get(p) not in (None, "")), None)
+    rows, problems = [], []
+    for part in parts:
+        try:
+            coords = np.asarray(part, dtype=float)[:, :2]
+            if coords.shape[0] < 2 or not np.all(np.isfinite(coords)):
+                raise ValueError
+        except (TypeError, ValueError, IndexError):
+            problems.append(Problem(path.name, index, "parse", bad_part, "feature"))
+            continue
+        rows.append({"source": path.name, "record": index, "record_name": "feature",
+                     "section": str(props.get("section") or section or path.stem),
+                     "mineral": name if name is not None else mineral,
+                     "coords_m": coords * scale_m})
+    return rows, problems
+
+
 def read_traces_geojson(path, *, scale_m: float, mineral: str | None = None,
                         section: str | None = None, polyline: str = "trace",
                         mineral_property: str | None = None) -> TraceTable:
@@ -253,20 +278,11 @@ def read_traces_geojson(path, *, scale_m: float, mineral: str | None = None,
                                     f"geometry {gtype!r}, need LineString/MultiLineString",
                                     "feature"))
             continue
-        name = next((props[p] for p in props_to_try if props.get(p) not in (None, "")), None)
-        for part in parts:
-            try:
-                coords = np.asarray(part, dtype=float)[:, :2]
-                if coords.shape[0] < 2 or not np.all(np.isfinite(coords)):
-                    raise ValueError
-            except (TypeError, ValueError, IndexError):
-                problems.append(Problem(path.name, index, "parse",
-                                        "need >= 2 finite [x, y] positions", "feature"))
-                continue
-            rows.append({"source": path.name, "record": index, "record_name": "feature",
-                         "section": str(props.get("section") or section or path.stem),
-                         "mineral": name if name is not None else mineral,
-                         "coords_m": coords * scale_m})
+        new_rows, new_problems = _feature_rows(
+            path, index, parts, props, names_to_try=props_to_try, mineral=mineral,
+            section=section, scale_m=scale_m, bad_part="need >= 2 finite [x, y] positions")
+        rows += new_rows
+        problems += new_problems
     return _rows_to_table(rows, problems, polyline)
 
 
