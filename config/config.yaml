@@ -99,11 +99,15 @@ dem:
   damping: 0.7                   # local damping coefficient alpha
   timestep_safety: 0.8           # fraction of the critical time step; 0.8 halves the cost of 0.4 at <= 0.5 % K_IC change (docs/fidelity.md)
   density_scale: 1.0             # uniform mass scaling factor (1 = real density)
+  damping_memory_transits: 0.0   # relative local damping: sign from v minus its running mean over this many wave transits (0: classic)
+  mass_scaling_quantile: null    # per-particle density scaling: lift each particle's stable step to this quantile (null: off)
   threads: 1                     # numba threads per DEM run; on a cluster raise it (docs/slurm.md)
 
 # SCB loading (paper Figure 10).
 loading:
   rate_m_s: 0.02                 # loading-roller velocity (m/s); fidelity knob (docs/fidelity.md)
+  fast_rate_m_s: null            # optional fast elastic phase at this velocity until the first break (null: none)
+  switch_at: crack               # end of the fast phase: first bond break (crack) or a load fraction (load)
   ramp_transits: 5               # velocity ramps up from 0 over this many wave transit times (no start-up shock)
   min_cracks: 20                 # breaks needed before the post-peak stop rule may fire
   quasi_static_tolerance: 0.02   # |P - (S_left + S_right)| / P allowed at the peak (reported per run)

@@ -9,6 +9,7 @@ import pytest
 from egbm.experiments.fidelity import (
     BASE,
     Knob,
+    base_from_config,
     cheapest_within,
     expand_grid,
     pareto_front,
@@ -83,16 +84,19 @@ def test_pareto_front_ignores_nan_and_keeps_ties():
     assert mask.tolist() == [False, True, True, False]
 
 
+B02 = {**BASE, "rate": 0.02, "damping": 0.7}
+
+
 def test_grid_expansion_one_knob_at_a_time_with_reference_and_base():
     knobs = [Knob("rate", (0.1, 0.05), 0.01), Knob("damping", (0.7, 0.3), 0.7)]
-    grid = expand_grid(BASE, knobs)
+    grid = expand_grid(B02, knobs)
     rates = [r for r in grid if r["knob"] == "rate"]
     # the base rate (0.02) is not listed: it is added first; the reference comes last
     assert [r["value"] for r in rates] == [0.02, 0.1, 0.05, 0.01]
     assert [r["is_reference"] for r in rates] == [False, False, False, True]
     assert [r["is_base"] for r in rates] == [True, False, False, False]
     for r in grid:
-        changed = {k for k in BASE if r["settings"][k] != BASE[k]}
+        changed = {k for k in BASE if r["settings"][k] != B02[k]}
         assert changed <= {r["knob"]}
     damp = [r for r in grid if r["knob"] == "damping"]
     # reference equal to a listed value and to the base: listed once
@@ -100,8 +104,40 @@ def test_grid_expansion_one_knob_at_a_time_with_reference_and_base():
     assert damp[0]["is_reference"] and damp[0]["is_base"]
     # equal settings share a run id, different ones do not
     base_ids = {r["run_id"] for r in grid if r["is_base"]}
-    assert base_ids == {run_id(BASE)}
+    assert base_ids == {run_id(B02)}
     assert len({r["run_id"] for r in grid}) == 5
+
+
+def test_reference_overrides_give_the_reference_its_own_run():
+    base = {**BASE, "rate": 0.01, "mass_quantile": 0.5, "damping_memory": 3.0}
+    slow = (("rate", 0.0025), ("mass_quantile", 0.0))
+    grid = expand_grid(base, [Knob("mass_quantile", (0.0, 0.5), 0.0, slow),
+                              Knob("rate", (0.01,), 0.0025, slow)])
+    mass = [r for r in grid if r["knob"] == "mass_quantile"]
+    # both listed values run at the base rate; the reference is an extra, slow row
+    assert [(r["value"], r["is_reference"]) for r in mass] == [(0.0, False), (0.5, False),
+                                                               (0.0, True)]
+    assert [r["settings"]["rate"] for r in mass] == [0.01, 0.01, 0.0025]
+    assert mass[1]["is_base"] and not mass[2]["is_base"]
+    rate_ref = [r for r in grid if r["knob"] == "rate" and r["is_reference"]]
+    # the same slow, exact run serves both knobs
+    assert rate_ref[0]["run_id"] == mass[2]["run_id"]
+    with pytest.raises(ValueError, match="reference override"):
+        Knob("rate", (0.1,), 0.01, (("gravity", 1.0),))
+
+
+def test_base_follows_the_config():
+    cfg = {"dem": {"damping": 0.5, "timestep_safety": 0.6, "damping_memory_transits": 2.0,
+                   "mass_scaling_quantile": None},
+           "loading": {"rate_m_s": 0.03, "stop_post_peak_fraction": 0.8, "fast_rate_m_s": 0.1},
+           "scb": {"loading_cap_half_width_mm": 1.5}, "fidelity": {"base_r_min_mm": 0.27}}
+    base = base_from_config(cfg)
+    assert base == {"r_min": 0.27e-3, "rate": 0.03, "dt_safety": 0.6, "stop_fraction": 0.8,
+                    "damping": 0.5, "cap_half_width": 1.5e-3, "damping_memory": 2.0,
+                    "mass_quantile": 0.0, "fast_rate": 0.1}
+    assert set(base) == set(BASE)
+    with pytest.raises(ValueError, match="switch_at"):
+        base_from_config({"loading": {"fast_rate_m_s": 0.1, "switch_at": "load"}})
 
 
 def test_unknown_knob_and_bad_base_are_refused():
@@ -112,7 +148,7 @@ def test_unknown_knob_and_bad_base_are_refused():
 
 
 def test_table_rows_and_cheapest_within_tolerance():
-    grid = expand_grid(BASE, [Knob("rate", (0.1, 0.05), 0.01)])
+    grid = expand_grid(B02, [Knob("rate", (0.1, 0.05), 0.01)])
     k = {0.02: 1.01e6, 0.1: 1.2e6, 0.05: 1.015e6, 0.01: 1.0e6}
     wall = {0.02: 20.0, 0.1: 4.0, 0.05: 8.0, 0.01: 40.0}
     results = {}
@@ -145,7 +181,7 @@ def test_cli_grid_and_bad_base(capsys):
     assert args.func(args) == 0
     lines = capsys.readouterr().out.splitlines()
     rate_rows = [line.split() for line in lines if line.startswith("rate ")]
-    assert [r[1] for r in rate_rows] == ["0.1", "0.05", "0.02", "0.01", "0.005"]
+    assert [r[1] for r in rate_rows] == ["0.05", "0.02", "0.01", "0.005", "0.0025"]
     # the base rate 0.05 is listed: no extra row; the r_min rows label the run with R_min in mm
     assert any(line.startswith("r_min 0.36 r0.36_v0.05_") for line in lines)
     args = parser.parse_args(["fidelity", "grid", "--base", "speed=3"])

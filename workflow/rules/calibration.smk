@@ -50,9 +50,7 @@ rule simulate_ucs:
         ramp=lambda w: _ucs_cfg("ramp_transits", 2.0),
         max_disp=lambda w: _ucs_cfg("max_displacement_mm", 1.0),
         min_cracks=lambda w: _ucs_cfg("min_cracks", 10),
-        damping=config["dem"]["damping"],
-        safety=config["dem"]["timestep_safety"],
-        density_scale=config["dem"]["density_scale"],
+        dem=dem_flags(),
         stop=config["loading"]["stop_post_peak_fraction"],
         record=config["loading"]["record_every_steps"],
     threads: 1
@@ -60,8 +58,7 @@ rule simulate_ucs:
         "UCS test"
     shell:
         "egbm --threads {threads} simulate {input.model} --experiment ucs --out {params.out}"
-        " --rate-m-s {params.rate} --ramp-transits {params.ramp} --damping {params.damping}"
-        " --dt-safety {params.safety} --density-scale {params.density_scale}"
+        " --rate-m-s {params.rate} --ramp-transits {params.ramp} {params.dem}"
         " --stop-fraction {params.stop} --min-cracks {params.min_cracks}"
         " --max-disp-mm {params.max_disp} --record-every {params.record}"
         " --checkpoint-dir {params.checkpoints} --no-circles > {log} 2>&1"

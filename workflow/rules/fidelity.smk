@@ -2,12 +2,13 @@
 # Not part of the default run: `snakemake -c2 fidelity`. Everything lives under results/fidelity/
 # except the study table and figure. Specimens: config fidelity.specimens (default EGBM-1, VGBM-1).
 
-from egbm.experiments.fidelity import BASE, DEFAULT_KNOBS, KNOB_UNITS, expand_grid
+from egbm.experiments.fidelity import DEFAULT_KNOBS, KNOB_UNITS, base_from_config, expand_grid
 
 FIDELITY_SPECIMENS = [s for s in config.get("fidelity", {}).get("specimens", ["EGBM-1", "VGBM-1"])
                       if s in ALL_IDS]
+# the base setting is the default profile's numerics (dem.*, loading.*) at fidelity.base_r_min_mm
 FIDELITY_GRID = {}  # run_id -> (knob, value in display units, r_min in mm)
-for _row in expand_grid(BASE, DEFAULT_KNOBS):
+for _row in expand_grid(base_from_config(config), DEFAULT_KNOBS):
     FIDELITY_GRID.setdefault(_row["run_id"], (
         _row["knob"], _row["value"] * KNOB_UNITS[_row["knob"]][1], _row["settings"]["r_min"] * 1e3))
 
@@ -78,12 +79,13 @@ rule fidelity_run:
         "logs/fidelity/run-{specimen}-{run_id}.log",
     params:
         out="results/fidelity/runs/{specimen}/{run_id}",
+        cfg=RESOLVED_CONFIG,
         knob=lambda w: FIDELITY_GRID[w.run_id][0],
         value=lambda w: FIDELITY_GRID[w.run_id][1],
     threads: 1
     shell:
-        "egbm fidelity run --model {input.model} --knob {params.knob} --value {params.value}"
-        " --out {params.out} > {log} 2>&1"
+        "egbm fidelity run --config {params.cfg} --model {input.model} --knob {params.knob}"
+        " --value {params.value} --out {params.out} > {log} 2>&1"
 
 
 # Errors against each knob's reference, the table and the speed-against-error figure.
@@ -95,8 +97,11 @@ rule fidelity_table:
         figure="results/figures/fidelity_pareto.png",
     log:
         "logs/fidelity/table.log",
+    params:
+        cfg=RESOLVED_CONFIG,
     shell:
-        "egbm fidelity table --runs {input} --out {output.table} --figure {output.figure} > {log} 2>&1"
+        "egbm fidelity table --config {params.cfg} --runs {input} --out {output.table}"
+        " --figure {output.figure} > {log} 2>&1"
 
 
 rule fidelity:

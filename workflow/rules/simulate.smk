@@ -25,9 +25,8 @@ rule simulate_scb:
         checkpoints="results/checkpoints/{specimen}-{variant}",
         trigger=lambda w: config_slice(*SIMULATE_KEYS),
         rate=config["loading"]["rate_m_s"],
-        damping=config["dem"]["damping"],
-        safety=config["dem"]["timestep_safety"],
-        density_scale=config["dem"]["density_scale"],
+        dem=dem_flags(),
+        phases=loading_phase_flags(),
         stop=config["loading"]["stop_post_peak_fraction"],
         max_disp=config["loading"]["max_displacement_mm"],
         record=config["loading"]["record_every_steps"],
@@ -47,8 +46,7 @@ rule simulate_scb:
         "SCB test of {wildcards.specimen} ({wildcards.variant})"
     shell:
         "egbm --threads {threads} simulate {input.model} --experiment scb --out {params.out}"
-        " --rate-m-s {params.rate} --damping {params.damping} --dt-safety {params.safety}"
-        " --density-scale {params.density_scale} --stop-fraction {params.stop}"
+        " --rate-m-s {params.rate} {params.phases} {params.dem} --stop-fraction {params.stop}"
         " --max-disp-mm {params.max_disp} --record-every {params.record}"
         " --checkpoint-every {params.checkpoint} --checkpoint-dir {params.checkpoints}"
         " --roller-radius-mm {params.roller} --cap-half-width-mm {params.cap} --ramp-transits {params.ramp}"

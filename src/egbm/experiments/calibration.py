@@ -276,6 +276,9 @@ def run_settings_from_config(cfg: dict) -> dict:
     return {"dt_safety": float(dem.get("timestep_safety", 0.4)),
             "damping": float(dem.get("damping", 0.7)),
             "density_scale": float(dem.get("density_scale", 1.0)),
+            "damping_memory_transits": float(dem.get("damping_memory_transits", 0.0)),
+            "mass_scaling_quantile": (None if dem.get("mass_scaling_quantile") is None
+                                      else float(dem["mass_scaling_quantile"])),
             "record_every": int(ld.get("record_every_steps", 200))}
 
 

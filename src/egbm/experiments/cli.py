@@ -42,6 +42,12 @@ def _register_simulate(subparsers) -> None:
                    help="SCB: rigid loading cap of this half width under the roller [mm] "
                         "(0: bare roller)")
     p.add_argument("--damping", type=float, default=0.7, help="local damping alpha")
+    p.add_argument("--damping-memory-transits", type=float, default=0.0,
+                   help="relative local damping: memory of the running-mean velocity in wave "
+                        "transit times (0: classic local damping)")
+    p.add_argument("--mass-scaling-quantile", type=float, default=None,
+                   help="per-particle density scaling: lift every particle's stable step to "
+                        "this quantile of all (default: off)")
     p.add_argument("--dt-safety", type=float, default=0.4, help="time-step safety factor")
     p.add_argument("--density-scale", type=float, default=1.0, help="uniform mass scaling")
     p.add_argument("--stop-fraction", type=float, default=0.7,
@@ -85,7 +91,9 @@ def simulate_main(args: argparse.Namespace) -> int:
     experiment = experiment_from_args(args)
     ck = args.checkpoint_dir or str(Path(args.out).with_name(Path(args.out).name + ".checkpoint"))
     result = run_simulation(model, experiment, dt_safety=args.dt_safety, damping=args.damping,
-                            density_scale=args.density_scale, max_steps=args.max_steps,
+                            density_scale=args.density_scale,
+                            damping_memory_transits=args.damping_memory_transits,
+                            mass_scaling_quantile=args.mass_scaling_quantile, max_steps=args.max_steps,
                             record_every=args.record_every, circles=not args.no_circles,
                             checkpoint_dir=ck, checkpoint_every=args.checkpoint_every,
                             out_dir=args.out, quasi_static_tolerance=args.quasi_static_tolerance)

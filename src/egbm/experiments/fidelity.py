@@ -34,15 +34,21 @@ from egbm.io import save_figure, write_csv, write_json
 
 logger = logging.getLogger(__name__)
 
-#: Base setting every knob is varied from (SI): r_min [m], rate [m/s], dt_safety, stop_fraction,
-#: damping, cap_half_width [m].
+#: Default base setting every knob is varied from (SI): r_min [m], rate [m/s], dt_safety,
+#: stop_fraction, damping (alpha), cap_half_width [m], damping_memory (relative local damping
+#: memory in wave transits; 0 = classic local damping), mass_quantile (per-particle density
+#: scaling quantile; 0 = off), fast_rate (fast elastic phase until the first break [m/s];
+#: 0 = none). The workflow takes it from the config instead (:func:`base_from_config`).
 BASE: dict = {
     "r_min": 0.18e-3,
-    "rate": 0.02,
-    "dt_safety": 0.4,
+    "rate": 0.01,
+    "dt_safety": 0.8,
     "stop_fraction": 0.7,
     "damping": 0.7,
     "cap_half_width": 1.0e-3,
+    "damping_memory": 3.0,
+    "mass_quantile": 0.5,
+    "fast_rate": 0.0,
 }
 
 #: Settings held fixed in every run (the config's loading protocol, SI).
@@ -65,21 +71,37 @@ KNOB_UNITS = {
     "stop_fraction": ("-", 1.0),
     "damping": ("-", 1.0),
     "cap_half_width": ("mm", 1e3),
+    "damping_memory": ("transits", 1.0),
+    "mass_quantile": ("-", 1.0),
+    "fast_rate": ("m/s", 1.0),
 }
 
 
 @dataclass(frozen=True)
 class Knob:
-    """One knob of the study: the values tried and the reference they are compared with (SI)."""
+    """One knob of the study: the values tried and the reference they are compared with (SI).
+
+    ``reference_overrides`` are further settings of the reference run only: the measures that
+    stand in for slow, exact loading (damping law, density scaling, fast elastic phase) are
+    compared with the slow, unscaled run, not with themselves.
+    """
 
     name: str
     values: tuple
     reference: float
+    reference_overrides: tuple = ()
 
     def __post_init__(self):
         if self.name not in BASE:
             raise ValueError(f"fidelity: unknown knob {self.name!r}; expected one of {sorted(BASE)}")
+        bad = [k for k, _ in self.reference_overrides if k not in BASE]
+        if bad:
+            raise ValueError(f"fidelity: knob {self.name!r}: unknown reference override {bad}")
 
+
+#: The converged loading: slow enough that halving the rate changes P_max by < 0.1 % with
+#: relative damping (docs/fidelity.md), real masses, no fast phase.
+SLOW_EXACT: tuple = (("rate", 0.0025), ("mass_quantile", 0.0), ("fast_rate", 0.0))
 
 #: The study's knobs, cheapest first (stop rule, safety and damping reuse one model).
 DEFAULT_KNOBS: tuple[Knob, ...] = (
@@ -88,18 +110,61 @@ DEFAULT_KNOBS: tuple[Knob, ...] = (
     # damping has no converged limit: 0.7 (the paper's choice) is the reference, the rest is spread
     Knob("damping", (0.9, 0.5, 0.3), 0.7),
     Knob("cap_half_width", (0.0,), 1.0e-3),
-    # P_max still moves between 0.02 and 0.01 m/s (docs/fidelity.md): 0.005 is the reference
-    Knob("rate", (0.1, 0.05, 0.02, 0.01), 0.005),
+    Knob("rate", (0.05, 0.02, 0.01, 0.005), 0.0025, SLOW_EXACT),
+    # the damping law, density scaling and a fast elastic phase against slow exact loading
+    Knob("damping_memory", (0.0, 1.0, 3.0, 10.0), 3.0, SLOW_EXACT),
+    Knob("mass_quantile", (0.0, 0.2, 0.5, 0.8), 0.0, SLOW_EXACT),
+    Knob("fast_rate", (0.0, 0.05), 0.0, SLOW_EXACT),
     # the paper resolution (R_min 0.09 mm, 13,585 particles) is the finest affordable reference
     Knob("r_min", (0.36e-3, 0.27e-3, 0.18e-3, 0.135e-3), 0.09e-3),
 )
+
+
+def base_from_config(cfg: Mapping, *, r_min: float | None = None) -> dict:
+    """The base setting of the config's default profile (SI): its DEM numerics and loading,
+    at ``r_min`` [m] (default ``fidelity.base_r_min_mm``, else 0.18 mm: the study runs its
+    many settings on a coarser model than the paper's and checks resolution as a knob)."""
+    dem, ld, scb = cfg.get("dem", {}), cfg.get("loading", {}), cfg.get("scb", {})
+    fid = cfg.get("fidelity", {}) or {}
+    if r_min is None:
+        r_min = float(fid.get("base_r_min_mm", 0.18)) * 1e-3
+    fast = ld.get("fast_rate_m_s")
+    if fast is not None and ld.get("switch_at", "crack") != "crack":
+        raise ValueError("fidelity: the study's fast_rate knob ends the fast phase at the first "
+                         f"break; loading.switch_at is {ld.get('switch_at')!r}")
+    quantile = dem.get("mass_scaling_quantile")
+    return {
+        "r_min": float(r_min),
+        "rate": float(ld.get("rate_m_s", BASE["rate"])),
+        "dt_safety": float(dem.get("timestep_safety", BASE["dt_safety"])),
+        "stop_fraction": float(ld.get("stop_post_peak_fraction", BASE["stop_fraction"])),
+        "damping": float(dem.get("damping", BASE["damping"])),
+        "cap_half_width": float(scb.get("loading_cap_half_width_mm", 1.0)) * 1e-3,
+        "damping_memory": float(dem.get("damping_memory_transits", 0.0)),
+        "mass_quantile": 0.0 if quantile is None else float(quantile),
+        "fast_rate": 0.0 if fast is None else float(fast),
+    }
+
+
+def fixed_from_config(cfg: Mapping) -> dict:
+    """The loading protocol held fixed in the study, from the config (SI)."""
+    ld, scb = cfg.get("loading", {}), cfg.get("scb", {})
+    return {
+        "ramp_transits": float(ld.get("ramp_transits", FIXED["ramp_transits"])),
+        "min_cracks": int(ld.get("min_cracks", FIXED["min_cracks"])),
+        "max_disp": float(ld.get("max_displacement_mm", FIXED["max_disp"] * 1e3)) * 1e-3,
+        "roller_radius": float(scb.get("roller_radius_mm", FIXED["roller_radius"] * 1e3)) * 1e-3,
+        "record_every": FIXED["record_every"],
+    }
 
 
 def expand_grid(base: Mapping, knobs: Iterable[Knob]) -> list[dict]:
     """One row per (knob, value): the base with that knob replaced.
 
     Each knob's values are its ``values`` then its ``reference`` (once), with the base value
-    added if neither lists it, so that every knob's rows include the base setting.
+    added if neither lists it, so that every knob's rows include the base setting. A knob with
+    ``reference_overrides`` gets its reference as an extra row: the base with the knob at
+    ``reference`` and the overrides applied.
 
     Returns
     -------
@@ -112,16 +177,23 @@ def expand_grid(base: Mapping, knobs: Iterable[Knob]) -> list[dict]:
         raise ValueError(f"fidelity: base setting keys {sorted(unknown)} do not match {sorted(BASE)}")
     rows = []
     for knob in knobs:
-        values = list(dict.fromkeys([*knob.values, knob.reference]))
+        overrides = {k: float(v) for k, v in knob.reference_overrides}
+        # with overrides the reference is a run of its own; without, one of the values
+        values = list(dict.fromkeys(knob.values if overrides else [*knob.values, knob.reference]))
         if not any(math.isclose(v, base[knob.name]) for v in values):
             values.insert(0, base[knob.name])
-        for value in values:
+        entries = [(v, not overrides and math.isclose(v, knob.reference)) for v in values]
+        if overrides:
+            entries.append((knob.reference, True))
+        for value, is_reference in entries:
             settings = {**base, knob.name: float(value)}
+            if is_reference:
+                settings.update(overrides)
             rows.append({
                 "knob": knob.name,
                 "value": float(value),
-                "is_reference": math.isclose(value, knob.reference),
-                "is_base": math.isclose(value, base[knob.name]),
+                "is_reference": is_reference,
+                "is_base": settings == {**base},
                 "settings": settings,
                 "run_id": run_id(settings),
             })
@@ -131,7 +203,7 @@ def expand_grid(base: Mapping, knobs: Iterable[Knob]) -> list[dict]:
 def run_id(settings: Mapping) -> str:
     """A directory-safe label of a setting, equal for equal settings (values in display units)."""
     short = {"r_min": "r", "rate": "v", "dt_safety": "s", "stop_fraction": "f", "damping": "d",
-             "cap_half_width": "c"}
+             "cap_half_width": "c", "damping_memory": "m", "mass_quantile": "q", "fast_rate": "p"}
     parts = []
     for key in BASE:
         factor = KNOB_UNITS[key][1]
@@ -352,12 +424,16 @@ def run_setting(*, model: str | Path, settings: Mapping, run_dir: str | Path,
             and json.loads(marker.read_text()) == json.loads(json.dumps(record))):
         experiment = get_experiment(
             "scb", rate=settings["rate"], ramp_transits=fixed["ramp_transits"],
+            fast_rate=settings["fast_rate"] or None,
             cap_half_width=settings["cap_half_width"], stop_fraction=settings["stop_fraction"],
             min_cracks=int(fixed["min_cracks"]), max_disp=fixed["max_disp"],
             roller_radius=fixed["roller_radius"])
         t0 = time.perf_counter()
         run_simulation(load_model(model), experiment, dt_safety=settings["dt_safety"],
-                       damping=settings["damping"], record_every=int(fixed["record_every"]),
+                       damping=settings["damping"],
+                       damping_memory_transits=settings["damping_memory"],
+                       mass_scaling_quantile=settings["mass_quantile"] or None,
+                       record_every=int(fixed["record_every"]),
                        circles=False, out_dir=run_dir, checkpoint_dir=None)
         logger.info("%s: %.1f s", run_dir, time.perf_counter() - t0)
         kwargs = {} if lab_k_ic is None else {"lab_k_ic": lab_k_ic}
@@ -451,6 +527,9 @@ KNOB_LABELS = {
     "stop_fraction": "stop fraction after peak",
     "damping": "damping alpha",
     "cap_half_width": "loading cap half width",
+    "damping_memory": "relative damping memory (0: classic)",
+    "mass_quantile": "density scaling quantile (0: off)",
+    "fast_rate": "fast elastic phase rate (0: none)",
 }
 
 

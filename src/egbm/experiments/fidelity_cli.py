@@ -19,7 +19,9 @@ from egbm.experiments.fidelity import (
     DEFAULT_KNOBS,
     FIXED,
     KNOB_UNITS,
+    base_from_config,
     expand_grid,
+    fixed_from_config,
     pareto_figure,
     run_setting,
     table_rows,
@@ -31,8 +33,15 @@ def _si(knob: str, value: float) -> float:
     return float(value) / KNOB_UNITS[knob][1]
 
 
-def _base_from(items: list[str] | None) -> dict:
-    base = dict(BASE)
+def _base_from(items: list[str] | None, config: str | None = None) -> dict:
+    """The base setting: the config's default profile (``--config``) or :data:`BASE`, then the
+    ``--base KEY=VALUE`` overrides."""
+    if config:
+        from egbm.config import load_config
+
+        base = base_from_config(load_config(config))
+    else:
+        base = dict(BASE)
     for item in items or []:
         key, sep, text = item.partition("=")
         if not sep or key not in BASE:
@@ -45,15 +54,26 @@ def _base_from(items: list[str] | None) -> dict:
 
 
 def _fixed_from(args) -> dict:
-    return {"ramp_transits": args.ramp_transits, "min_cracks": args.min_cracks,
-            "max_disp": args.max_disp_mm * 1e-3, "roller_radius": args.roller_radius_mm * 1e-3,
-            "record_every": args.record_every}
+    """The fixed protocol: the config's (``--config``) or :data:`FIXED`, then the flags given."""
+    if args.config:
+        from egbm.config import load_config
+
+        fixed = fixed_from_config(load_config(args.config))
+    else:
+        fixed = dict(FIXED)
+    given = {"ramp_transits": args.ramp_transits, "min_cracks": args.min_cracks,
+             "max_disp": None if args.max_disp_mm is None else args.max_disp_mm * 1e-3,
+             "roller_radius": None if args.roller_radius_mm is None
+             else args.roller_radius_mm * 1e-3,
+             "record_every": args.record_every}
+    fixed.update({k: v for k, v in given.items() if v is not None})
+    return fixed
 
 
 def _cmd_run(args) -> int:
     if args.knob not in BASE:
         raise ValueError(f"--knob {args.knob!r}: expected one of {sorted(BASE)}")
-    settings = {**_base_from(args.base), args.knob: _si(args.knob, args.value)}
+    settings = {**_base_from(args.base, args.config), args.knob: _si(args.knob, args.value)}
     if not Path(args.model).exists():
         raise ValueError(f"--model {args.model}: no such file")
     import numba
@@ -68,7 +88,7 @@ def _cmd_run(args) -> int:
 
 def _cmd_table(args) -> int:
     """Group the run directories by specimen; each must hold fidelity_settings.json."""
-    base = _base_from(args.base)
+    base = _base_from(args.base, args.config)
     grid = expand_grid(base, DEFAULT_KNOBS)
     by_spec: dict[str, dict[str, dict]] = {}
     for run_dir in args.runs:
@@ -98,13 +118,15 @@ def _cmd_table(args) -> int:
 
 
 def _cmd_grid(args) -> int:
-    for row in expand_grid(_base_from(args.base), DEFAULT_KNOBS):
+    for row in expand_grid(_base_from(args.base, args.config), DEFAULT_KNOBS):
         unit, factor = KNOB_UNITS[row["knob"]]
         print(row["knob"], f"{row['value'] * factor:g}", row["run_id"])
     return 0
 
 
 def _add_base(p) -> None:
+    p.add_argument("--config", help="take the base setting from this config (dem.*, loading.*, "
+                                    "fidelity.base_r_min_mm); default: the module's BASE")
     p.add_argument("--base", action="append", metavar="KEY=VALUE",
                    help="base setting (r_min and cap_half_width in mm, rate in m/s); repeatable")
 
@@ -118,13 +140,19 @@ def register(subparsers) -> None:
     p.add_argument("--model", required=True, help="model NPZ (at the setting's r_min)")
     p.add_argument("--knob", required=True, help=f"one of {', '.join(BASE)}")
     p.add_argument("--value", required=True, type=float,
-                   help="knob value (r_min, cap_half_width in mm; rate in m/s)")
+                   help="knob value (r_min, cap_half_width in mm; rate, fast_rate in m/s; "
+                        "damping_memory in wave transits)")
     p.add_argument("--out", required=True, help="run directory")
-    p.add_argument("--ramp-transits", type=float, default=FIXED["ramp_transits"])
-    p.add_argument("--min-cracks", type=int, default=FIXED["min_cracks"])
-    p.add_argument("--max-disp-mm", type=float, default=FIXED["max_disp"] * 1e3)
-    p.add_argument("--roller-radius-mm", type=float, default=FIXED["roller_radius"] * 1e3)
-    p.add_argument("--record-every", type=int, default=FIXED["record_every"])
+    p.add_argument("--ramp-transits", type=float, default=None,
+                   help=f"default: the config's, else {FIXED['ramp_transits']:g}")
+    p.add_argument("--min-cracks", type=int, default=None,
+                   help=f"default: the config's, else {FIXED['min_cracks']}")
+    p.add_argument("--max-disp-mm", type=float, default=None,
+                   help=f"default: the config's, else {FIXED['max_disp'] * 1e3:g}")
+    p.add_argument("--roller-radius-mm", type=float, default=None,
+                   help=f"default: the config's, else {FIXED['roller_radius'] * 1e3:g}")
+    p.add_argument("--record-every", type=int, default=None,
+                   help=f"history interval [steps] (default {FIXED['record_every']})")
     _add_base(p)
     p.set_defaults(func=_cmd_run)
 
