@@ -12,6 +12,8 @@ from egbm.experiments.fidelity import (
     base_from_config,
     cheapest_within,
     expand_grid,
+    grading_flags,
+    packing_tag,
     pareto_front,
     run_id,
     setting_errors,
@@ -132,7 +134,7 @@ def test_base_follows_the_config():
            "loading": {"rate_m_s": 0.03, "stop_post_peak_fraction": 0.8, "fast_rate_m_s": 0.1},
            "scb": {"loading_cap_half_width_mm": 1.5}, "fidelity": {"base_r_min_mm": 0.27}}
     base = base_from_config(cfg)
-    assert base == {"r_min": 0.27e-3, "rate": 0.03, "dt_safety": 0.6, "stop_fraction": 0.8,
+    assert base == {"r_min": 0.27e-3, "coarse_factor": 1.0, "rate": 0.03, "dt_safety": 0.6, "stop_fraction": 0.8,
                     "damping": 0.5, "cap_half_width": 1.5e-3, "damping_memory": 2.0,
                     "mass_quantile": 0.0, "fast_rate": 0.1}
     assert set(base) == set(BASE)
@@ -183,7 +185,19 @@ def test_cli_grid_and_bad_base(capsys):
     rate_rows = [line.split() for line in lines if line.startswith("rate ")]
     assert [r[1] for r in rate_rows] == ["0.05", "0.02", "0.01", "0.005", "0.0025"]
     # the base rate 0.05 is listed: no extra row; the r_min rows label the run with R_min in mm
-    assert any(line.startswith("r_min 0.36 r0.36_v0.05_") for line in lines)
+    assert any(line.startswith("r_min 0.36 r0.36_g1_v0.05_") for line in lines)
     args = parser.parse_args(["fidelity", "grid", "--base", "speed=3"])
     with pytest.raises(ValueError, match="--base 'speed=3'"):
         args.func(args)
+
+
+def test_graded_packing_tags_and_flags():
+    assert packing_tag(0.09e-3) == "r0.09"
+    assert packing_tag(0.09e-3, 2.0) == "r0.09-g2"
+    assert grading_flags(1.0) == []
+    flags = grading_flags(2.0, {"fine_half_width": 5e-3, "transition": 3e-3})
+    assert flags == ["--grading-fine-half-width-mm", "5", "--grading-transition-mm", "3",
+                     "--grading-coarse-factor", "2"]
+    grid = expand_grid(BASE, [Knob("coarse_factor", (2.0,), 1.0)])
+    assert [r["settings"]["coarse_factor"] for r in grid] == [2.0, 1.0]
+    assert grid[0]["run_id"] != grid[1]["run_id"]

@@ -2,15 +2,28 @@
 # Not part of the default run: `snakemake -c2 fidelity`. Everything lives under results/fidelity/
 # except the study table and figure. Specimens: config fidelity.specimens (default EGBM-1, VGBM-1).
 
-from egbm.experiments.fidelity import DEFAULT_KNOBS, KNOB_UNITS, base_from_config, expand_grid
+from egbm.experiments.fidelity import (DEFAULT_KNOBS, KNOB_UNITS, base_from_config, expand_grid,
+                                      grading_flags, grading_zone_from_config, packing_tag)
 
 FIDELITY_SPECIMENS = [s for s in config.get("fidelity", {}).get("specimens", ["EGBM-1", "VGBM-1"])
                       if s in ALL_IDS]
 # the base setting is the default profile's numerics (dem.*, loading.*) at fidelity.base_r_min_mm
-FIDELITY_GRID = {}  # run_id -> (knob, value in display units, r_min in mm)
+FIDELITY_GRID = {}  # run_id -> (knob, value in display units, packing tag)
 for _row in expand_grid(base_from_config(config), DEFAULT_KNOBS):
     FIDELITY_GRID.setdefault(_row["run_id"], (
-        _row["knob"], _row["value"] * KNOB_UNITS[_row["knob"]][1], _row["settings"]["r_min"] * 1e3))
+        _row["knob"], _row["value"] * KNOB_UNITS[_row["knob"]][1],
+        packing_tag(_row["settings"]["r_min"], _row["settings"]["coarse_factor"])))
+FIDELITY_ZONE = grading_zone_from_config(config)
+
+
+def fidelity_packing_flags(w):
+    """--r-min-mm and the grading flags of a packing tag r<mm>[-g<factor>]."""
+    rmin, _, coarse = w.tag[1:].partition("-g")
+    flags = ["--r-min-mm", rmin, *grading_flags(float(coarse or 1.0), FIDELITY_ZONE)]
+    if not coarse:  # a uniform packing even when the config grades its own
+        flags += ["--grading-fine-half-width-mm", "0", "--grading-transition-mm", "0",
+                  "--grading-coarse-factor", "1"]
+    return " ".join(flags)
 
 
 def fidelity_runs():
@@ -21,17 +34,20 @@ def fidelity_runs():
 # A packing at one particle size (the particle-size knob); seed and geometry from the config.
 rule fidelity_packing:
     output:
-        "results/fidelity/packings/r{rmin}.npz",
+        "results/fidelity/packings/{tag}.npz",
     log:
-        "logs/fidelity/packing-r{rmin}.log",
+        "logs/fidelity/packing-{tag}.log",
+    wildcard_constraints:
+        tag=r"r[0-9.]+(-g[0-9.]+)?",
     params:
         cfg=RESOLVED_CONFIG,
+        flags=fidelity_packing_flags,
     shell:
-        "egbm build packing --config {params.cfg} --r-min-mm {wildcards.rmin} --out {output} > {log} 2>&1"
+        "egbm build packing --config {params.cfg} {params.flags} --out {output} > {log} 2>&1"
 
 
 def fidelity_model_inputs(w):
-    inputs = {"packing": f"results/fidelity/packings/r{w.rmin}.npz",
+    inputs = {"packing": f"results/fidelity/packings/{w.tag}.npz",
               "stats": "results/thinsection/stats.json"}
     if w.specimen in IMAGE_IDS:
         photo = image_row(w)["photo"]
@@ -58,9 +74,11 @@ rule fidelity_model:
     input:
         unpack(fidelity_model_inputs),
     output:
-        "results/fidelity/models/{specimen}/r{rmin}.npz",
+        "results/fidelity/models/{specimen}/{tag}.npz",
     log:
-        "logs/fidelity/model-{specimen}-r{rmin}.log",
+        "logs/fidelity/model-{specimen}-{tag}.log",
+    wildcard_constraints:
+        tag=r"r[0-9.]+(-g[0-9.]+)?",
     params:
         cfg=RESOLVED_CONFIG,
         args=fidelity_model_args,
@@ -72,7 +90,7 @@ rule fidelity_model:
 # One setting of the grid: the base with one knob changed, run and analysed.
 rule fidelity_run:
     input:
-        model=lambda w: f"results/fidelity/models/{w.specimen}/r{FIDELITY_GRID[w.run_id][2]:g}.npz",
+        model=lambda w: f"results/fidelity/models/{w.specimen}/{FIDELITY_GRID[w.run_id][2]}.npz",
     output:
         "results/fidelity/runs/{specimen}/{run_id}/analysis.json",
     log:

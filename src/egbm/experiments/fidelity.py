@@ -38,9 +38,11 @@ logger = logging.getLogger(__name__)
 #: stop_fraction, damping (alpha), cap_half_width [m], damping_memory (relative local damping
 #: memory in wave transits; 0 = classic local damping), mass_quantile (per-particle density
 #: scaling quantile; 0 = off), fast_rate (fast elastic phase until the first break [m/s];
-#: 0 = none). The workflow takes it from the config instead (:func:`base_from_config`).
+#: 0 = none), coarse_factor (graded packing: particle scale away from the ligament, 1 =
+#: uniform; model knob). The workflow takes it from the config (:func:`base_from_config`).
 BASE: dict = {
     "r_min": 0.18e-3,
+    "coarse_factor": 1.0,
     "rate": 0.01,
     "dt_safety": 0.8,
     "stop_fraction": 0.7,
@@ -61,11 +63,16 @@ FIXED: dict = {
 }
 
 #: Knobs that need a new model (packing + build) per value.
-MODEL_KNOBS = ("r_min",)
+MODEL_KNOBS = ("r_min", "coarse_factor")
+
+#: Graded-packing zone used by the coarse_factor knob when the config has no
+#: particles.grading (SI): fine band half width and transition width [m].
+GRADING_ZONE: dict = {"fine_half_width": 4.0e-3, "transition": 6.0e-3}
 
 #: Display unit per knob: (label, factor from SI).
 KNOB_UNITS = {
     "r_min": ("mm", 1e3),
+    "coarse_factor": ("-", 1.0),
     "rate": ("m/s", 1.0),
     "dt_safety": ("-", 1.0),
     "stop_fraction": ("-", 1.0),
@@ -117,6 +124,8 @@ DEFAULT_KNOBS: tuple[Knob, ...] = (
     Knob("fast_rate", (0.0, 0.05), 0.0, SLOW_EXACT),
     # the paper resolution (R_min 0.09 mm, 13,585 particles) is the finest affordable reference
     Knob("r_min", (0.36e-3, 0.27e-3, 0.18e-3, 0.135e-3), 0.09e-3),
+    # coarser particles away from the ligament against a uniform packing
+    Knob("coarse_factor", (1.5, 2.0, 3.0), 1.0),
 )
 
 
@@ -133,8 +142,10 @@ def base_from_config(cfg: Mapping, *, r_min: float | None = None) -> dict:
         raise ValueError("fidelity: the study's fast_rate knob ends the fast phase at the first "
                          f"break; loading.switch_at is {ld.get('switch_at')!r}")
     quantile = dem.get("mass_scaling_quantile")
+    grading = cfg.get("particles", {}).get("grading") or {}
     return {
         "r_min": float(r_min),
+        "coarse_factor": float(grading.get("coarse_factor", 1.0)),
         "rate": float(ld.get("rate_m_s", BASE["rate"])),
         "dt_safety": float(dem.get("timestep_safety", BASE["dt_safety"])),
         "stop_fraction": float(ld.get("stop_post_peak_fraction", BASE["stop_fraction"])),
@@ -144,6 +155,15 @@ def base_from_config(cfg: Mapping, *, r_min: float | None = None) -> dict:
         "mass_quantile": 0.0 if quantile is None else float(quantile),
         "fast_rate": 0.0 if fast is None else float(fast),
     }
+
+
+def grading_zone_from_config(cfg: Mapping) -> dict:
+    """The graded-packing zone (SI) of ``particles.grading``, else :data:`GRADING_ZONE`."""
+    grading = cfg.get("particles", {}).get("grading") or {}
+    if not grading:
+        return dict(GRADING_ZONE)
+    return {"fine_half_width": float(grading["fine_half_width_mm"]) * 1e-3,
+            "transition": float(grading["transition_mm"]) * 1e-3}
 
 
 def fixed_from_config(cfg: Mapping) -> dict:
@@ -202,7 +222,7 @@ def expand_grid(base: Mapping, knobs: Iterable[Knob]) -> list[dict]:
 
 def run_id(settings: Mapping) -> str:
     """A directory-safe label of a setting, equal for equal settings (values in display units)."""
-    short = {"r_min": "r", "rate": "v", "dt_safety": "s", "stop_fraction": "f", "damping": "d",
+    short = {"r_min": "r", "coarse_factor": "g", "rate": "v", "dt_safety": "s", "stop_fraction": "f", "damping": "d",
              "cap_half_width": "c", "damping_memory": "m", "mass_quantile": "q", "fast_rate": "p"}
     parts = []
     for key in BASE:
@@ -342,12 +362,30 @@ def _egbm(argv: list[str]) -> None:
         raise RuntimeError(f"egbm {' '.join(map(str, argv))} exited with {rc}")
 
 
-def build_packing(r_min: float, out: str | Path, *, config: str, seed: int | None = None) -> Path:
-    """``egbm build packing`` at ``r_min`` [m] into ``out`` (skipped when it exists)."""
+def packing_tag(r_min: float, coarse_factor: float = 1.0) -> str:
+    """File tag of a study packing: ``r<R_min mm>`` and ``-g<factor>`` when graded."""
+    tag = f"r{r_min * 1e3:g}"
+    return tag if coarse_factor == 1.0 else f"{tag}-g{coarse_factor:g}"
+
+
+def grading_flags(coarse_factor: float, zone: Mapping | None = None) -> list[str]:
+    """``egbm build packing`` flags of a graded packing (none for ``coarse_factor`` 1)."""
+    if coarse_factor == 1.0:
+        return []
+    zone = dict(GRADING_ZONE if zone is None else zone)
+    return ["--grading-fine-half-width-mm", f"{zone['fine_half_width'] * 1e3:g}",
+            "--grading-transition-mm", f"{zone['transition'] * 1e3:g}",
+            "--grading-coarse-factor", f"{coarse_factor:g}"]
+
+
+def build_packing(r_min: float, out: str | Path, *, config: str, seed: int | None = None,
+                  coarse_factor: float = 1.0, zone: Mapping | None = None) -> Path:
+    """``egbm build packing`` at ``r_min`` [m] into ``out`` (skipped when it exists), graded
+    with ``coarse_factor`` over ``zone`` (default :data:`GRADING_ZONE`) when it is not 1."""
     out = Path(out)
     if not out.exists():
         argv = ["build", "packing", "--config", config, "--r-min-mm", f"{r_min * 1e3:g}",
-                "--out", out]
+                "--out", out, *grading_flags(coarse_factor, zone)]
         if seed is not None:
             argv += ["--seed", seed]
         _egbm(argv)
@@ -378,12 +416,13 @@ def build_model(spec: SpecimenSpec, packing: str | Path, out: str | Path) -> Pat
 
 
 def model_path_for(spec: SpecimenSpec, r_min: float, out_dir: str | Path, *,
-                   packing_seed: int | None = None) -> Path:
-    """The model of ``spec`` at ``r_min`` [m] under ``out_dir`` (built when missing)."""
+                   packing_seed: int | None = None, coarse_factor: float = 1.0) -> Path:
+    """The model of ``spec`` at ``r_min`` [m] (graded by ``coarse_factor``) under ``out_dir``
+    (built when missing)."""
     out_dir = Path(out_dir)
-    tag = f"r{r_min * 1e3:g}"
+    tag = packing_tag(r_min, coarse_factor)
     packing = build_packing(r_min, out_dir / "packings" / f"{tag}.npz", config=spec.config,
-                            seed=packing_seed)
+                            seed=packing_seed, coarse_factor=coarse_factor)
     return build_model(spec, packing, out_dir / "models" / spec.specimen / f"{tag}.npz")
 
 
@@ -399,7 +438,8 @@ def run_setting(*, model: str | Path, settings: Mapping, run_dir: str | Path,
     model : path
         Model NPZ.
     settings : mapping
-        The knob values (keys of :data:`BASE`, SI). ``r_min`` only labels the run.
+        The knob values (keys of :data:`BASE`, SI). ``r_min`` and ``coarse_factor`` only
+        label the run (the model carries them).
     run_dir : path
         Run directory (docs/run-format.md) plus ``analysis.json`` and ``fidelity_settings.json``.
     fixed : mapping, optional
@@ -504,7 +544,8 @@ def run_study(*, specimens: Sequence[SpecimenSpec], out_dir: str | Path,
                 if row["run_id"] in results:
                     continue
                 s = row["settings"]
-                model = model_path_for(spec, s["r_min"], out_dir, packing_seed=packing_seed)
+                model = model_path_for(spec, s["r_min"], out_dir, packing_seed=packing_seed,
+                                       coarse_factor=s["coarse_factor"])
                 results[row["run_id"]] = run_setting(
                     model=model, settings=s, fixed=fixed,
                     run_dir=out_dir / "runs" / spec.specimen / row["run_id"])
@@ -522,6 +563,7 @@ def run_study(*, specimens: Sequence[SpecimenSpec], out_dir: str | Path,
 
 KNOB_LABELS = {
     "r_min": "particle size R_min",
+    "coarse_factor": "graded packing: coarse factor (1: uniform)",
     "rate": "loading rate",
     "dt_safety": "time-step safety",
     "stop_fraction": "stop fraction after peak",

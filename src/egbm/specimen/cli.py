@@ -135,7 +135,8 @@ _GRADING_KEYS = (("fine_half_width_mm", "grading_fine_half_width_mm", 1e-3),
 
 
 def _grading(args, parts, *, where):
-    """The packing grading from the three --grading-* flags, else config particles.grading, else None."""
+    """The packing grading from the three --grading-* flags, else config particles.grading, else None
+    (also for coarse factor 1: uniform)."""
     from egbm.specimen.genesis import Grading
 
     flags = {key: getattr(args, attr) for key, attr, _ in _GRADING_KEYS}
@@ -161,6 +162,8 @@ def _grading(args, parts, *, where):
         values = section
     try:
         si = {key: float(values[key]) * factor for key, _, factor in _GRADING_KEYS}
+        if si["coarse_factor"] == 1.0:  # factor 1 is the uniform packing, whatever the widths
+            return None
         return Grading(fine_half_width=si["fine_half_width_mm"], transition=si["transition_mm"],
                        coarse_factor=si["coarse_factor"])
     except (TypeError, ValueError) as exc:
