@@ -99,19 +99,22 @@ dem:
   damping: 0.7                   # local damping coefficient alpha
   timestep_safety: 0.8           # fraction of the critical time step; 0.8 halves the cost of 0.4 at <= 0.5 % K_IC change (docs/fidelity.md)
   density_scale: 1.0             # uniform mass scaling factor (1 = real density)
-  damping_memory_transits: 0.0   # relative local damping: sign from v minus its running mean over this many wave transits (0: classic)
-  mass_scaling_quantile: null    # per-particle density scaling: lift each particle's stable step to this quantile (null: off)
+  damping_memory_transits: 3.0   # relative local damping: sign from v minus its running mean over 3 wave transits; 0 = PFC's classic law,
+                                 # whose drag fails the quasi-static check by 11-21 % (docs/decisions/dem.md)
+  mass_scaling_quantile: 0.5     # per-particle density scaling: each particle's stable step lifted to the median (2x the step,
+                                 # +20 % mass, P_max within 0.3 %; 0.8 is 4.8 % off on VGBM-1); null: off
   threads: 1                     # numba threads per DEM run; on a cluster raise it (docs/slurm.md)
 
 # SCB loading (paper Figure 10).
 loading:
-  rate_m_s: 0.02                 # loading-roller velocity (m/s); fidelity knob (docs/fidelity.md)
+  rate_m_s: 0.005                # loading-roller velocity (m/s); within 0.3 % of P_max at 0.0025 m/s at paper resolution (docs/fidelity.md)
   fast_rate_m_s: null            # optional fast elastic phase at this velocity until the first break (null: none)
   switch_at: crack               # end of the fast phase: first bond break (crack) or a load fraction (load)
   ramp_transits: 5               # velocity ramps up from 0 over this many wave transit times (no start-up shock)
   min_cracks: 20                 # breaks needed before the post-peak stop rule may fire
   quasi_static_tolerance: 0.02   # |P - (S_left + S_right)| / P allowed at the peak (reported per run)
-  stop_post_peak_fraction: 0.7   # stop when the load has fallen below this fraction of P_max after the peak
+  stop_post_peak_fraction: 0.2   # stop when the load has fallen below this fraction of P_max after the peak (the main crack
+                                 # then crosses most of the ligament, as in Figure 14; 0.7 stops it after ~1 mm)
   max_displacement_mm: 0.05      # hard stop on roller travel (the peak comes at about 0.01-0.03 mm)
   record_every_steps: 200        # history sampling interval (steps)
   checkpoint_every_steps: 20000  # checkpoint interval (steps)

@@ -1,7 +1,7 @@
-# Accurate profile: the SCB loading that the fidelity study (docs/fidelity.md) found within about
-# 2 % of its slow-loading reference at paper resolution (EGBM-1: 41.0 kN against 40.0 kN at
-# 0.005 m/s), at about 1.7x the steps of the default profile. Use it for numbers you report.
+# Accurate profile: the converged reference loading of the fidelity study (docs/fidelity.md):
+# half the default rate and real masses (no per-particle density scaling). P_max moves by
+# 0.3 % against the default profile at paper resolution, at about 4x its steps.
 loading:
-  rate_m_s: 0.01
+  rate_m_s: 0.0025
 dem:
-  damping: 0.3
+  mass_scaling_quantile: null

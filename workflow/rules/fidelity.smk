@@ -3,7 +3,8 @@
 # except the study table and figure. Specimens: config fidelity.specimens (default EGBM-1, VGBM-1).
 
 from egbm.experiments.fidelity import (DEFAULT_KNOBS, KNOB_UNITS, base_from_config, expand_grid,
-                                      grading_flags, grading_zone_from_config, packing_tag)
+                                      grading_flags, grading_zone_from_config)
+from egbm.experiments.fidelity import packing_tag as fidelity_packing_tag
 
 FIDELITY_SPECIMENS = [s for s in config.get("fidelity", {}).get("specimens", ["EGBM-1", "VGBM-1"])
                       if s in ALL_IDS]
@@ -12,7 +13,7 @@ FIDELITY_GRID = {}  # run_id -> (knob, value in display units, packing tag)
 for _row in expand_grid(base_from_config(config), DEFAULT_KNOBS):
     FIDELITY_GRID.setdefault(_row["run_id"], (
         _row["knob"], _row["value"] * KNOB_UNITS[_row["knob"]][1],
-        packing_tag(_row["settings"]["r_min"], _row["settings"]["coarse_factor"])))
+        fidelity_packing_tag(_row["settings"]["r_min"], _row["settings"]["coarse_factor"])))
 FIDELITY_ZONE = grading_zone_from_config(config)
 
 
