@@ -1,9 +1,11 @@
-"""Run the fidelity study of docs/fidelity.md on this machine and print the table.
+"""Run a subset of the fidelity study of docs/fidelity.md outside the workflow, one run at a time.
 
 ``python benchmarks/fidelity/run_study.py [--knobs stop_fraction,dt_safety,...]`` builds (or
 reuses) EGBM-1 and VGBM-1 from the workflow's imaging/thin-section outputs at each particle size
-under results/fidelity/, runs every setting one at a time on one numba thread, and writes
-results/tables/fidelity.csv and results/figures/fidelity_pareto.png. Measures, never asserts.
+under results/fidelity/, runs every setting on one numba thread with the base setting of
+config/config.yaml, and prints the table. The study itself is `snakemake -c2 fidelity`, which
+writes results/tables/fidelity.csv and results/figures/fidelity_pareto.png. Measures, never
+asserts.
 """
 
 from __future__ import annotations
@@ -15,7 +17,14 @@ import sys
 
 import pandas as pd
 
-from egbm.experiments.fidelity import DEFAULT_KNOBS, SpecimenSpec, run_study
+from egbm.config import load_config
+from egbm.experiments.fidelity import (
+    DEFAULT_KNOBS,
+    SpecimenSpec,
+    base_from_config,
+    fixed_from_config,
+    run_study,
+)
 
 
 def main(argv=None) -> int:
@@ -42,9 +51,9 @@ def main(argv=None) -> int:
     chosen = [specs[s] for s in args.specimens.split(",")]
     only = args.knobs.split(",") if args.knobs else None
     print(f"load average at start: {os.getloadavg()}", flush=True)
+    cfg = load_config("config/config.yaml")
     table = run_study(specimens=chosen, out_dir=args.out_dir, knobs=DEFAULT_KNOBS,
-                      only_knobs=only, table="results/tables/fidelity.csv",
-                      figure="results/figures/fidelity_pareto.png")
+                      base=base_from_config(cfg), fixed=fixed_from_config(cfg), only_knobs=only)
     print(f"load average at end: {os.getloadavg()}", flush=True)
     with pd.option_context("display.width", 200, "display.max_columns", 30):
         print(table[["knob", "value", "specimen", "wall_s", "steps", "n_particles", "P_max_N",
