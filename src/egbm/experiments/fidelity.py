@@ -112,7 +112,7 @@ SLOW_EXACT: tuple = (("rate", 0.0025), ("mass_quantile", 0.0), ("fast_rate", 0.0
 
 #: The study's knobs, cheapest first (stop rule, safety and damping reuse one model).
 DEFAULT_KNOBS: tuple[Knob, ...] = (
-    Knob("stop_fraction", (0.9, 0.7, 0.5), 0.3),
+    Knob("stop_fraction", (0.7, 0.5, 0.3), 0.1),
     Knob("dt_safety", (0.8, 0.6, 0.4), 0.2),
     # damping has no converged limit: 0.7 (the paper's choice) is the reference, the rest is spread
     Knob("damping", (0.9, 0.5, 0.3), 0.7),
