@@ -9,7 +9,10 @@ parallel bonds inside grains, bonded smooth joints across grain boundaries. The 
 model are cached under benchmarks/out/ (git-ignored).
 
 Loading: three rollers as in the SCB test; the top roller is pressed in and then moves down at
-``--rate`` while the run is timed (a steady loading phase, damping 0.7, dt safety 0.4).
+``--rate`` while the run is timed (a steady loading phase, damping 0.7, dt safety 0.4). The
+damping law is the default profile's relative local damping (``--damping-memory-s``, 0 for the
+classic law); per-particle density scaling changes the time step, not the cost of a step, so it
+is left out.
 
 Each thread count runs ``--repeats`` timed chunks of ``--steps`` steps; best and median
 particle-steps/s are printed with the machine load (the machine may be shared), by wall clock
@@ -106,6 +109,7 @@ def time_threads(model, threads, args):
     t0 = time.perf_counter()
     sim = Simulation(model, scb_rollers(model, args.rate), damping=0.7, dt_safety=0.4,
                      parallel=threads > 1)
+    sim.set_damping_memory(args.damping_memory_s)
     t_setup = time.perf_counter() - t0
     t0 = time.perf_counter()
     sim.run(10)
@@ -157,6 +161,9 @@ def main(argv=None):
     ap.add_argument("--rate", type=float, default=0.05, help="loading speed [m/s]")
     ap.add_argument("--press-rate", type=float, default=1.0, help="press-in speed [m/s]")
     ap.add_argument("--press-steps", type=int, default=1500)
+    ap.add_argument("--damping-memory-s", type=float, default=3 * 11.5e-6,
+                    help="relative damping memory [s] (default 3 wave transits of the paper's "
+                         "SCB, as in the default profile; 0: classic local damping)")
     ap.add_argument("--compile", action="store_true", help="also time cold/warm compilation")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
@@ -168,7 +175,9 @@ def main(argv=None):
           f"{rad.min() * 1e3:.3f}-{rad.max() * 1e3:.3f} mm, "
           + (f"genesis {t_gen:.1f} s" if t_gen else "cached")
           + f", ready in {time.perf_counter() - t0:.1f} s")
-    print(f"machine: {os.cpu_count()} cores, {load_now()} (1, 5, 15 min)")
+    print(f"machine: {os.cpu_count()} cores, {load_now()} (1, 5, 15 min); damping memory "
+          f"{args.damping_memory_s:.3g} s" + (" (classic law)" if not args.damping_memory_s
+                                             else " (relative law)"))
     results = {}
     for threads in args.threads:
         if threads > numba.config.NUMBA_NUM_THREADS:
