@@ -164,6 +164,7 @@ def test_table_rows_and_cheapest_within_tolerance():
     best = cheapest_within(rows, tolerance=0.02)
     # 0.05 m/s (1.5 %) is the cheapest within 2 %; 0.1 m/s (20 %) is cheaper but out
     assert best["value"].item() == 0.05 and best["wall_s"].item() == 8.0
+    assert best["particle_steps"].item() == 8000 * 3000
     # a second specimen on which 0.05 fails moves the choice to 0.02
     rows2 = rows.copy()
     rows2["specimen"] = "VGBM-1"

@@ -298,23 +298,27 @@ def pareto_front(cost: Sequence[float], error: Sequence[float]) -> np.ndarray:
     return mask
 
 
-def cheapest_within(table: pd.DataFrame, *, tolerance: float = 0.02) -> pd.DataFrame:
+def cheapest_within(table: pd.DataFrame, *, tolerance: float = 0.02,
+                    cost: str = "particle_steps") -> pd.DataFrame:
     """Per knob, the cheapest value whose |K_IC error| is within ``tolerance`` for every specimen.
 
-    Cost is the mean wall time over specimens. Returns one row per knob: ``knob``, ``value``,
-    ``wall_s`` (mean), ``max_abs_k_ic_rel_err``; knobs with no value within tolerance get NaN.
+    Cost is the mean of column ``cost`` over specimens: ``particle_steps`` (default; the
+    load-free cost) or ``wall_s`` (moves with the machine's load). Returns one row per knob:
+    ``knob``, ``value``, ``wall_s`` and ``particle_steps`` (means), ``max_abs_k_ic_rel_err``;
+    knobs with no value within tolerance get NaN.
     """
     rows = []
     for knob, group in table.groupby("knob", sort=False):
-        per_value = group.groupby("value").agg(wall_s=("wall_s", "mean"),
-                                               max_abs_k_ic_rel_err=("abs_k_ic_rel_err", "max"))
+        per_value = group.groupby("value").agg(
+            wall_s=("wall_s", "mean"), particle_steps=("particle_steps", "mean"),
+            max_abs_k_ic_rel_err=("abs_k_ic_rel_err", "max"))
         good = per_value[per_value["max_abs_k_ic_rel_err"] <= tolerance]
         if len(good):
-            value = good["wall_s"].idxmin()
+            value = good[cost].idxmin()
             rows.append({"knob": knob, "value": value, **good.loc[value].to_dict()})
         else:
             rows.append({"knob": knob, "value": math.nan, "wall_s": math.nan,
-                         "max_abs_k_ic_rel_err": math.nan})
+                         "particle_steps": math.nan, "max_abs_k_ic_rel_err": math.nan})
     return pd.DataFrame(rows)
 
 
@@ -576,8 +580,9 @@ KNOB_LABELS = {
 
 
 def pareto_figure(table: pd.DataFrame, out: str | Path, *, tolerance: float = 0.02) -> None:
-    """Wall time against |K_IC error| per specimen: one marker per setting (colour = knob),
-    references as open markers, the Pareto front as a step line, the tolerance line dashed."""
+    """Cost (particle-steps, which the machine's load does not move) against |K_IC error| per
+    specimen: one marker per setting (colour = knob), references as open markers, the Pareto
+    front as a step line, the tolerance line dashed."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -593,18 +598,18 @@ def pareto_figure(table: pd.DataFrame, out: str | Path, *, tolerance: float = 0.
         t = t.drop_duplicates(["knob", "run_id"])
         err = 100 * t["abs_k_ic_rel_err"]
         for knob, g in t.groupby("knob", sort=False):
-            ax.scatter(g["wall_s"], 100 * g["abs_k_ic_rel_err"], color=colours.get(knob),
+            ax.scatter(g["particle_steps"], 100 * g["abs_k_ic_rel_err"], color=colours.get(knob),
                        label=KNOB_LABELS.get(knob, knob), s=36, zorder=3)
             for _, r in g.iterrows():
-                ax.annotate(f"{r['value']:g}", (r["wall_s"], 100 * r["abs_k_ic_rel_err"]),
+                ax.annotate(f"{r['value']:g}", (r["particle_steps"], 100 * r["abs_k_ic_rel_err"]),
                             textcoords="offset points", xytext=(4, 3), fontsize=7)
         front = t.drop_duplicates("run_id")
-        mask = pareto_front(front["wall_s"], front["abs_k_ic_rel_err"])
-        f = front[mask].sort_values("wall_s")
-        ax.step(f["wall_s"], 100 * f["abs_k_ic_rel_err"], where="post", color="k", lw=1,
+        mask = pareto_front(front["particle_steps"], front["abs_k_ic_rel_err"])
+        f = front[mask].sort_values("particle_steps")
+        ax.step(f["particle_steps"], 100 * f["abs_k_ic_rel_err"], where="post", color="k", lw=1,
                 label="Pareto front", zorder=2)
         refs = table[(table["specimen"] == specimen) & table["is_reference"]]
-        ax.scatter(refs["wall_s"], np.zeros(len(refs)), facecolors="none",
+        ax.scatter(refs["particle_steps"], np.zeros(len(refs)), facecolors="none",
                    edgecolors=[colours.get(k) for k in refs["knob"]], s=60, marker="o",
                    label="references (error 0)", zorder=3)
         ax.axhline(100 * tolerance, color="tab:red", ls="--", lw=1,
@@ -612,7 +617,7 @@ def pareto_figure(table: pd.DataFrame, out: str | Path, *, tolerance: float = 0.
         ax.set_xscale("log")
         ax.set_yscale("symlog", linthresh=1.0)
         ax.set_ylim(bottom=0, top=max(100.0, float(np.nanmax(err)) * 1.5 if len(err) else 100))
-        ax.set_xlabel("wall time per run [s] (1 thread, loaded 2-core machine)")
+        ax.set_xlabel("cost per run [particle-steps] (wall time = cost / ~1.4e7 per s per core)")
         ax.set_title(specimen)
         ax.grid(True, which="both", alpha=0.3)
     axes[0][0].set_ylabel("|K_IC error| against the knob's reference [%]")
