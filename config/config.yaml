@@ -155,3 +155,9 @@ classification:
 calibration:
   specimen: EGBM-4
   k_ic_target_mpa_sqrt_m: 1.279
+
+# Fidelity study (issue 10; a separate target: snakemake -c2 fidelity; docs/fidelity.md).
+fidelity:
+  # one EGBM of each cracking type of the default study's classification (types 1-4) and a VGBM
+  specimens: [EGBM-1, EGBM-10, EGBM-3, EGBM-5, VGBM-1]
+  base_r_min_mm: 0.18            # the knobs vary on this coarser model; particle size is itself a knob
