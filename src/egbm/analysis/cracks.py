@@ -323,8 +323,9 @@ def main_crack(
     notch_tip : (2,) tuple of float
         Notch-tip position [m].
     link_distance : float, optional
-        Linking distance [m]; default 1.5 x the median crack size (about one particle diameter
-        plus the spacing to the next broken contact).
+        Linking distance [m]; default 2.5 x the median crack size (about two particle
+        diameters: along a zig-zag crack the next broken contact can be two particles away;
+        1.5 x split the continuous cracks of the paper-profile study at single gaps).
     tip_radius : float, optional
         How close [m] a cluster must come to the notch tip; default 3 x ``link_distance``.
 
@@ -352,7 +353,7 @@ def main_crack(
     x = cracks["x_m"].to_numpy(float)
     y = cracks["y_m"].to_numpy(float)
     if link_distance is None:
-        link_distance = 1.5 * float(np.median(cracks["size_m"].to_numpy(float)))
+        link_distance = 2.5 * float(np.median(cracks["size_m"].to_numpy(float)))
     if not link_distance > 0:
         raise ValueError(f"link_distance must be > 0 m, got {link_distance}")
     tip_radius = 3.0 * link_distance if tip_radius is None else tip_radius
