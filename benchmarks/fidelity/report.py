@@ -31,7 +31,7 @@ def main(argv=None) -> int:
         g = g.set_index("specimen")
         unit = g["unit"].iloc[0]
         mark = "ref" if ref else ("base" if g["is_base"].any() else "")
-        errs = [_f(100 * g["k_ic_rel_err"].get(s), "+.1f") for s in specimens]
+        errs = [_f(100 * g["k_ic_rel_err"].get(s, float("nan")), "+.1f") for s in specimens]
         nd = g["n_cracks_diff"]
         print(f"| {knob} | {value:g}{'' if unit == '-' else ' ' + unit} | {mark} "
               f"| {g['particle_steps'].mean() / 1e6:.0f} | " + " | ".join(errs)
