@@ -589,10 +589,13 @@ def pareto_figure(table: pd.DataFrame, out: str | Path, *, tolerance: float = 0.
     import matplotlib.pyplot as plt
 
     specimens = list(dict.fromkeys(table["specimen"]))
-    fig, axes = plt.subplots(1, len(specimens), figsize=(6.0 * len(specimens) + 1.8, 4.8),
+    ncols = min(3, len(specimens))
+    nrows = math.ceil(len(specimens) / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(6.0 * ncols + 1.8, 4.8 * nrows),
                              squeeze=False, sharey=True)
+    flat = axes.ravel()
     colours = dict(zip(KNOB_LABELS, plt.cm.tab10.colors, strict=False))
-    for ax, specimen in zip(axes[0], specimens, strict=True):
+    for ax, specimen in zip(flat, specimens, strict=False):
         t = table[(table["specimen"] == specimen) & ~table["is_reference"]]
         # one marker per distinct run (the base appears under every knob)
         t = t.drop_duplicates(["knob", "run_id"])
@@ -620,8 +623,11 @@ def pareto_figure(table: pd.DataFrame, out: str | Path, *, tolerance: float = 0.
         ax.set_xlabel("cost per run [particle-steps] (wall time = cost / ~1.4e7 per s per core)")
         ax.set_title(specimen)
         ax.grid(True, which="both", alpha=0.3)
-    axes[0][0].set_ylabel("|K_IC error| against the knob's reference [%]")
-    axes[0][-1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    for row in axes:
+        row[0].set_ylabel("|K_IC error| against the knob's reference [%]")
+    for ax in flat[len(specimens):]:  # empty panels of the last row
+        ax.set_visible(False)
+    flat[ncols - 1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.suptitle("SCB fidelity: run cost against K_IC error, one knob varied at a time")
     fig.tight_layout()
     save_figure(out, fig, dpi=150)
