@@ -35,6 +35,11 @@ def test_profiles_are_valid():
     ("overlay", "needle"),
     [
         ({"dem": {"damping": "high"}}, "dem.damping"),  # wrong type
+        ({"dem": {"damping_memory_transits": -1.0}}, "dem.damping_memory_transits"),
+        ({"dem": {"mass_scaling_quantile": 1.5}}, "dem.mass_scaling_quantile"),
+        ({"loading": {"switch_at": "never"}}, "loading.switch_at"),
+        ({"particles": {"grading": {"fine_half_width_mm": 4, "transition_mm": 6,
+                                    "coarse_factor": 0.5}}}, "particles.grading.coarse_factor"),
         ({"microparameters": {"minerals": {"quartz": {"pb_tensile_mpa": -3.0}}}}, "minerals.quartz.pb_tensile_mpa"),
         ({"microparameters": {"minerals": {"granite": {}}}}, "microparameters.minerals"),  # unknown mineral
         ({"dfn": {"minerals": ["quartz", "olivine"]}}, "dfn.minerals.1"),
