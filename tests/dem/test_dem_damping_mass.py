@@ -121,3 +121,25 @@ def test_mass_scaling_sets_dt_at_the_quantile_and_reports_added_mass():
 def test_mass_scaling_refuses_bad_quantile(bad):
     with pytest.raises(ValueError, match="mass_scaling_quantile"):
         Simulation(drifting_block(), mass_scaling_quantile=bad)
+
+
+def test_circle_raster_prefilter_gives_the_same_bits():
+    from egbm.dem.driver import CircleRaster, circle_stress
+
+    model = scb_lattice(ten=1e12, coh=1e12)
+    rad = model.particle_radius
+    exp = SCBExperiment(rate=0.2, ramp_transits=3, max_disp=5e-6, cap_half_width=0.6e-3,
+                        roller_radius=1e-3)
+    sim = Simulation(model, exp.boundaries(model), fixed=exp.fixed_particles(model))
+    sim.run(400)
+    rng = np.random.default_rng(5)
+    circles = [{"id": k, "column": "c", "x_m": float(x), "y_m": float(y), "radius_m": float(r)}
+               for k, (x, y, r) in enumerate(zip(rng.uniform(-4e-3, 4e-3, 12),
+                                                 rng.uniform(0.5e-3, 4e-3, 12),
+                                                 rng.uniform(0.2e-3, 0.8e-3, 12)))]
+    raster = CircleRaster(circles, margin=0.5 * float(rad.max() - rad.min()))
+    plain = circle_stress(sim, circles)
+    assert np.any(plain != 0)
+    assert np.array_equal(plain, circle_stress(sim, circles, near=raster))
+    with pytest.raises(ValueError, match="margin"):
+        CircleRaster(circles, margin=-1.0)

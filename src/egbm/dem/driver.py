@@ -56,22 +56,31 @@ CRACK_COLUMNS = ["step", "time_s", "x_m", "y_m", "nx", "ny", "size_m", "kind", "
                  "dfn_weakened", "load_N"]
 
 
-def circle_stress(sim: Simulation, circles: list[dict]) -> np.ndarray:
+def circle_stress(sim: Simulation, circles: list[dict], *, near: CircleRaster | None = None
+                  ) -> np.ndarray:
     """PFC5 measurement-circle stress sigma = -(1/V) sum F (x) L, symmetrised [Pa].
 
     Sums over contacts whose contact point lies in the circle; F is the force on particle j,
     L = x_j - x_i, V = pi r^2 t; tension positive. Returns (K, 3): sxx, syy, sxy.
+    ``near`` (a :class:`CircleRaster` of the same circles with the particles' margin)
+    restricts the work to the contacts whose midpoints fall in raster cells near a circle;
+    the contacts that pass the exact test and their order are the same, so the result is
+    bitwise the same, about 4x faster at paper resolution.
     """
     if not circles:
         return np.zeros((0, 3))
     pos = sim.pos
     ci, cj = sim.ci, sim.cj
+    fx, fy = sim.cout[K.O_FX], sim.cout[K.O_FY]
+    if near is not None:
+        # the contact point lies within near.margin of the midpoint of the two centres
+        keep = near.candidates(0.5 * (pos[ci] + pos[cj]))
+        ci, cj, fx, fy = ci[keep], cj[keep], fx[keep], fy[keep]
     branch = pos[cj] - pos[ci]
     dist = np.hypot(branch[:, 0], branch[:, 1])
     nrm = branch / dist[:, None]
     gap = dist - sim.radius[ci] - sim.radius[cj]
     xc = pos[ci] + (sim.radius[ci] + 0.5 * gap)[:, None] * nrm
-    fx, fy = sim.cout[K.O_FX], sim.cout[K.O_FY]
     out = np.zeros((len(circles), 3))
     for k, c in enumerate(circles):
         inside = (xc[:, 0] - c["x_m"]) ** 2 + (xc[:, 1] - c["y_m"]) ** 2 <= c["radius_m"] ** 2
@@ -82,6 +91,42 @@ def circle_stress(sim: Simulation, circles: list[dict]) -> np.ndarray:
         out[k, 1] = -np.sum(f_y * ly) / vol
         out[k, 2] = -0.5 * np.sum(f_x * ly + f_y * lx) / vol
     return out
+
+
+class CircleRaster:
+    """A boolean raster over the circles' bounding box whose cells come within ``margin`` [m]
+    of a circle: a cheap, conservative pre-filter of contact midpoints for
+    :func:`circle_stress`. A contact point lies within (R_max - R_min) / 2 of the midpoint of
+    the two centres, which is the margin to give."""
+
+    def __init__(self, circles: list[dict], *, margin: float = 0.0):
+        if not margin >= 0:
+            raise ValueError(f"CircleRaster: margin must be >= 0 m, got {margin}")
+        self.margin = float(margin)
+        centres = np.array([[c["x_m"], c["y_m"]] for c in circles], float)
+        radii = np.array([c["radius_m"] for c in circles], float) + self.margin
+        self.cell = 0.5 * float(radii.min())
+        self.origin = (centres - radii[:, None]).min(axis=0) - self.cell
+        top = (centres + radii[:, None]).max(axis=0) + self.cell
+        shape = np.ceil((top - self.origin) / self.cell).astype(int) + 1
+        gx = self.origin[0] + (np.arange(shape[0]) + 0.5) * self.cell
+        gy = self.origin[1] + (np.arange(shape[1]) + 0.5) * self.cell
+        X, Y = np.meshgrid(gx, gy, indexing="ij")
+        # a cell touches a circle when its centre is within r + half the cell diagonal
+        reach = radii + self.cell * math.sqrt(0.5)
+        mask = np.zeros(shape, bool)
+        for (x0, y0), r in zip(centres, reach, strict=True):
+            mask |= (X - x0) ** 2 + (Y - y0) ** 2 <= r * r
+        self.mask = mask
+
+    def candidates(self, points: np.ndarray) -> np.ndarray:
+        """Indices (ascending) of the points in cells that touch a circle."""
+        idx = np.floor((points - self.origin) / self.cell).astype(np.int64)
+        ok = ((idx[:, 0] >= 0) & (idx[:, 0] < self.mask.shape[0]) & (idx[:, 1] >= 0)
+              & (idx[:, 1] < self.mask.shape[1]))
+        hit = np.zeros(len(points), bool)
+        hit[ok] = self.mask[idx[ok, 0], idx[ok, 1]]
+        return np.flatnonzero(hit)
 
 
 @dataclass
@@ -156,6 +201,9 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
                              "damping (damping_memory_transits > 0) needs one")
         sim.set_damping_memory(damping_memory_transits * experiment.transit_time())
     circle_list = experiment.circles(model) if circles else []
+    rad = model.particle_radius
+    circle_raster = (CircleRaster(circle_list, margin=0.5 * float(rad.max() - rad.min()))
+                     if circle_list else None)
     history: list[dict] = []
     cracks: list[dict] = []
     circle_rows: list[dict] = []
@@ -202,7 +250,7 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
             crack["time_s"] = crack["step"] * sim.dt
             crack.pop("energy_J", None)
             cracks.append(crack)
-        for k, s in enumerate(circle_stress(sim, circle_list)):
+        for k, s in enumerate(circle_stress(sim, circle_list, near=circle_raster)):
             circle_rows.append({"step": sim.step, "time_s": sim.time, "circle": k,
                                 "sxx_Pa": s[0], "syy_Pa": s[1], "sxy_Pa": s[2]})
         stop_reason = experiment.stop(history)
