@@ -195,7 +195,8 @@ def test_cli_grid_and_bad_base(capsys):
 def test_graded_packing_tags_and_flags():
     assert packing_tag(0.09e-3) == "r0.09"
     assert packing_tag(0.09e-3, 2.0) == "r0.09-g2"
-    assert grading_flags(1.0) == []
+    assert grading_flags(1.0) == ["--grading-fine-half-width-mm", "0", "--grading-transition-mm",
+                                  "0", "--grading-coarse-factor", "1"]
     flags = grading_flags(2.0, {"fine_half_width": 5e-3, "transition": 3e-3})
     assert flags == ["--grading-fine-half-width-mm", "5", "--grading-transition-mm", "3",
                      "--grading-coarse-factor", "2"]

@@ -20,11 +20,7 @@ FIDELITY_ZONE = grading_zone_from_config(config)
 def fidelity_packing_flags(w):
     """--r-min-mm and the grading flags of a packing tag r<mm>[-g<factor>]."""
     rmin, _, coarse = w.tag[1:].partition("-g")
-    flags = ["--r-min-mm", rmin, *grading_flags(float(coarse or 1.0), FIDELITY_ZONE)]
-    if not coarse:  # a uniform packing even when the config grades its own
-        flags += ["--grading-fine-half-width-mm", "0", "--grading-transition-mm", "0",
-                  "--grading-coarse-factor", "1"]
-    return " ".join(flags)
+    return " ".join(["--r-min-mm", rmin, *grading_flags(float(coarse or 1.0), FIDELITY_ZONE)])
 
 
 def fidelity_runs():

@@ -73,7 +73,7 @@ def circle_stress(sim: Simulation, circles: list[dict], *, near: CircleRaster | 
     ci, cj = sim.ci, sim.cj
     fx, fy = sim.cout[K.O_FX], sim.cout[K.O_FY]
     if near is not None:
-        # the contact point lies within near.margin of the midpoint of the two centres
+        # the contact point lies within the raster's margin of the midpoint of the centres
         keep = near.candidates(0.5 * (pos[ci] + pos[cj]))
         ci, cj, fx, fy = ci[keep], cj[keep], fx[keep], fy[keep]
     branch = pos[cj] - pos[ci]
@@ -102,9 +102,8 @@ class CircleRaster:
     def __init__(self, circles: list[dict], *, margin: float = 0.0):
         if not margin >= 0:
             raise ValueError(f"CircleRaster: margin must be >= 0 m, got {margin}")
-        self.margin = float(margin)
         centres = np.array([[c["x_m"], c["y_m"]] for c in circles], float)
-        radii = np.array([c["radius_m"] for c in circles], float) + self.margin
+        radii = np.array([c["radius_m"] for c in circles], float) + float(margin)
         self.cell = 0.5 * float(radii.min())
         self.origin = (centres - radii[:, None]).min(axis=0) - self.cell
         top = (centres + radii[:, None]).max(axis=0) + self.cell
@@ -145,9 +144,10 @@ def _checkpoint_path(checkpoint_dir) -> Path | None:
 
 
 def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, density_scale=1.0,
-                   damping_memory_transits=0.0, mass_scaling_quantile=None, max_steps=10_000_000, record_every=200, circles=True, checkpoint_dir=None,
-                   checkpoint_every=20_000, progress_every_s=10.0, out_dir=None,
-                   specimen=None, quasi_static_tolerance=0.02) -> RunResult:
+                   damping_memory_transits=0.0, mass_scaling_quantile=None, max_steps=10_000_000,
+                   record_every=200, circles=True, checkpoint_dir=None, checkpoint_every=20_000,
+                   progress_every_s=10.0, out_dir=None, specimen=None,
+                   quasi_static_tolerance=0.02) -> RunResult:
     """Run ``experiment`` on ``model`` until its stop rule fires or ``max_steps``.
 
     Parameters
@@ -193,9 +193,7 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
     sim.bdisp_total = np.zeros(len(boundaries))
     if hasattr(experiment, "prepare"):
         experiment.prepare(sim)
-    if damping_memory_transits < 0:
-        raise ValueError(f"damping_memory_transits must be >= 0, got {damping_memory_transits}")
-    if damping_memory_transits > 0:
+    if damping_memory_transits:  # set_damping_memory refuses negative or non-finite values
         if not hasattr(experiment, "transit_time"):
             raise ValueError(f"experiment {experiment.name!r} has no transit_time(); relative "
                              "damping (damping_memory_transits > 0) needs one")

@@ -258,7 +258,6 @@ class Simulation:
         self._no_pending = (np.zeros(0, np.bool_), np.zeros((0, 2)), np.zeros(0))
         self.rebuild()
         self.added_mass_fraction = 0.0
-        self.mass_scaling_quantile = None
         if mass_scaling_quantile is not None:
             self._scale_masses(float(mass_scaling_quantile))
         self.dt_critical = self.critical_dt()
@@ -545,7 +544,6 @@ class Simulation:
         self._inv_mass = 1.0 / self._mass
         self._inv_inertia = 1.0 / self._inertia
         self.added_mass_fraction = float(self._mass.sum()) / real - 1.0
-        self.mass_scaling_quantile = quantile
 
     def particle_timesteps(self) -> np.ndarray:
         """Per-particle stable step min(sqrt(m/K_t), sqrt(I/K_r)) [s] (inf if unconnected),

@@ -43,9 +43,9 @@ logger = logging.getLogger(__name__)
 BASE: dict = {
     "r_min": 0.18e-3,
     "coarse_factor": 1.0,
-    "rate": 0.01,
+    "rate": 0.005,
     "dt_safety": 0.8,
-    "stop_fraction": 0.7,
+    "stop_fraction": 0.2,
     "damping": 0.7,
     "cap_half_width": 1.0e-3,
     "damping_memory": 3.0,
@@ -106,8 +106,8 @@ class Knob:
             raise ValueError(f"fidelity: knob {self.name!r}: unknown reference override {bad}")
 
 
-#: The converged loading: slow enough that halving the rate changes P_max by < 0.1 % with
-#: relative damping (docs/fidelity.md), real masses, no fast phase.
+#: The converged loading: slow enough that halving the rate from 0.005 m/s changes P_max by
+#: 0.3 % or less with relative damping (docs/fidelity.md), real masses, no fast phase.
 SLOW_EXACT: tuple = (("rate", 0.0025), ("mass_quantile", 0.0), ("fast_rate", 0.0))
 
 #: The study's knobs, cheapest first (stop rule, safety and damping reuse one model).
@@ -222,8 +222,8 @@ def expand_grid(base: Mapping, knobs: Iterable[Knob]) -> list[dict]:
 
 def run_id(settings: Mapping) -> str:
     """A directory-safe label of a setting, equal for equal settings (values in display units)."""
-    short = {"r_min": "r", "coarse_factor": "g", "rate": "v", "dt_safety": "s", "stop_fraction": "f", "damping": "d",
-             "cap_half_width": "c", "damping_memory": "m", "mass_quantile": "q", "fast_rate": "p"}
+    short = {"r_min": "r", "coarse_factor": "g", "rate": "v", "dt_safety": "s",
+             "stop_fraction": "f", "damping": "d", "cap_half_width": "c", "damping_memory": "m", "mass_quantile": "q", "fast_rate": "p"}
     parts = []
     for key in BASE:
         factor = KNOB_UNITS[key][1]
@@ -373,10 +373,11 @@ def packing_tag(r_min: float, coarse_factor: float = 1.0) -> str:
 
 
 def grading_flags(coarse_factor: float, zone: Mapping | None = None) -> list[str]:
-    """``egbm build packing`` flags of a graded packing (none for ``coarse_factor`` 1)."""
-    if coarse_factor == 1.0:
-        return []
+    """``egbm build packing`` flags of a packing graded by ``coarse_factor``; factor 1 gives
+    the explicit uniform flags, so that a config with ``particles.grading`` cannot grade it."""
     zone = dict(GRADING_ZONE if zone is None else zone)
+    if coarse_factor == 1.0:
+        zone = {"fine_half_width": 0.0, "transition": 0.0}
     return ["--grading-fine-half-width-mm", f"{zone['fine_half_width'] * 1e3:g}",
             "--grading-transition-mm", f"{zone['transition'] * 1e3:g}",
             "--grading-coarse-factor", f"{coarse_factor:g}"]
