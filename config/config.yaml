@@ -7,8 +7,8 @@
 seeds:
   synth_thinsections: 2024   # stand-in thin-section traces (issue 3)
   packing: 11                # material genesis (one packing per particle-size setting)
-  dfn: 23                    # DFN trace placement (per specimen: seed + specimen index)
-  voronoi: 31                # Voronoi tessellations of the VGBMs
+  dfn: 23                    # DFN trace placement (per specimen: this + the sheet's seed offset, else + a hash of its id)
+  voronoi: 31                # Voronoi tessellations of the VGBMs (per specimen, as for dfn)
   bootstrap: 41              # bootstrap confidence intervals (thin-section fits, statistics)
 
 # Photographs of the specimen surfaces (paper section 2; Table 1). One entry per photograph.

@@ -9,6 +9,7 @@ error names the file, the key path, the bad value and what was expected.
 from __future__ import annotations
 
 import copy
+import hashlib
 import math
 from pathlib import Path
 
@@ -120,7 +121,7 @@ def load_config(path: str | Path, *overlays: str | Path, extra: dict | None = No
     return validate_config(cfg, source=" + ".join(sources))
 
 
-SHEET_COLUMNS = ["id", "kind", "photo", "centre_x_mm", "centre_y_mm", "rotation_deg", "voronoi"]
+SHEET_COLUMNS = ["id", "kind", "photo", "centre_x_mm", "centre_y_mm", "rotation_deg", "voronoi", "seed"]
 
 
 def load_specimens(path: str | Path, cfg: dict) -> pd.DataFrame:
@@ -165,3 +166,18 @@ def load_specimens(path: str | Path, cfg: dict) -> pd.DataFrame:
         if sid not in ids:
             raise ConfigError(f"config: ablation.alpha_sweep.specimens: specimen {sid!r} is not in {path}")
     return sheet
+
+
+def specimen_seed(stage_seed: int, specimen_id: str, sheet_seed=None) -> int:
+    """The seed of one specimen for one random stage (DFN placement, Voronoi tessellation).
+
+    It depends on the specimen's own sheet row only, never on the row's position, so adding or
+    reordering rows leaves every other specimen's models and runs unchanged. With a ``seed``
+    column value the seed is ``stage_seed + sheet_seed`` (an offset, as the sheet documents);
+    without one it is ``stage_seed`` plus a stable 31-bit hash of the specimen id (SHA-256,
+    independent of Python's per-process string hashing).
+    """
+    if sheet_seed is not None and not (isinstance(sheet_seed, float) and math.isnan(sheet_seed)):
+        return int(stage_seed) + int(sheet_seed)
+    digest = hashlib.sha256(str(specimen_id).encode("utf-8")).digest()
+    return int(stage_seed) + int.from_bytes(digest[:4], "big") % (2**31 - 1)

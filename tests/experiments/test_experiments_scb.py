@@ -113,3 +113,19 @@ def test_loading_cap_holds_the_top_particles(small_model):
     gap = np.hypot(pos[:, 0] - load.point[0], pos[:, 1] - load.point[1]) \
         - small_model.particle_radius - load.radius
     assert gap.min() > 0
+
+
+def test_simulate_takes_the_circle_settings(small_model_path, tmp_path):
+    """`egbm simulate` builds the circles from its flags (the workflow passes config circles.*)."""
+    from egbm.cli import main
+
+    out = tmp_path / "run"
+    rc = main(["simulate", str(small_model_path), "--experiment", "scb", "--out", str(out),
+               "--rate-m-s", "0.5", "--max-disp-mm", "0.002", "--max-steps", "400",
+               "--record-every", "50", "--roller-radius-mm", "2", "--circle-diameter-mm", "2.5",
+               "--circle-columns-mm", "0", "--no-support-columns"])
+    assert rc == 0
+    layout = json.loads((out / "circles.json").read_text())
+    assert layout and {c["column"] for c in layout} == {"c0"}
+    assert all(c["radius_m"] == pytest.approx(1.25e-3) for c in layout)
+    assert all(c["x_m"] == 0.0 for c in layout)

@@ -43,7 +43,7 @@ def test_ablation_subset_reruns_only_chosen_dfn_off_runs(workdir):
 def test_one_sheet_row_adds_a_specimen_to_every_stage(tmp_path):
     base = make_workdir(tmp_path / "base")
     rows = (base / "config" / "specimens.tsv").read_text().splitlines()[1:]
-    work = make_workdir(tmp_path / "extra", rows + ["EGBM-17\timage\tgranite-2\t60\t84\t180\t"])
+    work = make_workdir(tmp_path / "extra", rows + ["EGBM-17\timage\tgranite-2\t60\t84\t180\t\t"])
     counts = dry_run(work)
     assert counts["build_egbm"] == 17
     assert counts["simulate_scb"] == 36
@@ -54,3 +54,16 @@ def test_bad_config_stops_before_any_job(workdir):
     result = snakemake(workdir, "-n", "-c1", "--config", "dem={'damping': 'strong'}")
     assert result.returncode != 0
     assert "dem.damping" in result.stdout + result.stderr
+
+
+def test_scb_runs_take_the_circle_settings(workdir):
+    """circles.* reaches `egbm simulate` (a changed diameter is in the run's command line)."""
+    overlay = workdir / "config" / "circles.yaml"
+    overlay.write_text("circles: {diameter_mm: 2.0, column_offsets_mm: [0.0], support_columns: false}\n")
+    result = snakemake(workdir, "-n", "-F", "-c1", "-p", "results/runs/EGBM-1/dfn-on/summary.json",
+                       "--configfile", "config/config.yaml", str(overlay))
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    command = [line for line in result.stdout.splitlines() if "egbm --threads" in line]
+    assert command, result.stdout[-3000:]
+    assert "--circle-diameter-mm 2.0" in command[0]
+    assert "--circle-columns-mm 0 " in command[0] and "--no-support-columns" in command[0]

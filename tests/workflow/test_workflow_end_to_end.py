@@ -2,11 +2,13 @@
 
 import json
 import math
+import re
+import shutil
 
 import pandas as pd
 import pytest
 import yaml
-from wfhelpers import ROOT, snakemake
+from wfhelpers import ROOT, job_counts, snakemake
 
 from egbm.config import deep_merge, load_config
 
@@ -73,3 +75,24 @@ def test_figures_and_report_exist(finished_study):
         assert {"egbm_version", "git_commit", "config_hash", "config"} <= set(prov), directory
     html = (finished_study / "results" / "report.html").read_text(errors="replace")
     assert "Figure 14" in html and "Table 2" in html
+
+
+def test_inserting_a_sheet_row_reruns_only_that_specimen(finished_study, tmp_path):
+    """Seeds come from a specimen's own row: a row inserted mid-sheet schedules its own jobs and
+    the aggregates, and no job of any other specimen (their models and runs stay valid)."""
+    work = tmp_path / "inserted"
+    shutil.copytree(finished_study, work, symlinks=True)
+    sheet = work / "config" / "specimens.tsv"
+    lines = sheet.read_text().splitlines()
+    lines.insert(2, "EGBM-1b\timage\tgranite-1\t30\t42\t90\t")  # between EGBM-1 and EGBM-2
+    sheet.write_text("\n".join(lines) + "\n")
+    dry = snakemake(work, "-n", "-c1", timeout=300)
+    assert dry.returncode == 0, dry.stdout[-3000:] + dry.stderr[-3000:]
+    specimens = set(re.findall(r"specimen=([A-Za-z0-9_.-]+)", dry.stdout))
+    assert specimens == {"EGBM-1b"}, specimens
+    counts = job_counts(dry.stdout)
+    assert counts.get("build_egbm") == 1 and counts.get("simulate_scb") == 1, counts
+    per_specimen = {"build_egbm", "build_vgbm", "model_variant", "simulate_scb", "analyse_run"}
+    aggregate = {rule for rule in counts if rule not in per_specimen}
+    assert all(rule.startswith(("table", "figure", "all", "report", "provenance"))
+               for rule in aggregate), aggregate

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from egbm import cluster
 from egbm.config import load_specimens, validate_config
+from egbm.config import specimen_seed as egbm_specimen_seed
 
 # Validate the merged config (config.yaml + --configfile overlays + --config) before any job runs.
 validate_config(config, source="config (config/config.yaml + overlays)")
@@ -38,6 +39,13 @@ def packing_tag():
     if g:  # graded packings get their own file
         tag += f"-g{g['fine_half_width_mm']:g}-{g['transition_mm']:g}-{g['coarse_factor']:g}"
     return tag
+
+
+def specimen_seed(stage, specimen):
+    """Seed of one specimen for a random stage (seeds.dfn, seeds.voronoi): from its own sheet row
+    (the `seed` offset column, else a hash of its id), never from its position in the sheet."""
+    row_seed = SPECIMENS.loc[specimen, "seed"] if "seed" in SPECIMENS.columns else None
+    return egbm_specimen_seed(config["seeds"][stage], specimen, row_seed)
 
 
 def alpha_variants(specimen):
@@ -118,6 +126,16 @@ def dem_flags():
              f"--damping-memory-transits {dem.get('damping_memory_transits', 0.0)}"]
     if dem.get("mass_scaling_quantile") is not None:
         flags.append(f"--mass-scaling-quantile {dem['mass_scaling_quantile']}")
+    return " ".join(flags)
+
+
+def circle_flags():
+    """The `egbm simulate` flags of the SCB measurement circles (circles.*)."""
+    c = config["circles"]
+    flags = [f"--circle-diameter-mm {c['diameter_mm']}",
+             "--circle-columns-mm " + " ".join(f"{x:g}" for x in c["column_offsets_mm"])]
+    if not c.get("support_columns", True):
+        flags.append("--no-support-columns")
     return " ".join(flags)
 
 

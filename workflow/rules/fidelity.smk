@@ -56,7 +56,7 @@ def fidelity_model_inputs(w):
 
 
 def fidelity_model_args(w, input):
-    seed = config["seeds"]["dfn" if w.specimen in IMAGE_IDS else "voronoi"] + ALL_IDS.index(w.specimen)
+    seed = specimen_seed("dfn" if w.specimen in IMAGE_IDS else "voronoi", w.specimen)
     if w.specimen in IMAGE_IDS:
         row = image_row(w)
         return (f"egbm --grains {input.grains} --boundaries {input.boundaries}"

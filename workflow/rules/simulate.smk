@@ -27,6 +27,7 @@ rule simulate_scb:
         rate=config["loading"]["rate_m_s"],
         dem=dem_flags(),
         phases=loading_phase_flags(),
+        circles=circle_flags(),
         stop=config["loading"]["stop_post_peak_fraction"],
         max_disp=config["loading"]["max_displacement_mm"],
         record=config["loading"]["record_every_steps"],
@@ -50,4 +51,5 @@ rule simulate_scb:
         " --max-disp-mm {params.max_disp} --record-every {params.record}"
         " --checkpoint-every {params.checkpoint} --checkpoint-dir {params.checkpoints}"
         " --roller-radius-mm {params.roller} --cap-half-width-mm {params.cap} --ramp-transits {params.ramp}"
-        " --min-cracks {params.min_cracks} --quasi-static-tolerance {params.qs_tol} > {log} 2>&1"
+        " --min-cracks {params.min_cracks} --quasi-static-tolerance {params.qs_tol} {params.circles}"
+        " > {log} 2>&1"

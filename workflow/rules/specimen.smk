@@ -51,7 +51,7 @@ rule build_egbm:
         cx=lambda w: image_row(w)["centre_x_mm"],
         cy=lambda w: image_row(w)["centre_y_mm"],
         rot=lambda w: image_row(w)["rotation_deg"],
-        seed=lambda w: config["seeds"]["dfn"] + ALL_IDS.index(w.specimen),
+        seed=lambda w: specimen_seed("dfn", w.specimen),
     threads: 1
     resources:
         mem_mb=lambda w, attempt: cluster.packing_resources(config, attempt=attempt)["mem_mb"],
@@ -85,7 +85,7 @@ rule build_vgbm:
         cfg=RESOLVED_CONFIG,
         trigger=lambda w: config_slice(*SPECIMEN_KEYS),
         composition=lambda w: SPECIMENS.loc[w.specimen, "voronoi"],
-        seed=lambda w: config["seeds"]["voronoi"] + ALL_IDS.index(w.specimen),
+        seed=lambda w: specimen_seed("voronoi", w.specimen),
     threads: 1
     resources:
         mem_mb=lambda w, attempt: cluster.packing_resources(config, attempt=attempt)["mem_mb"],

@@ -64,6 +64,12 @@ def _register_simulate(subparsers) -> None:
     p.add_argument("--quasi-static-tolerance", type=float, default=0.02,
                    help="accepted |P - sum of supports| / P at the peak")
     p.add_argument("--no-circles", action="store_true", help="skip measurement circles")
+    p.add_argument("--circle-diameter-mm", type=float, default=1.25,
+                   help="SCB measurement-circle diameter [mm] (Figure 16)")
+    p.add_argument("--circle-columns-mm", type=float, nargs="+", default=[-1.25, 0.0, 1.25],
+                   help="SCB: x [mm] of the circle columns from the notch tip to the top")
+    p.add_argument("--no-support-columns", action="store_true",
+                   help="SCB: no circle columns above the supports")
     p.set_defaults(func=simulate_main)
 
 
@@ -79,7 +85,10 @@ def experiment_from_args(args):
                   min_cracks=args.min_cracks, max_disp=args.max_disp_mm * 1e-3)
     if args.experiment == "scb":
         return get_experiment("scb", roller_radius=args.roller_radius_mm * 1e-3,
-                              cap_half_width=args.cap_half_width_mm * 1e-3, **common)
+                              cap_half_width=args.cap_half_width_mm * 1e-3,
+                              circle_diameter=args.circle_diameter_mm * 1e-3,
+                              circle_columns=tuple(x * 1e-3 for x in args.circle_columns_mm),
+                              support_columns=not args.no_support_columns, **common)
     return get_experiment(args.experiment, **common)
 
 
