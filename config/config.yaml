@@ -5,7 +5,7 @@
 
 # Seeds of every random choice (integers). Same config => same results.
 seeds:
-  synth_thinsections: 2024   # stand-in thin-section traces (issue 3)
+  synth_thinsections: 2024   # stand-in thin-section traces
   packing: 11                # material genesis (one packing per particle-size setting)
   dfn: 23                    # DFN trace placement (per specimen: this + the sheet's seed offset, else + a hash of its id)
   voronoi: 31                # Voronoi tessellations of the VGBMs (per specimen, as for dfn)
@@ -156,7 +156,7 @@ calibration:
   specimen: EGBM-4
   k_ic_target_mpa_sqrt_m: 1.279
 
-# Fidelity study (issue 10; a separate target: snakemake -c2 fidelity; docs/fidelity.md).
+# Fidelity study (a separate target: snakemake -c2 fidelity; docs/fidelity.md).
 fidelity:
   # one EGBM of each cracking type of the default study's classification (types 1-4) and a VGBM
   specimens: [EGBM-1, EGBM-10, EGBM-3, EGBM-5, VGBM-1]

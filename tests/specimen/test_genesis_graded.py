@@ -1,4 +1,4 @@
-"""Graded SCB packing: coarser particles away from the ligament above the notch (issue 10)."""
+"""Graded SCB packing: coarser particles away from the ligament above the notch."""
 
 import argparse
 

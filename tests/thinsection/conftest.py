@@ -58,7 +58,7 @@ def trace_tools():
 def paper_like_section(tmp_path):
     """Two sections whose quartz traces follow the paper's fits (n = 1050) plus the other
     minerals in Table 2's counts; returns paths and the generating truth."""
-    # Seed note: the tolerances of issue 4 (mu +-0.05, sigma +-0.04) are about 2.5 standard
+    # Seed note: the recovery tolerances (mu +-0.05, sigma +-0.04) are about 2.5 standard
     # errors at n = 1050, so a few per cent of seeds draw a sample outside them whatever the
     # code does (seed 20180615 draws mean ln length -8.072). The recovery test therefore also
     # checks the fit against the sample's own statistics, which holds for every seed.

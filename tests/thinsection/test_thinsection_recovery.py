@@ -1,4 +1,4 @@
-"""The fits recover the paper-like population that generated the traces (issue 4)."""
+"""The fits recover the paper-like population that generated the traces."""
 
 import json
 

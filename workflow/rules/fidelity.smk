@@ -1,4 +1,4 @@
-# Fidelity study (issue 10, docs/fidelity.md): wall time against error, one knob at a time.
+# Fidelity study (docs/fidelity.md): wall time against error, one knob at a time.
 # Not part of the default run: `snakemake -c2 fidelity`. Everything lives under results/fidelity/
 # except the study table and figure. Specimens: config fidelity.specimens (default EGBM-1, VGBM-1).
 

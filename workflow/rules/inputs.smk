@@ -1,4 +1,4 @@
-# Stand-in inputs (issue 3): generated under resources/ when config marks them synthetic.
+# Stand-in inputs: generated under resources/ when config marks them synthetic.
 # A real photo or trace file simply lives at the configured path and these rules do not apply.
 
 
