@@ -53,7 +53,7 @@ HISTORY_COLUMNS = ["step", "time_s", "disp_m", "load_N", "support_left_N", "supp
                    "boundary_work_J", "bond_break_J"]
 CRACK_COLUMNS = ["step", "time_s", "x_m", "y_m", "nx", "ny", "size_m", "kind", "mode",
                  "particle_i", "particle_j", "mineral_i", "mineral_j", "grain_i", "grain_j",
-                 "dfn_weakened", "load_N"]
+                 "dfn_weakened", "load_N", "fn_N", "fs_N", "moment_Nm"]
 
 
 def circle_stress(sim: Simulation, circles: list[dict], *, near: CircleRaster | None = None

@@ -699,6 +699,9 @@ class Simulation:
                 "dfn_weakened": bool(m.dfn_weakened[mc]),
                 "load_N": None if load_of_step is None else float(load_of_step(step)),
                 "energy_J": b[K.B_ENERGY],
+                # the trial forces of the breaking step, in the bond's (joint's) own frame:
+                # what the strength criterion was tested against
+                "fn_N": b[K.B_FN], "fs_N": b[K.B_FS], "moment_Nm": b[K.B_M],
             })
         return rows
 

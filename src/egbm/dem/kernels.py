@@ -57,8 +57,8 @@ N_KH = 6
 O_FX, O_FY, O_MI, O_MJ = 0, 1, 2, 3
 N_COUT = 4
 # columns of the break record brk (step kept apart in brk_step)
-B_X, B_Y, B_NX, B_NY, B_ENERGY, B_FN, B_FS = 0, 1, 2, 3, 4, 5, 6
-N_BRK = 7
+B_X, B_Y, B_NX, B_NY, B_ENERGY, B_FN, B_FS, B_M = 0, 1, 2, 3, 4, 5, 6, 7
+N_BRK = 8
 # columns of bpar (one row per boundary)
 BP_TYPE, BP_X, BP_Y, BP_A, BP_B, BP_VX, BP_VY, BP_KN, BP_KS, BP_MU = range(10)
 N_BPAR = 10
@@ -123,10 +123,11 @@ def _eval_pbond(c, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, 
     bad = False
     if cstate[c] == BONDED:
         dn = -(vrx * mnx + vry * mny) * dt_inc
+        dtheta = (omg[j] - omg[i]) * dt_inc
         ofn = kh[c, KH_PFN]
         ofs = kh[c, KH_PFS]
         om = kh[c, KH_PM]
-        pfn, pfs, pm, state = pbond_update(dn, ds, (omg[j] - omg[i]) * dt_inc, ofn, ofs, om,
+        pfn, pfs, pm, state = pbond_update(dn, ds, dtheta, ofn, ofs, om,
                                            kp[c, K_KNA], kp[c, K_KSA], kp[c, K_KNI],
                                            kp[c, K_TENA], kp[c, K_COHA], kp[c, K_TAN],
                                            kp[c, K_CM])
@@ -136,6 +137,7 @@ def _eval_pbond(c, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, 
             brk[c, B_NY] = ny
             brk[c, B_FN] = ofn + kp[c, K_KNA] * dn
             brk[c, B_FS] = ofs - kp[c, K_KSA] * ds
+            brk[c, B_M] = om - kp[c, K_KNI] * dtheta
             # energy released: what the bond held before this step's increment (the trial
             # force of the breaking step never acted on the particles)
             brk[c, B_ENERGY] = 0.5 * (ofn * ofn / kp[c, K_KNA] + ofs * ofs / kp[c, K_KSA]
