@@ -103,6 +103,7 @@ dem:
                                  # whose drag fails the quasi-static check by 11-21 % (docs/decisions/dem.md)
   mass_scaling_quantile: 0.5     # per-particle density scaling: each particle's stable step lifted to the median (2x the step,
                                  # +20 % mass, P_max within 0.3 %; 0.8 is 4.8 % off on VGBM-1); null: off
+  boundary_contact_modulus_gpa: 64.0  # E* of roller and platen contacts: k_n = 2 t E*, k_s = k_n (quartz's contact modulus)
   threads: 1                     # numba threads per DEM run; on a cluster raise it (docs/slurm.md)
 
 # SCB loading (paper Figure 10).

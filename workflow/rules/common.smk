@@ -126,6 +126,8 @@ def dem_flags():
              f"--damping-memory-transits {dem.get('damping_memory_transits', 0.0)}"]
     if dem.get("mass_scaling_quantile") is not None:
         flags.append(f"--mass-scaling-quantile {dem['mass_scaling_quantile']}")
+    if dem.get("boundary_contact_modulus_gpa") is not None:
+        flags.append(f"--boundary-modulus-gpa {dem['boundary_contact_modulus_gpa']}")
     return " ".join(flags)
 
 

@@ -176,6 +176,7 @@ properties:
       density_scale: {type: number, minimum: 1}
       damping_memory_transits: {description: "relative local damping: running-mean memory in wave transit times (0: classic local damping)", $ref: "#/$defs/nonneg"}
       mass_scaling_quantile: {description: "per-particle density scaling to this quantile of the stable steps (null: off)", type: ["number", "null"], exclusiveMinimum: 0, maximum: 1}
+      boundary_contact_modulus_gpa: {description: "E* of the particle contacts with the SCB rollers and the UCS platens (GPa): k_n = 2 t E* (PFC's ball-facet deformability with L = R, t the thickness), k_s = k_n", $ref: "#/$defs/positive"}
   loading:
     type: object
     additionalProperties: false

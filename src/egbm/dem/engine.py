@@ -112,12 +112,12 @@ _STATE_FIELDS = {
     "damp_work": "damp_work", "fixed_work": "fixed_work", "fric_dyn": "fric_dyn",
     "vel_ref": "_vel_ref", "omg_ref": "_omg_ref",
 }
-STATE_VERSION = 3
+STATE_VERSION = 4  # 4: break records carry the bond moment (brk_p has 8 columns)
 
 # rows of the model-orientation history view ``Simulation.chist_p`` (format of version 1)
 H_FS, H_PFN, H_PFS, H_PM, H_SFN, H_SFS, H_SUN, H_FRIC, H_FNL = range(9)
 # rows of ``Simulation.brk_p``
-B_X, B_Y, B_NX, B_NY, B_ENERGY, B_FN, B_FS = range(7)
+B_X, B_Y, B_NX, B_NY, B_ENERGY, B_FN, B_FS, B_M = range(8)
 #: law groups in contact order: parallel bonds, smooth joints, linear contacts
 _GROUP_OF_MODEL = np.array([2, 0, 1])
 

@@ -265,7 +265,8 @@ def scb_experiment_from_config(cfg: dict, **overrides):
         cap_half_width=float(scb.get("loading_cap_half_width_mm", 0.0)) * 1e-3,
         circle_diameter=float(circ.get("diameter_mm", 1.25)) * 1e-3,
         circle_columns=tuple(x * 1e-3 for x in circ.get("column_offsets_mm", (-1.25, 0, 1.25))),
-        support_columns=bool(circ.get("support_columns", True)))
+        support_columns=bool(circ.get("support_columns", True)),
+        roller_emod=float(cfg.get("dem", {}).get("boundary_contact_modulus_gpa", 64.0)) * 1e9)
     settings.update(overrides)
     return get_experiment("scb", **settings)
 

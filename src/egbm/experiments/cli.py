@@ -61,6 +61,9 @@ def _register_simulate(subparsers) -> None:
     p.add_argument("--checkpoint-dir", default=None,
                    help="checkpoint folder (default: OUT.checkpoint, outside the outputs)")
     p.add_argument("--roller-radius-mm", type=float, default=2.5, help="SCB rollers [mm]")
+    p.add_argument("--boundary-modulus-gpa", type=float, default=64.0,
+                   help="E* of the roller (SCB) and platen (UCS) contacts [GPa]: "
+                        "k_n = 2 t E*, k_s = k_n")
     p.add_argument("--quasi-static-tolerance", type=float, default=0.02,
                    help="accepted |P - sum of supports| / P at the peak")
     p.add_argument("--no-circles", action="store_true", help="skip measurement circles")
@@ -88,8 +91,9 @@ def experiment_from_args(args):
                               cap_half_width=args.cap_half_width_mm * 1e-3,
                               circle_diameter=args.circle_diameter_mm * 1e-3,
                               circle_columns=tuple(x * 1e-3 for x in args.circle_columns_mm),
-                              support_columns=not args.no_support_columns, **common)
-    return get_experiment(args.experiment, **common)
+                              support_columns=not args.no_support_columns,
+                              roller_emod=args.boundary_modulus_gpa * 1e9, **common)
+    return get_experiment(args.experiment, platen_emod=args.boundary_modulus_gpa * 1e9, **common)
 
 
 def simulate_main(args: argparse.Namespace) -> int:

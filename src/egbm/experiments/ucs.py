@@ -154,8 +154,13 @@ class UCSExperiment:
         sim.set_boundary_velocity("bottom", (0.0, v))
 
     def geometry(self, model: Model) -> tuple[float, float, float]:
+        """(W, H, B) [m]: the specimen's declared ``meta_json.geometry`` width and height
+        (docs/model-format.md), else the particles' outline; B the model thickness."""
+        geo = model.meta.get("geometry", {}) if isinstance(model.meta, dict) else {}
         x0, x1, y0, y1 = self._box or self.extent(model)
-        return x1 - x0, y1 - y0, float(model.thickness)
+        width = float(geo.get("width_m") or (x1 - x0))
+        height = float(geo.get("height_m") or (y1 - y0))
+        return width, height, float(model.thickness)
 
     def measure(self, sim: Simulation, reactions: np.ndarray) -> dict:
         mean = reactions.mean(axis=0)
@@ -178,6 +183,9 @@ class UCSExperiment:
 
     def summarise(self, history: pd.DataFrame, sim: Simulation) -> dict:
         width, height, thick = self.geometry(sim.model)
+        if len(history) < 2:
+            raise ValueError(f"ucs: the run recorded {len(history)} history row(s); UCS and E "
+                             "need at least two: raise --max-steps or lower --record-every")
         stress, strain = stress_strain(history["load_N"], history["disp_m"], width=width,
                                        height=height, thickness=thick)
         res = ucs_and_modulus(stress, strain)
