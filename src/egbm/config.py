@@ -16,6 +16,8 @@ import jsonschema
 import pandas as pd
 import yaml
 
+from egbm.tables import read_table
+
 SCHEMA_DIR = Path(__file__).resolve().parents[2] / "workflow" / "schemas"
 MINERALS = ("quartz", "kfeldspar", "plagioclase", "biotite")
 
@@ -46,11 +48,46 @@ def _key_path(parts) -> str:
     return ".".join(str(p) for p in parts) or "<top level>"
 
 
+class UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing a mapping that repeats a key (PyYAML keeps the last)."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            self.flatten_mapping(node)  # resolve merge keys (<<) before looking for repeats
+            seen: dict = {}
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    first = seen.get(key)
+                except TypeError:  # an unhashable key: let PyYAML report it
+                    continue
+                if first is not None:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"duplicate key {key!r} on lines {first} and "
+                                    f"{key_node.start_mark.line + 1}; expected each key once",
+                        key_node.start_mark)
+                seen[key] = key_node.start_mark.line + 1
+        return super().construct_mapping(node, deep=deep)
+
+
+def read_yaml(path: str | Path) -> dict:
+    """Read a config, profile or overlay YAML file: a mapping, no key repeated.
+
+    Raises :class:`ConfigError` naming the file (and, for a repeated key, the key and both
+    line numbers).
+    """
+    return _read_yaml(Path(path))
+
+
 def _read_yaml(path: Path) -> dict:
     if not path.exists():
         raise ConfigError(f"{path}: config file not found")
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.load(path.read_text(encoding="utf-8-sig"), Loader=UniqueKeyLoader)
+    except yaml.constructor.ConstructorError as exc:
+        if exc.problem and exc.problem.startswith("duplicate key"):
+            raise ConfigError(f"{path}: {exc.problem}") from None
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
     if data is None:
@@ -128,13 +165,13 @@ def load_specimens(path: str | Path, cfg: dict) -> pd.DataFrame:
     path = Path(path)
     if not path.exists():
         raise ConfigError(f"{path}: specimen sheet not found")
-    sheet = pd.read_csv(path, sep="\t", dtype={"id": str, "kind": str, "photo": str, "voronoi": str},
-                        comment="#", skip_blank_lines=True)
+    sheet = read_table(path, sep="\t", what="specimen sheet (TSV)", comment="#",
+                       dtype={"id": str, "kind": str, "photo": str, "voronoi": str})
     missing = [c for c in ("id", "kind") if c not in sheet.columns]
     if missing:
         raise ConfigError(f"{path}: missing column(s) {missing}; expected columns {SHEET_COLUMNS}")
     validator = jsonschema.Draft202012Validator(_schema("specimens.schema.yaml"))
-    for row_no, row in enumerate(sheet.to_dict("records"), start=2):
+    for row_no, row in zip(sheet.index, sheet.to_dict("records"), strict=True):
         clean = {k: (None if (isinstance(v, float) and math.isnan(v)) else v) for k, v in row.items()}
         for key in ("centre_x_mm", "centre_y_mm", "rotation_deg"):
             if isinstance(clean.get(key), int):

@@ -9,6 +9,7 @@ import pandas as pd
 
 from egbm.imaging.grains import size_statistics
 from egbm.io import provenance, write_json
+from egbm.tables import read_table
 
 
 def pool_grain_sizes(*, grain_tables: list[str | Path], out: str | Path) -> dict:
@@ -32,7 +33,7 @@ def pool_grain_sizes(*, grain_tables: list[str | Path], out: str | Path) -> dict
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"{path}: grain table not found")
-        frame = pd.read_csv(path)
+        frame = read_table(path, what="grain table (grains.csv of egbm segment)")
         missing = {"mineral", "equivalent_diameter_m"} - set(frame.columns)
         if missing:
             raise ValueError(f"{path}: missing column(s) {sorted(missing)}; expected a grains.csv of egbm segment")

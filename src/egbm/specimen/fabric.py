@@ -6,9 +6,10 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 from scipy import ndimage
 from scipy.spatial import cKDTree
+
+from egbm.tables import read_table
 
 
 def model_to_photo(xy: np.ndarray, centre_m: tuple[float, float], rotation_deg: float) -> np.ndarray:
@@ -125,7 +126,7 @@ def load_boundary_segments(path: str | Path, pixel_size_m: float) -> np.ndarray:
             raise ValueError(f"{path}: no polygon edges found; expected GeoJSON grain polygons")
         out = np.concatenate(segs) * pixel_size_m
     else:
-        frame = pd.read_csv(path)
+        frame = read_table(path, what="grain-boundary table (x1, y1, x2, y2)")
         cols = {c.lower(): c for c in frame.columns}
         for suffix, factor in (("", pixel_size_m), ("_px", pixel_size_m), ("_m", 1.0), ("_mm", 1e-3)):
             names = [f"{k}{suffix}" for k in ("x1", "y1", "x2", "y2")]
@@ -147,7 +148,7 @@ def load_boundary_pairs(path: str | Path) -> np.ndarray | None:
     path = Path(path)
     if path.suffix.lower() in (".geojson", ".json"):
         return None
-    frame = pd.read_csv(path)
+    frame = read_table(path, what="grain-boundary table (x1, y1, x2, y2)")
     cols = {c.lower(): c for c in frame.columns}
     if not ("grain_left" in cols and "grain_right" in cols):
         return None

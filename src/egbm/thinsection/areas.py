@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from egbm import minerals
+from egbm.tables import read_table, read_text
 from egbm.thinsection.traces import UNIT_TO_M, canonical_mineral
 
 
@@ -46,11 +47,8 @@ def read_areas_csv(path, *, unit: str = "mm") -> AreaTable:
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"areas file not found: {path}")
-    try:
-        frame = pd.read_csv(path, dtype=str, skipinitialspace=True)
-    except (pd.errors.EmptyDataError, pd.errors.ParserError) as exc:
-        raise ValueError(f"{path}: not a readable areas CSV ({exc}); expected columns "
-                         "section, mineral, area_mm2") from exc
+    frame = read_table(path, what="areas CSV (section, mineral, area_mm2)", dtype=str,
+                       skipinitialspace=True)
     frame.columns = [c.strip().lower() for c in frame.columns]
     area_col = next((c for c in AREA_COLUMNS if c in frame.columns), None)
     if area_col is not None:
@@ -65,7 +63,7 @@ def read_areas_csv(path, *, unit: str = "mm") -> AreaTable:
     if "section" not in frame.columns:
         frame["section"] = path.stem
     bad_mineral, bad_area, rows = [], [], []
-    for i, rec in enumerate(frame.itertuples(index=False), start=2):
+    for i, rec in zip(frame.index, frame.itertuples(index=False), strict=True):
         name = canonical_mineral(rec.mineral)
         try:
             area = float(getattr(rec, area_col)) * factor
@@ -150,7 +148,7 @@ def read_areas_geojson(path, *, scale_m: float, mineral: str | None = None,
     from shapely.ops import unary_union
 
     path = Path(path)
-    data = json.loads(path.read_text(encoding="utf-8"))
+    data = json.loads(read_text(path, what="GeoJSON file"))
     rows, polygons, bad = [], {}, []
     for index, feature in enumerate(data.get("features", [])):
         props = feature.get("properties") or {}

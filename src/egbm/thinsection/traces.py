@@ -12,7 +12,6 @@ mirror image, ``180 - angle``; convert before if that matters.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import re
@@ -24,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 from egbm import minerals
+from egbm.tables import read_table, read_text
 
 #: metres per unit of trace coordinates; ``px`` needs a pixel size
 UNIT_TO_M = {"m": 1.0, "mm": 1e-3, "um": 1e-6}
@@ -157,28 +157,31 @@ def read_fracpaq(path, *, scale_m: float, mineral: str | None = None,
     """
     path = Path(path)
     rows, problems = [], []
-    with open(path, encoding="utf-8", errors="replace") as fh:
-        for lineno, line in enumerate(fh, start=1):
-            text = line.strip()
-            if not text:
-                continue
-            parts = [p for p in _SPLIT.split(text) if p]
-            try:
-                values = [float(p) for p in parts]
-            except ValueError:
-                problems.append(Problem(path.name, lineno, "parse",
-                                        f"not a number in {text[:40]!r}"))
-                continue
-            if len(values) < 4 or len(values) % 2:
-                problems.append(Problem(path.name, lineno, "parse",
-                                        f"{len(values)} numbers, need an even count >= 4"))
-                continue
-            if not all(math.isfinite(v) for v in values):
-                problems.append(Problem(path.name, lineno, "parse", "non-finite coordinate"))
-                continue
-            coords = np.asarray(values).reshape(-1, 2) * scale_m
-            rows.append({"source": path.name, "record": lineno, "record_name": "line",
-                         "section": section or path.stem, "mineral": mineral, "coords_m": coords})
+    # a byte-order mark is dropped (spreadsheet "CSV UTF-8"); bytes that are not UTF-8 become
+    # U+FFFD and so a parse problem on their line
+    content = path.read_bytes().decode("utf-8-sig", errors="replace")
+    lines = content.replace("\r\n", "\n").replace("\r", "\n").split("\n")
+    for lineno, line in enumerate(lines, start=1):
+        text = line.strip()
+        if not text:
+            continue
+        parts = [p for p in _SPLIT.split(text) if p]
+        try:
+            values = [float(p) for p in parts]
+        except ValueError:
+            problems.append(Problem(path.name, lineno, "parse",
+                                    f"not a number in {text[:40]!r}"))
+            continue
+        if len(values) < 4 or len(values) % 2:
+            problems.append(Problem(path.name, lineno, "parse",
+                                    f"{len(values)} numbers, need an even count >= 4"))
+            continue
+        if not all(math.isfinite(v) for v in values):
+            problems.append(Problem(path.name, lineno, "parse", "non-finite coordinate"))
+            continue
+        coords = np.asarray(values).reshape(-1, 2) * scale_m
+        rows.append({"source": path.name, "record": lineno, "record_name": "line",
+                     "section": section or path.stem, "mineral": mineral, "coords_m": coords})
     return _rows_to_table(rows, problems, polyline)
 
 
@@ -190,31 +193,31 @@ def read_traces_csv(path, *, scale_m: float, mineral: str | None = None,
     are ignored. Line numbers count the header as line 1.
     """
     path = Path(path)
-    with open(path, newline="", encoding="utf-8") as fh:
-        reader = csv.DictReader(fh)
-        header = [h.strip().lower() for h in (reader.fieldnames or [])]
-        need = [c for c in CSV_COLUMNS if c not in header
-                and not (c == "section" and section) and not (c == "mineral" and mineral)]
-        if need:
-            raise ValueError(f"{path}: missing column(s) {need}; expected columns "
-                             f"{list(CSV_COLUMNS)} (got {header})")
-        rows, problems = [], []
-        for record in reader:
-            lineno = reader.line_num
-            rec = {k.strip().lower(): (v.strip() if isinstance(v, str) else v)
-                   for k, v in record.items() if k is not None}
-            try:
-                xy = [float(rec[c]) for c in ("x1", "y1", "x2", "y2")]
-                if not all(math.isfinite(v) for v in xy):
-                    raise ValueError
-            except (TypeError, ValueError):
-                problems.append(Problem(path.name, lineno, "parse",
-                                        "x1, y1, x2, y2 must be finite numbers"))
-                continue
-            rows.append({"source": path.name, "record": lineno, "record_name": "line",
-                         "section": rec.get("section") or section or path.stem,
-                         "mineral": rec.get("mineral") or mineral,
-                         "coords_m": np.asarray(xy).reshape(2, 2) * scale_m})
+    frame = read_table(path, what="traces CSV (section, mineral, x1, y1, x2, y2)", dtype=str,
+                       keep_default_na=False)
+    frame.columns = [c.strip().lower() for c in frame.columns]
+    header = list(frame.columns)
+    need = [c for c in CSV_COLUMNS if c not in header
+            and not (c == "section" and section) and not (c == "mineral" and mineral)]
+    if need:
+        raise ValueError(f"{path}: missing column(s) {need}; expected columns "
+                         f"{list(CSV_COLUMNS)} (got {header})")
+    rows, problems = [], []
+    for lineno, record in zip(frame.index, frame.to_dict("records"), strict=True):
+        # a row shorter than the header has NaN in the missing fields: treat them as empty
+        rec = {k: (v.strip() if isinstance(v, str) else None) for k, v in record.items()}
+        try:
+            xy = [float(rec[c]) for c in ("x1", "y1", "x2", "y2")]
+            if not all(math.isfinite(v) for v in xy):
+                raise ValueError
+        except (TypeError, ValueError):
+            problems.append(Problem(path.name, int(lineno), "parse",
+                                    "x1, y1, x2, y2 must be finite numbers"))
+            continue
+        rows.append({"source": path.name, "record": int(lineno), "record_name": "line",
+                     "section": rec.get("section") or section or path.stem,
+                     "mineral": rec.get("mineral") or mineral,
+                     "coords_m": np.asarray(xy).reshape(2, 2) * scale_m})
     return _rows_to_table(rows, problems, "trace")
 
 
@@ -257,7 +260,7 @@ def read_traces_geojson(path, *, scale_m: float, mineral: str | None = None,
     """
     path = Path(path)
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        data = json.loads(read_text(path, what="GeoJSON file"))
     except json.JSONDecodeError as exc:
         raise ValueError(f"{path}: not valid JSON ({exc})") from exc
     features = data.get("features") if isinstance(data, dict) else None
