@@ -13,8 +13,12 @@ import importlib
 import logging
 import os
 import sys
+import traceback
 
 from egbm import __version__
+from egbm.diagnostics import UserError, set_command
+
+__all__ = ["UserError", "build_parser", "main", "set_threads"]
 
 STAGE_COMMANDS = [
     "egbm.config_cli",
@@ -30,14 +34,12 @@ STAGE_COMMANDS = [
 ]
 
 
-class UserError(Exception):
-    """An error caused by the user's input; printed without a traceback."""
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="egbm", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"egbm {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    parser.add_argument("--debug", action="store_true",
+                        help="on an error, also print the full traceback (for bug reports)")
     parser.add_argument("--threads", type=int, default=None,
                         help="numba threads for the hot kernels (default: NUMBA_NUM_THREADS or 1)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -73,9 +75,12 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     set_threads(args.threads)
+    set_command(args.command)
     try:
         return int(args.func(args) or 0)
     except (UserError, ValueError, FileNotFoundError) as exc:
+        if getattr(args, "debug", False):
+            traceback.print_exc()
         print(f"egbm {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

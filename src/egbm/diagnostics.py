@@ -12,6 +12,14 @@ import sys
 _command = "egbm"
 
 
+class UserError(Exception):
+    """An error caused by the user's input or settings; ``egbm`` prints it as one line.
+
+    (Defined here rather than in :mod:`egbm.cli`, so that ``python -m egbm.cli``, whose
+    ``__main__`` is a second copy of that module, catches the same class.)
+    """
+
+
 def set_command(name: str | None) -> None:
     """Name the running ``egbm`` subcommand for the warning prefix."""
     global _command

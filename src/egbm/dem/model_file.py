@@ -374,4 +374,53 @@ def load_model(path: str | os.PathLike) -> Model:
     if version != FORMAT_VERSION:
         _fail(str(path), f"format_version is {version}, but this egbm reads version "
                          f"{FORMAT_VERSION}; rewrite the file with a matching egbm")
-    return model_from_arrays(data, where=str(path))
+    model = model_from_arrays(data, where=str(path))
+    check_initial_overlaps(model.particle_pos, model.particle_radius, where=str(path))
+    return model
+
+
+#: largest initial overlap r_i + r_j - d of two particles, as a fraction of the smaller radius,
+#: that a model file may hold (docs/model-format.md). Built packings stay below 1e-4 (measured
+#: 2026-12-18 on the reliability tests' packing: 1.7e-5); the engine stops a run at 0.5.
+MAX_INITIAL_OVERLAP = 0.1
+
+
+def check_initial_overlaps(pos: np.ndarray, radius: np.ndarray, *, where: str = "<model>",
+                           limit: float = MAX_INITIAL_OVERLAP) -> None:
+    """Refuse particles that overlap by more than ``limit`` x the smaller radius.
+
+    Two particles at one position, or one lying inside another, would blow up at the first
+    steps of a run with a misleading diagnosis; this names them before anything runs.
+
+    Parameters
+    ----------
+    pos : (N, 2) ndarray
+        Particle centres [m].
+    radius : (N,) ndarray
+        Particle radii [m].
+    """
+    from scipy.spatial import cKDTree
+
+    if len(radius) < 2:
+        return
+    pairs = cKDTree(pos).query_pairs(2.0 * float(radius.max()), output_type="ndarray")
+    if not len(pairs):
+        return
+    i, j = pairs[:, 0], pairs[:, 1]
+    dist = np.hypot(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1])
+    ratio = (radius[i] + radius[j] - dist) / np.minimum(radius[i], radius[j])
+    bad = np.flatnonzero(ratio > limit)
+    if not bad.size:
+        return
+    k = bad[np.argmax(ratio[bad])]
+    a, b = sorted((int(i[k]), int(j[k])))
+    if dist[k] == 0:
+        what = f"lie at the same position ({pos[a, 0]:.6g}, {pos[a, 1]:.6g}) m"
+    elif dist[k] + min(radius[a], radius[b]) <= max(radius[a], radius[b]):
+        what = f"lie one inside the other (centres {dist[k]:.4g} m apart)"
+    else:
+        what = f"are {dist[k]:.4g} m apart"
+    _fail(where, f"particles {a} and {b} {what}: overlap {radius[a] + radius[b] - dist[k]:.4g} m "
+                 f"= {ratio[k]:.3g} x the smaller radius ({bad.size} pairs over the bound); "
+                 f"expected an initial overlap of at most {limit:g} x the smaller radius "
+                 "(docs/model-format.md)")

@@ -64,6 +64,8 @@ def _register_simulate(subparsers) -> None:
     p.add_argument("--quasi-static-tolerance", type=float, default=0.02,
                    help="accepted |P - sum of supports| / P at the peak")
     p.add_argument("--no-circles", action="store_true", help="skip measurement circles")
+    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help="on an error, also print the full traceback (as `egbm --debug`)")
     p.set_defaults(func=simulate_main)
 
 
@@ -85,18 +87,27 @@ def experiment_from_args(args):
 
 def simulate_main(args: argparse.Namespace) -> int:
     from egbm.dem.driver import run_simulation
+    from egbm.dem.engine import SimulationError
     from egbm.dem.model_file import load_model
+    from egbm.diagnostics import UserError
 
     model = load_model(args.model)
     experiment = experiment_from_args(args)
     ck = args.checkpoint_dir or str(Path(args.out).with_name(Path(args.out).name + ".checkpoint"))
-    result = run_simulation(model, experiment, dt_safety=args.dt_safety, damping=args.damping,
-                            density_scale=args.density_scale,
-                            damping_memory_transits=args.damping_memory_transits,
-                            mass_scaling_quantile=args.mass_scaling_quantile, max_steps=args.max_steps,
-                            record_every=args.record_every, circles=not args.no_circles,
-                            checkpoint_dir=ck, checkpoint_every=args.checkpoint_every,
-                            out_dir=args.out, quasi_static_tolerance=args.quasi_static_tolerance)
+    try:
+        result = run_simulation(model, experiment, dt_safety=args.dt_safety, damping=args.damping,
+                                density_scale=args.density_scale,
+                                damping_memory_transits=args.damping_memory_transits,
+                                mass_scaling_quantile=args.mass_scaling_quantile,
+                                max_steps=args.max_steps, record_every=args.record_every,
+                                circles=not args.no_circles, checkpoint_dir=ck,
+                                checkpoint_every=args.checkpoint_every, out_dir=args.out,
+                                quasi_static_tolerance=args.quasi_static_tolerance)
+    except SimulationError as exc:
+        # a blow-up mid-run: one line naming the model, the step and the particles (the
+        # traceback only with --debug); no run files are written, a checkpoint stays
+        raise UserError(f"{args.model}: the {args.experiment} run of {model.n_particles} particles "
+                        f"failed at {exc}") from exc
     s = result.summary
     qs = s.get("quasi_static") or {}
     logger.info("%s: peak %.4g N at %.4g mm, %d steps, %.1f s, stop %s, quasi-static diff %s, "
