@@ -33,3 +33,17 @@ def warn(message: str, collected: list[str] | None = None) -> str:
     if collected is not None:
         collected.append(message)
     return message
+
+
+#: pixel sides [m] outside which a photo or raster is probably given in the wrong unit:
+#: 1e-4 mm (a high-magnification micrograph) to 1 mm (a coarse scan of a slab)
+PLAUSIBLE_PIXEL_SIZE_M = (1e-7, 1e-3)
+
+
+def check_pixel_size_plausible(pixel_size_m: float, *, what: str, option: str = "--pixel-size-mm",
+                               collected: list[str] | None = None) -> None:
+    """Warn when a pixel side [m] lies outside :data:`PLAUSIBLE_PIXEL_SIZE_M`."""
+    low, high = PLAUSIBLE_PIXEL_SIZE_M
+    if not low <= pixel_size_m <= high:
+        warn(f"{what}: pixel size {pixel_size_m * 1e3:g} mm ({option}) is outside the plausible "
+             f"range {low * 1e3:g} to {high * 1e3:g} mm per pixel; check its unit (mm)", collected)

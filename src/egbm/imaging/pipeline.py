@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 import shapely
 
+from egbm.diagnostics import check_pixel_size_plausible, warn
 from egbm.imaging.colour import srgb_to_lab
 from egbm.imaging.enhance import grey_image, remove_specks
 from egbm.imaging.grains import (
@@ -85,6 +86,44 @@ def _check_int(name: str, value, minimum: int = 0) -> int:
     return int(value)
 
 
+#: a photo must hold at least this many grains of the smallest size the enhancement keeps
+MIN_GRAINS_PER_PHOTO = 4
+#: share of the photo above which one mineral is suspicious (a blank or wrong image)
+DOMINANT_MINERAL_FRACTION = 0.98
+
+
+def _check_photo_size(shape: tuple[int, int], median_radius_px: int, min_speck_px: int,
+                      source: str) -> None:
+    """Refuse a photo not larger than the median kernel, or too small for a few grains."""
+    h, w = shape
+    kernel = 2 * median_radius_px + 1
+    if median_radius_px and (h <= kernel or w <= kernel):
+        raise ValueError(f"{source}: photo of {w} x {h} px is not larger than the median kernel "
+                         f"of {kernel} x {kernel} px (--median-radius-px {median_radius_px}); "
+                         "expected a photo larger than the kernel that holds a few grains")
+    smallest = max(min_speck_px, kernel * kernel if median_radius_px else 1)
+    need = MIN_GRAINS_PER_PHOTO * smallest
+    if h * w < need:
+        raise ValueError(f"{source}: photo of {w} x {h} px ({h * w} px) has room for fewer than "
+                         f"{MIN_GRAINS_PER_PHOTO} grains of the smallest size kept ({smallest} px; "
+                         f"--min-speck-px {min_speck_px}, median kernel {kernel} x {kernel} px); "
+                         f"expected at least {need} px")
+
+
+def _check_composition(fractions: dict[str, float], source: str, warnings: list[str]) -> None:
+    """Warn when one mineral covers nearly the whole photo or a defined mineral is absent."""
+    name, share = max(fractions.items(), key=lambda item: item[1])
+    if share > DOMINANT_MINERAL_FRACTION:
+        warn(f"{source}: {name} covers {100 * share:.2f} % of the photo (more than "
+             f"{100 * DOMINANT_MINERAL_FRACTION:g} %); expected a mix of minerals: a blank or "
+             "wrong image, or thresholds that do not fit it (see fig3_histograms.png)", warnings)
+    absent = [n for n, f in fractions.items() if f == 0]
+    if absent:
+        warn(f"{source}: no {', '.join(absent)} in the mineral map although the thresholds "
+             "define it; expected all four minerals of a granite (check the thresholds)",
+             warnings)
+
+
 def process_photo(rgb: np.ndarray, *, pixel_size_m: float, thresholds: Thresholds | None = None,
                   auto: bool = False, median_radius_px: int = 5, min_speck_px: int = 400,
                   simplify_px: float = 1.5, split_delta_e: float | None = None,
@@ -126,6 +165,9 @@ def process_photo(rgb: np.ndarray, *, pixel_size_m: float, thresholds: Threshold
         raise ValueError(f"simplify tolerance (px): {simplify_px!r}; expected a number >= 0")
     if thresholds is None and not auto:
         raise ValueError("thresholds: none given; expected --thresholds L1,L2,B or --auto")
+    _check_photo_size(rgb.shape[:2], median_radius_px, min_speck_px, source)
+    warnings: list[str] = []
+    check_pixel_size_plausible(pixel_size_m, what=source, collected=warnings)
     timings = {}
     t0 = time.perf_counter()
     lab = srgb_to_lab(rgb)
@@ -172,6 +214,8 @@ def process_photo(rgb: np.ndarray, *, pixel_size_m: float, thresholds: Threshold
 
     h, w = labels.shape
     counts = {NAMES[c]: int(np.sum(grain_mineral[1:] == c)) for c in NAMES}
+    final_composition = composition(labels)
+    _check_composition(final_composition, source, warnings)
     summary = {
         "source": source,
         "image_shape_px": [h, w],
@@ -190,7 +234,7 @@ def process_photo(rgb: np.ndarray, *, pixel_size_m: float, thresholds: Threshold
                        "min_speck_px": min_speck_px, "simplify_px": simplify_px,
                        "grain_connectivity": "4 (edge neighbours)", "split_delta_e": split_delta_e},
         "composition_segmented": composition(segmented),
-        "composition": composition(labels),
+        "composition": final_composition,
         "grain_counts": {**counts, "all": int(len(polygons))},
         "size_statistics": sizes,
         "fabric": {"n_polygons": int(len(polygons)),
@@ -198,6 +242,7 @@ def process_photo(rgb: np.ndarray, *, pixel_size_m: float, thresholds: Threshold
                    "n_vertices_exact": int(shapely.get_num_coordinates(exact).sum()),
                    "n_boundary_segments": int(boundaries["x1"].size),
                    "coverage_valid": True, "area_px2": float(np.sum(shapely.area(polygons)))},
+        "warnings": warnings,
     }
     return SegmentationResult(rgb=rgb, lab=lab, segmented=segmented, labels=labels, grains=grains,
                               grain_mineral=grain_mineral, polygons=polygons, boundaries=boundaries,
@@ -275,9 +320,10 @@ def _json_default(obj):
 def write_outputs(result: SegmentationResult, out_dir: str | os.PathLike, *, figures: bool = True) -> list[Path]:
     """Write all outputs of one photo into ``out_dir``, all or nothing.
 
-    Files are first written into a hidden staging folder inside ``out_dir``, then renamed into
-    place; if anything fails, files already renamed are put back as they were (earlier versions
-    restored) and the staging folder is removed.
+    Files are first written into a hidden staging folder inside ``out_dir``; an earlier
+    summary.json is moved aside, then the files are renamed into place, summary.json last. If
+    anything fails, files already renamed are put back as they were (earlier versions
+    restored) and the staging folder is removed; a kill between renames leaves no summary.json.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -287,6 +333,12 @@ def write_outputs(result: SegmentationResult, out_dir: str | os.PathLike, *, fig
     try:
         names = _stage_outputs(result, stage, figures)
         backup.mkdir()
+        # the old completion marker goes first, so that a job killed between the renames
+        # below leaves no summary.json beside a mix of old and new files
+        marker = out_dir / "summary.json"
+        if marker.exists():
+            os.replace(marker, backup / "summary.json")
+            moved.append((marker, backup / "summary.json"))
         for name in names:
             target = out_dir / name
             previous = None
