@@ -90,6 +90,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="egbm")
     register(parser.add_subparsers(dest="command"))
     args = parser.parse_args(argv)
+    from egbm.diagnostics import set_command
+
+    set_command(args.command)
     try:
         return int(args.func(args) or 0)
     except (ValueError, FileNotFoundError) as exc:

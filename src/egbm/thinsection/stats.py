@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from egbm import io, minerals
+from egbm.diagnostics import check_pixel_size_plausible, warn
 from egbm.thinsection.areas import AreaTable, areas_from_raster, read_areas_csv, read_areas_geojson
 from egbm.thinsection.fits import fit_lengths
 from egbm.thinsection.orientation import orientation_statistics
@@ -145,6 +146,49 @@ def trace_table(traces: TraceTable) -> pd.DataFrame:
                          "y_end_mm": end[:, 1]})
 
 
+#: P21 [1/mm] of thin-section microcracks outside which a unit is probably wrong (the paper's
+#: quartz: 1.52 /mm; a traces unit off by 1000 moves P21 by 1000)
+PLAUSIBLE_P21_PER_MM = (0.01, 100.0)
+#: the traces of a section may spread over at most this many diagonals of its area's square
+MAX_EXTENT_DIAGONALS = 10.0
+
+
+def plausibility_warnings(traces: TraceTable, areas: AreaTable, stats: dict, *, unit: str,
+                          collected: list[str], where: str) -> None:
+    """Warn (stderr and ``collected``) when traces and areas do not fit each other.
+
+    Per section with an area A but no boundary (a boundary clips the traces already): a trace
+    longer than the diagonal sqrt(2 A) of a square of that area, or traces spread over more
+    than :data:`MAX_EXTENT_DIAGONALS` such diagonals. Per mineral: P21 outside
+    :data:`PLAUSIBLE_P21_PER_MM`. Both point at a traces or areas unit that is off.
+    """
+    frame = traces.frame
+    section_area = areas.frame.groupby("section")["area_m2"].sum()
+    hint = f"check --unit (traces read in {unit}) and the areas' unit"
+    for section, group in frame.groupby("section"):
+        area = float(section_area.get(section, 0.0))
+        if not area > 0 or section in areas.boundaries:
+            continue
+        diagonal = math.sqrt(2.0 * area)
+        longest = float(group["length_m"].max())
+        nodes = np.concatenate(list(group["coords_m"]))
+        extent = float(np.hypot(*(nodes.max(axis=0) - nodes.min(axis=0))))
+        if longest > diagonal:
+            warn(f"{where}: section {section!r}: a trace of {longest * 1e3:.4g} mm is longer "
+                 f"than the diagonal of its area ({area * 1e6:.4g} mm2, {diagonal * 1e3:.4g} mm); "
+                 f"{hint}", collected)
+        elif extent > MAX_EXTENT_DIAGONALS * diagonal:
+            warn(f"{where}: section {section!r}: traces spread over {extent * 1e3:.4g} mm, more "
+                 f"than {MAX_EXTENT_DIAGONALS:g} diagonals of its area ({area * 1e6:.4g} mm2); "
+                 f"{hint}", collected)
+    low, high = PLAUSIBLE_P21_PER_MM
+    for name, block in stats["minerals"].items():
+        p21 = block["p21_per_mm"]
+        if block["count"] and p21 is not None and not low <= p21 <= high:
+            warn(f"{where}: {name} P21 = {p21:.4g} /mm is outside what thin sections show "
+                 f"({low:g} to {high:g} /mm); {hint}", collected)
+
+
 def read_areas(*, areas_path=None, areas_raster_path=None, pixel_size: float | None = None,
                unit: str = "mm", mineral: str | None = None,
                section: str | None = None) -> AreaTable:
@@ -235,6 +279,12 @@ def microcrack_statistics(*, traces_path, out_dir, areas_path=None, areas_raster
 
     result = compute_statistics(checked, areas, n_bootstrap=n_bootstrap, seed=seed,
                                 min_fit_count=min_fit_count)
+    warnings: list[str] = []
+    if pixel_size is not None:
+        check_pixel_size_plausible(pixel_size, what=str(areas_raster_path or traces_path),
+                                   collected=warnings)
+    plausibility_warnings(checked, areas, result, unit=unit, collected=warnings,
+                          where=Path(traces_path).name)
     stats_doc = {
         "format": STATS_FORMAT,
         "version": STATS_VERSION,
@@ -251,6 +301,7 @@ def microcrack_statistics(*, traces_path, out_dir, areas_path=None, areas_raster
                   "pixel_counts": areas.pixel_counts or None,
                   "pixel_size_m": pixel_size},
         **result,
+        "warnings": warnings,
     }
     drawn = {}
     if figures:
