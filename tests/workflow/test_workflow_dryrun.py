@@ -54,3 +54,11 @@ def test_bad_config_stops_before_any_job(workdir):
     result = snakemake(workdir, "-n", "-c1", "--config", "dem={'damping': 'strong'}")
     assert result.returncode != 0
     assert "dem.damping" in result.stdout + result.stderr
+
+
+def test_config_overlay_with_a_repeated_key_stops_before_any_job(workdir):
+    overlay = workdir / "config" / "overlay.yaml"
+    overlay.write_text("dem:\n  damping: 0.7\nscb:\n  span_mm: 30\ndem:\n  damping: 0.5\n")
+    result = snakemake(workdir, "-n", "-c1", "--configfile", "config/overlay.yaml")
+    assert result.returncode != 0
+    assert "overlay.yaml: duplicate key 'dem' on lines 1 and 5" in result.stdout + result.stderr

@@ -7,8 +7,12 @@ import sys
 from pathlib import Path
 
 from egbm import cluster
-from egbm.config import load_specimens, validate_config
+from egbm.config import load_specimens, read_yaml, validate_config
 
+# Snakemake's YAML loader keeps the last of a repeated key; read every config file again with
+# egbm's loader, which refuses one and names both lines.
+for _configfile in workflow.configfiles:
+    read_yaml(_configfile)
 # Validate the merged config (config.yaml + --configfile overlays + --config) before any job runs.
 validate_config(config, source="config (config/config.yaml + overlays)")
 SPECIMENS = load_specimens(config["specimens"], config)
