@@ -357,3 +357,15 @@ def test_killed_segment_rerun_leaves_old_outputs_or_none_marked_finished(tmp_pat
     assert code == 0, err
     assert _visible(out) == sorted(OUTPUT_FILES)
     assert json.loads((out / "summary.json").read_text())["source"] == str(other)
+
+
+def test_table_that_is_not_utf8_names_file_and_line(tmp_path):
+    (tmp_path / "t.csv").write_text(TRACES)
+    areas = tmp_path / "a.csv"
+    areas.write_bytes("section,mineral,area_mm2\nS,quartz,10\nS,biotite,5 # Glimmer, dunkel\n"
+                      "S,kfeldspar,1 # Feldspat (rosé)\n".encode("latin-1"))
+    code, _, err = egbm(_stats(tmp_path / "t.csv", areas, tmp_path / "out"))
+    assert code == 2
+    line = _one_error_line(err, "stats")
+    assert f"{areas}: line 4: byte 0xe9 is not UTF-8 text" in line and "CSV UTF-8" in line
+    assert not (tmp_path / "out").exists()
