@@ -16,7 +16,7 @@ import sys
 import traceback
 
 from egbm import __version__
-from egbm.diagnostics import UserError, set_command
+from egbm.diagnostics import UserError, one_line, set_command
 
 __all__ = ["UserError", "build_parser", "main", "set_threads"]
 
@@ -81,7 +81,8 @@ def main(argv: list[str] | None = None) -> int:
     except (UserError, ValueError, FileNotFoundError) as exc:
         if getattr(args, "debug", False):
             traceback.print_exc()
-        print(f"egbm {args.command}: error: {exc}", file=sys.stderr)
+        # one line whatever the message (lists of bad lines, schema errors)
+        print(f"egbm {args.command}: error: {one_line(exc)}", file=sys.stderr)
         return 2
 
 

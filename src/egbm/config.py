@@ -53,9 +53,10 @@ class UniqueKeyLoader(yaml.SafeLoader):
 
     def construct_mapping(self, node, deep=False):
         if isinstance(node, yaml.MappingNode):
-            self.flatten_mapping(node)  # resolve merge keys (<<) before looking for repeats
             seen: dict = {}
             for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue  # keys merged in with << may be overridden: only written keys count
                 key = self.construct_object(key_node, deep=True)
                 try:
                     first = seen.get(key)

@@ -26,9 +26,14 @@ def set_command(name: str | None) -> None:
     _command = f"egbm {name}" if name else "egbm"
 
 
+def one_line(message) -> str:
+    """``message`` as one line: its non-blank lines, stripped, joined by ``"; "``."""
+    return "; ".join(line.strip() for line in str(message).splitlines() if line.strip())
+
+
 def warn(message: str, collected: list[str] | None = None) -> str:
     """Print ``message`` as one warning line on stderr and append it to ``collected``."""
-    message = " ".join(str(message).split())  # one line, whatever the caller built
+    message = one_line(message)
     print(f"{_command}: warning: {message}", file=sys.stderr)
     if collected is not None:
         collected.append(message)

@@ -369,3 +369,48 @@ def test_table_that_is_not_utf8_names_file_and_line(tmp_path):
     line = _one_error_line(err, "stats")
     assert f"{areas}: line 4: byte 0xe9 is not UTF-8 text" in line and "CSV UTF-8" in line
     assert not (tmp_path / "out").exists()
+
+
+def test_killed_stats_rerun_leaves_no_stats_json_beside_new_files(tmp_path):
+    (tmp_path / "t.csv").write_text(TRACES)
+    (tmp_path / "other.csv").write_text(TRACES.replace("2,2,2,3", "2,2,2,4"))
+    (tmp_path / "a.csv").write_text(AREAS)
+    out = tmp_path / "out"
+    assert egbm(_stats(tmp_path / "t.csv", tmp_path / "a.csv", out))[0] == 0
+    finished = snapshot(out)
+    argv = [str(a) for a in _stats(tmp_path / "other.csv", tmp_path / "a.csv", out)]
+    trap = ("import egbm.io\n"
+            "real, calls = os.replace, []\n"
+            "def replace(a, b):\n"
+            "    if str(b).startswith(sys.argv[-1]):\n"
+            "        calls.append(b)\n"
+            "        if len(calls) > 1:\n"
+            "            os.kill(os.getpid(), signal.SIGKILL)\n"
+            "    real(a, b)\n"
+            "egbm.io.os.replace = replace\n")
+    proc = _killed_at(trap, argv)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr
+    left = _visible(out)
+    assert "stats.json" not in left
+    assert [n for n in left if snapshot(out)[n] != finished[n]] == ["table2.csv"]
+    assert egbm(argv)[0] == 0 and (out / "stats.json").exists()
+
+
+def test_refusal_listing_several_problems_is_still_one_line(tmp_path):
+    (tmp_path / "t.csv").write_text("section,mineral,x1,y1,x2,y2\nS,quartz,0,0,1,1\n"
+                                    "S,quartz,2,2,2,2\nS,garnet,0,0,1,0\nS,quartz,0,0,x,1\n")
+    (tmp_path / "a.csv").write_text(AREAS)
+    code, _, err = egbm(_stats(tmp_path / "t.csv", tmp_path / "a.csv", tmp_path / "out"))
+    assert code == 2
+    line = _one_error_line(err, "stats")
+    for words in ("zero length", "unknown mineral", "parse", "--skip-bad-lines"):
+        assert words in line
+    config = tmp_path / "c.yaml"
+    text = CONFIG.read_text()
+    assert "  damping: 0.7 " in text and "  packing: 11 " in text
+    config.write_text(text.replace("  damping: 0.7 ", "  damping: high ", 1)
+                      .replace("  packing: 11 ", "  packing: 1.5 ", 1))
+    code, _, err = egbm(["config", "check", config])
+    assert code == 2
+    line = _one_error_line(err, "config")  # two schema errors, each once, on one line
+    assert "invalid configuration" in line and "dem.damping" in line and "seeds.packing" in line

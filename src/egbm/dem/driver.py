@@ -349,6 +349,9 @@ def write_run(out_dir, result: RunResult, circle_list: list[dict]) -> None:
     final_state.npz (docs/run-format.md), each atomically."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    # a rerun over a finished run drops the old completion marker first, so that a job killed
+    # among the writes leaves no summary.json beside a mix of old and new files
+    (out / "summary.json").unlink(missing_ok=True)
     sim = result.simulation
     write_csv(out / "history.csv", result.history)
     write_csv(out / "cracks.csv", result.cracks)

@@ -90,13 +90,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="egbm")
     register(parser.add_subparsers(dest="command"))
     args = parser.parse_args(argv)
-    from egbm.diagnostics import set_command
+    from egbm.diagnostics import one_line, set_command
 
     set_command(args.command)
     try:
         return int(args.func(args) or 0)
     except (ValueError, FileNotFoundError) as exc:
-        print(f"egbm {args.command}: error: {exc}", file=sys.stderr)
+        print(f"egbm {args.command}: error: {one_line(exc)}", file=sys.stderr)
         return 2
 
 

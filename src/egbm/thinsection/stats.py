@@ -318,6 +318,10 @@ def microcrack_statistics(*, traces_path, out_dir, areas_path=None, areas_raster
                 sub["orientation_deg"].to_numpy(), sub["length_m"].to_numpy(), block, name)
 
     out_dir.mkdir(parents=True, exist_ok=True)
+    # everything is computed; a rerun over a finished folder drops the old completion marker
+    # before the first write, so that a job killed among the writes leaves no stats.json
+    # beside a mix of old and new files
+    (out_dir / "stats.json").unlink(missing_ok=True)
     io.write_csv(out_dir / "table2.csv", table2(result))
     io.write_csv(out_dir / "traces.csv", trace_table(checked))
     for file_name, fig in drawn.items():
