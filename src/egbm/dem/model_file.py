@@ -421,6 +421,7 @@ def check_initial_overlaps(pos: np.ndarray, radius: np.ndarray, *, where: str = 
     else:
         what = f"are {dist[k]:.4g} m apart"
     _fail(where, f"particles {a} and {b} {what}: overlap {radius[a] + radius[b] - dist[k]:.4g} m "
-                 f"= {ratio[k]:.3g} x the smaller radius ({bad.size} pairs over the bound); "
+                 f"= {ratio[k]:.3g} x the smaller radius ({bad.size} "
+                 f"pair{'s' if bad.size != 1 else ''} over the bound); "
                  f"expected an initial overlap of at most {limit:g} x the smaller radius "
                  "(docs/model-format.md)")
