@@ -67,3 +67,11 @@ def test_scb_runs_take_the_circle_settings(workdir):
     assert command, result.stdout[-3000:]
     assert "--circle-diameter-mm 2.0" in command[0]
     assert "--circle-columns-mm 0 " in command[0] and "--no-support-columns" in command[0]
+
+
+def test_config_overlay_with_a_repeated_key_stops_before_any_job(workdir):
+    overlay = workdir / "config" / "overlay.yaml"
+    overlay.write_text("dem:\n  damping: 0.7\nscb:\n  span_mm: 30\ndem:\n  damping: 0.5\n")
+    result = snakemake(workdir, "-n", "-c1", "--configfile", "config/overlay.yaml")
+    assert result.returncode != 0
+    assert "overlay.yaml: duplicate key 'dem' on lines 1 and 5" in result.stdout + result.stderr
