@@ -242,12 +242,13 @@ def test_repeated_yaml_key_is_refused_in_config_and_overlay(tmp_path, text, word
     assert egbm(["config", "check", CONFIG, profile])[0] == 0  # the shipped files have none
 
 
-@pytest.mark.parametrize(("row", "line", "fields"), [
-    ("EGBM-1\timage\tgranite-1\t32\t55\t0\t\textra", 2, 8),
-    ("EGBM-9\timage\tgranite-1\t32\t55\t0\tVGBM-1\t1\t2", 4, 9),
-])
-def test_sheet_row_with_too_many_fields_names_line_and_columns(tmp_path, row, line, fields):
+@pytest.mark.parametrize(("extra", "line"), [(["extra"], 2), (["1", "2"], 4)])
+def test_sheet_row_with_too_many_fields_names_line_and_columns(tmp_path, extra, line):
     rows = (CONFIG.parent / "specimens.tsv").read_text().splitlines()
+    header = rows[0].split("\t")
+    row = "\t".join(["EGBM-9", "image", "granite-1", "32", "55", "0", ""]
+                    + [""] * (len(header) - 7) + extra)
+    fields = len(header) + len(extra)
     sheet = tmp_path / "specimens.tsv"
     # a comment line before the row: the line number is the file's, comments included
     body = [rows[0], row, *rows[1:3]] if line == 2 else [rows[0], "# a comment", rows[1], row]
@@ -255,8 +256,8 @@ def test_sheet_row_with_too_many_fields_names_line_and_columns(tmp_path, row, li
     code, _, err = egbm(["config", "check", CONFIG, "--specimens", sheet])
     assert code == 2
     msg = _one_error_line(err, "config")
-    assert f"{sheet}: line {line}: {fields} fields, expected 7 (id, kind, photo, centre_x_mm, " \
-           "centre_y_mm, rotation_deg, voronoi)" in msg
+    assert f"{sheet}: line {line}: {fields} fields, expected {len(header)} " \
+           f"({', '.join(header)})" in msg
 
 
 # ------------------------------------------------------------------------- model files
