@@ -1,4 +1,4 @@
-"""The shared shapefile layout (egbm.shapefile) on small hand-built files."""
+"""The shared shapefile access (egbm.shapefile, through pyshp) on small hand-built files."""
 
 import struct
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from egbm.imaging.shapefile import read_polygon_shapefile
-from egbm.shapefile import read_dbf_rows, read_shp_records, record_parts
+from egbm.shapefile import read_dbf_records, read_shp_records
 from egbm.thinsection.shapefile import read_dbf, read_polylines
 
 
@@ -48,7 +48,7 @@ def test_records_and_parts_of_a_polyline_file(tmp_path):
     shape_type, records = read_shp_records(path)
     assert shape_type == 3
     assert [r.number for r in records] == [1, 2]
-    parts = record_parts(records[0].content)
+    parts = records[0].parts
     assert [p.shape for p in parts] == [(2, 2), (3, 2)]
     np.testing.assert_array_equal(parts[1], [[5, 5], [6, 7], [8, 9]])
     assert [len(s) for s in read_polylines(path)] == [2, 1]
@@ -67,10 +67,10 @@ def test_bad_header_names_the_file_in_both_readers(tmp_path):
         read_shp_records(short)
 
 
-def test_truncated_record_names_the_record(tmp_path):
+def test_truncated_file_names_the_file(tmp_path):
     path = tmp_path / "cut.shp"
     path.write_bytes(_shp([_polyline_record(1, [[(0, 0), (1, 1)]])])[:-8])
-    with pytest.raises(ValueError, match=r"cut\.shp: record 1 truncated"):
+    with pytest.raises(ValueError, match=r"cut\.shp: truncated shapefile .*expected the length"):
         read_shp_records(path)
 
 
@@ -86,21 +86,23 @@ def test_dbf_rows_keep_deleted_places_and_read_the_cpg_encoding(tmp_path):
     fields = [("mineral", "C", 10, 0), ("n", "N", 6, 0), ("w", "N", 8, 2)]
     rows = [(False, ["quartz", "3", "1.50"]), (True, ["gone", "1", "0"]), (False, ["bïotite", "", ""])]
     path.write_bytes(_dbf(fields, rows))
-    columns, texts = read_dbf_rows(path)
-    assert [(c.name, c.type, c.length, c.decimals) for c in columns] == fields
-    assert texts == [["quartz", "3", "1.50"], None, ["bïotite", "", ""]]  # latin-1 without .cpg
-    # the trace reader keeps the deleted row in place (None) and reads text as UTF-8
+    records = read_dbf_records(path, default_encoding="latin-1")
+    assert records == [{"mineral": "quartz", "n": 3, "w": 1.5}, None,
+                       {"mineral": "bïotite", "n": None, "w": None}]
+    # the trace reader keeps the deleted row in place (None), reads text as UTF-8 without a
+    # .cpg and gives blank text as None
     assert read_dbf(path)[0] == {"mineral": "quartz", "n": 3, "w": 1.5}
     assert read_dbf(path)[1] is None
-    (tmp_path / "attrs.cpg").write_text("UTF-8")
-    assert read_dbf_rows(path)[1][2][0] == "b\ufffdotite"  # latin-1 bytes read as UTF-8
+    assert read_dbf(path)[2]["mineral"] == "b\ufffdotite"  # latin-1 bytes read as UTF-8
+    (tmp_path / "attrs.cpg").write_text("ISO-8859-1")
+    assert read_dbf(path)[2] == {"mineral": "bïotite", "n": None, "w": None}
 
 
 def test_truncated_dbf_names_the_file(tmp_path):
     path = tmp_path / "attrs.dbf"
     path.write_bytes(_dbf([("n", "N", 6, 0)], [(False, ["1"]), (False, ["2"])])[:-5])
-    with pytest.raises(ValueError, match=r"attrs\.dbf: truncated dBASE records; expected 2 records"):
-        read_dbf_rows(path)
+    with pytest.raises(ValueError, match=r"attrs\.dbf: truncated dBASE table"):
+        read_dbf_records(path)
     path.write_bytes(b"\x03" * 10)
     with pytest.raises(ValueError, match=r"attrs\.dbf: truncated dBASE header"):
         read_dbf(path)

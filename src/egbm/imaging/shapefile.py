@@ -1,7 +1,9 @@
-"""A small reader for polygon shapefiles (.shp + .dbf), enough for grain maps such as polylx's.
+"""Polygon shapefiles (.shp + .dbf) as shapely geometries, for grain maps such as polylx's.
 
-Only shape types 5 (Polygon), 15 (PolygonZ) and 25 (PolygonM) are read; Z and M values are
-ignored. Attributes come from the dBASE table beside the .shp file.
+pyshp reads the files (:mod:`egbm.shapefile`); this module accepts shape types 5 (Polygon),
+15 (PolygonZ) and 25 (PolygonM) only, ignores Z and M values, and assembles each record's
+rings into a Polygon or MultiPolygon. Attributes come from the dBASE table beside the .shp file
+(text in the .cpg's encoding, else latin-1).
 """
 
 from __future__ import annotations
@@ -12,25 +14,14 @@ from pathlib import Path
 import numpy as np
 import shapely
 
-from egbm.shapefile import DbfField, read_dbf_rows, read_shp_records, record_parts
+from egbm.shapefile import read_dbf_records, read_shp_records
 
 _POLYGON_TYPES = {5, 15, 25}
 
 
-def _dbf_value(field: DbfField, text: str):
-    if field.type in "NF":
-        return (float(text) if field.decimals or "." in text else int(text)) if text else None
-    return text
-
-
 def _read_dbf(path: Path) -> list[dict]:
     """Live records of the dBASE table (deleted ones left out), text in the .cpg's encoding."""
-    fields, rows = read_dbf_rows(path)
-    return [
-        {f.name: _dbf_value(f, text) for f, text in zip(fields, texts)}
-        for texts in rows
-        if texts is not None
-    ]
+    return [rec for rec in read_dbf_records(path, default_encoding="latin-1") if rec is not None]
 
 
 def _assemble(rings: list[np.ndarray], where: str):
@@ -90,8 +81,7 @@ def read_polygon_shapefile(path: str | os.PathLike) -> tuple[list, list[dict]]:
                 f"{shp}: record {record.number} has shape type {record.shape_type}; "
                 "expected a polygon"
             )
-        rings = record_parts(record.content)
-        geometries.append(_assemble(rings, f"{shp} record {record.number}"))
+        geometries.append(_assemble(record.parts, f"{shp} record {record.number}"))
     dbf = shp.with_suffix(".dbf")
     records = _read_dbf(dbf) if dbf.is_file() else [{} for _ in geometries]
     if len(records) != len(geometries):

@@ -1,9 +1,8 @@
-"""A minimal reader of ESRI polyline shapefiles (.shp + .dbf), enough for trace files.
+"""Traces from ESRI polyline shapefiles (.shp + .dbf).
 
-Only what traces need: PolyLine (3), PolyLineZ (13) and PolyLineM (23) records, X/Y only, and
-the dBASE attribute table. It avoids a dependency for one optional input format; anything
-else (points, polygons, compressed or encrypted variants) is refused with a clear message.
-Layout: ESRI Shapefile Technical Description (1998).
+pyshp reads the files (:mod:`egbm.shapefile`); traces accept PolyLine (3), PolyLineZ (13) and
+PolyLineM (23) records, X/Y only, and the dBASE attribute table (text in the .cpg's encoding,
+else UTF-8). Any other shape type (points, polygons) is refused with a clear message.
 """
 
 from __future__ import annotations
@@ -12,29 +11,20 @@ from pathlib import Path
 
 import numpy as np
 
-from egbm.shapefile import read_dbf_rows, read_shp_records, record_parts
+from egbm.shapefile import read_dbf_records, read_shp_records
 from egbm.thinsection.traces import MINERAL_PROPERTIES, Problem, _feature_rows, _rows_to_table
 
 POLYLINE_TYPES = {3: "PolyLine", 13: "PolyLineZ", 23: "PolyLineM"}
 
 
-def _dbf_value(ftype: str, text: str):
-    """A numeric field as int or float (None if unreadable), any other as text; blank is None."""
-    if ftype in "NF" and text:
-        try:
-            return float(text) if any(c in text for c in ".eE") else int(text)
-        except ValueError:
-            return None
-    return text or None
-
-
 def read_dbf(path) -> list[dict]:
-    """Records of a dBASE III table as dicts of stripped strings / numbers (deleted ones None)."""
-    fields, rows = read_dbf_rows(path, encoding="utf-8")
+    """Records of a dBASE III table as dicts of stripped strings / numbers (deleted ones None).
+
+    Blank text is None, as a blank number is.
+    """
     return [
-        None if texts is None
-        else {f.name: _dbf_value(f.type, text) for f, text in zip(fields, texts)}
-        for texts in rows
+        None if rec is None else {k: (None if v == "" else v) for k, v in rec.items()}
+        for rec in read_dbf_records(path, default_encoding="utf-8")
     ]
 
 
@@ -44,7 +34,7 @@ def read_polylines(path) -> list[list[np.ndarray] | None]:
     if shape_type not in POLYLINE_TYPES:
         raise ValueError(f"{path}: shape type {shape_type}; traces need a polyline shapefile "
                          f"(types {sorted(POLYLINE_TYPES)})")
-    return [None if r.shape_type == 0 else record_parts(r.content) for r in records]
+    return [None if r.shape_type == 0 else r.parts for r in records]
 
 
 def read_traces_shapefile(path, *, scale_m: float, mineral: str | None = None,
