@@ -147,7 +147,7 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
                    damping_memory_transits=0.0, mass_scaling_quantile=None, max_steps=10_000_000,
                    record_every=200, circles=True, checkpoint_dir=None, checkpoint_every=20_000,
                    progress_every_s=10.0, out_dir=None, specimen=None,
-                   quasi_static_tolerance=0.02) -> RunResult:
+                   quasi_static_tolerance=0.02, observers=()) -> RunResult:
     """Run ``experiment`` on ``model`` until its stop rule fires or ``max_steps``.
 
     Parameters
@@ -177,6 +177,9 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
         Specimen id for the summary (default: the model's).
     quasi_static_tolerance : float
         Relative load/support-sum difference at the peak accepted as quasi-static.
+    observers : sequence
+        Read-only observers (snapshots, a progress bar; :mod:`egbm.dem.observers`), called at
+        every record and once at the end, before summary.json is written.
 
     Returns
     -------
@@ -252,6 +255,8 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
             circle_rows.append({"step": sim.step, "time_s": sim.time, "circle": k,
                                 "sxx_Pa": s[0], "syy_Pa": s[1], "sxy_Pa": s[2]})
         stop_reason = experiment.stop(history)
+        for observer in observers:
+            observer.on_record(sim, history)
         now = time.perf_counter()
         if now - last_progress >= progress_every_s:
             rate = (sim.step - steps_at_start) / (now - t_start)
@@ -296,6 +301,8 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
     if hasattr(experiment, "summarise") and len(hist):
         summary.update(experiment.summarise(hist, sim))
     result = RunResult(hist, crack_df, circ_df, summary, sim)
+    for observer in observers:
+        observer.on_finish(out_dir)
     if out_dir is not None:
         write_run(out_dir, result, circle_list)
     if ck_path is not None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 from pathlib import Path
 
 logger = logging.getLogger(__name__)
@@ -64,6 +65,11 @@ def _register_simulate(subparsers) -> None:
     p.add_argument("--quasi-static-tolerance", type=float, default=0.02,
                    help="accepted |P - sum of supports| / P at the peak")
     p.add_argument("--no-circles", action="store_true", help="skip measurement circles")
+    p.add_argument("--snapshot-every", type=int, default=0, metavar="N",
+                   help="keep the particle and contact state every N records in snapshots.npz "
+                        "(for `egbm export-vtk`; 0, the default: none)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar even on a terminal (periodic log lines instead)")
     p.set_defaults(func=simulate_main)
 
 
@@ -86,9 +92,19 @@ def experiment_from_args(args):
 def simulate_main(args: argparse.Namespace) -> int:
     from egbm.dem.driver import run_simulation
     from egbm.dem.model_file import load_model
+    from egbm.dem.observers import ProgressBar, SnapshotRecorder, wants_progress_bar
 
     model = load_model(args.model)
     experiment = experiment_from_args(args)
+    observers = []
+    if args.snapshot_every < 0:
+        raise ValueError(f"--snapshot-every {args.snapshot_every}; expected 0 (off) or a "
+                         "whole number of records")
+    if args.snapshot_every:
+        observers.append(SnapshotRecorder(args.snapshot_every))
+    bar = not args.no_progress and wants_progress_bar()
+    if bar:
+        observers.append(ProgressBar(args.max_steps, label=Path(args.out).name))
     ck = args.checkpoint_dir or str(Path(args.out).with_name(Path(args.out).name + ".checkpoint"))
     result = run_simulation(model, experiment, dt_safety=args.dt_safety, damping=args.damping,
                             density_scale=args.density_scale,
@@ -96,7 +112,9 @@ def simulate_main(args: argparse.Namespace) -> int:
                             mass_scaling_quantile=args.mass_scaling_quantile, max_steps=args.max_steps,
                             record_every=args.record_every, circles=not args.no_circles,
                             checkpoint_dir=ck, checkpoint_every=args.checkpoint_every,
-                            out_dir=args.out, quasi_static_tolerance=args.quasi_static_tolerance)
+                            out_dir=args.out, quasi_static_tolerance=args.quasi_static_tolerance,
+                            observers=observers,
+                            progress_every_s=math.inf if bar else 10.0)
     s = result.summary
     qs = s.get("quasi_static") or {}
     logger.info("%s: peak %.4g N at %.4g mm, %d steps, %.1f s, stop %s, quasi-static diff %s, "
