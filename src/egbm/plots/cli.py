@@ -37,6 +37,16 @@ def _single_run(sub, name: str, help: str):
     return p
 
 
+def _movie(args) -> int:
+    from egbm.plots.movie import crack_movie
+
+    if args.model is None:
+        raise ValueError("egbm plot movie: --model is required (the model file the run used)")
+    crack_movie(args.run_dir, args.model, args.out, frames=args.frames, fps=args.fps,
+                zoom=_zoom(args), label=args.labels[0] if args.labels else args.label)
+    return 0
+
+
 def _from_table(sub, name: str, draw, help: str, table_help: str) -> None:
     """A figure drawn from one CSV table: ``draw(table, out)``."""
     p = sub.add_parser(name, help=help)
@@ -86,6 +96,13 @@ def register(subparsers) -> None:
             or 0
         )
     )
+
+    p = _single_run(sub, "movie", help="crack-growth GIF of one run (cracks by type, load inset)")
+    p.add_argument("--frames", type=int, default=48, help="records shown at most (48)")
+    p.add_argument("--fps", type=float, default=8.0, help="frames per second (8)")
+    _view(p)
+    p.add_argument("--out", required=True, help="GIF to write")
+    p.set_defaults(func=_movie)
 
     _from_table(
         sub, "fig15", F.fig15_crack_type_shares,

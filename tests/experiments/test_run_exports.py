@@ -1,4 +1,4 @@
-"""Snapshots of a tiny SCB run, exported to VTK and read back with meshio."""
+"""Snapshots of a tiny SCB run, exported to VTK (read back with meshio) and as a crack movie."""
 
 import json
 
@@ -118,3 +118,41 @@ def test_export_cli_writes_the_pvd(small_model_path, run_with_snapshots, tmp_pat
     assert (out / "run.pvd").read_text().count("<DataSet") == 3 * len(
         read_snapshots(run_with_snapshots / "snapshots.npz")["step"])
     assert json.loads((run_with_snapshots / "summary.json").read_text())["steps"] > 0
+
+
+def test_crack_movie_shows_the_cracks_as_they_appear(small_model_path, run_with_snapshots,
+                                                      tmp_path):
+    import imageio.v3 as iio
+
+    from egbm.plots.movie import crack_movie, frame_records
+
+    out = tmp_path / "movie.gif"
+    assert main(["plot", "movie", str(run_with_snapshots), "--model", str(small_model_path),
+                 "--frames", "6", "--out", str(out)]) == 0
+    frames = iio.imread(out, index=None)
+    assert frames.shape[0] == 6
+    history = pd.read_csv(run_with_snapshots / "history.csv")
+    cracks = pd.read_csv(run_with_snapshots / "cracks.csv")
+    shown = history["step"].to_numpy()[frame_records(len(history), 6)]
+    assert shown[0] < cracks["step"].min() <= shown[-1]  # no crack at first, some at the end
+    red = np.array([0xd6, 0x27, 0x28])  # intragranular tensile, as in Figure 14
+    blue = np.array([0x1f, 0x4f, 0xd6])  # intergranular shear
+    green = np.array([0x2c, 0xa0, 0x2c])  # intergranular tensile
+
+    def typed_pixels(img):
+        return sum(int(np.all(np.abs(img.astype(int) - c) < 24, axis=-1).sum())
+                   for c in (red, blue, green))
+
+    # the legend carries these colours in every frame; the cracks add to them as they appear
+    assert typed_pixels(frames[-1]) > typed_pixels(frames[0])
+    info = crack_movie(run_with_snapshots, small_model_path, tmp_path / "m2.gif", frames=3)
+    assert info["frames"] == 3 and info["cracks"] == len(cracks)
+
+
+def test_frame_records_are_even_and_bounded():
+    from egbm.plots.movie import frame_records
+
+    np.testing.assert_array_equal(frame_records(10, 4), [0, 3, 6, 9])
+    np.testing.assert_array_equal(frame_records(3, 48), [0, 1, 2])
+    with pytest.raises(ValueError, match="no records"):
+        frame_records(0, 5)

@@ -1,0 +1,94 @@
+"""A crack-growth movie of one SCB run (animated GIF), from its model file and run files.
+
+Each frame shows the model's minerals, the cracks of cracks.csv up to the frame's step coloured
+by type (as Figure 14), and an inset of the load-displacement curve of history.csv with a
+marker at the frame's record. No snapshots are needed: the particles are drawn where the model
+file puts them (the displacements before failure are micrometres, far below a pixel).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import imageio.v3 as iio
+import matplotlib.pyplot as plt
+import numpy as np
+
+from egbm.io import atomic_path
+from egbm.plots.figures import _Panel
+from egbm.plots.style import (
+    MM,
+    apply_style,
+    crack_type_legend,
+    default_window,
+    draw_cracks_by_type,
+)
+
+
+def frame_records(n_records: int, n_frames: int) -> np.ndarray:
+    """Indices of the history records shown, evenly spaced, always the first and the last."""
+    if n_records < 1:
+        raise ValueError("history.csv has no records; expected at least one")
+    n = max(1, min(int(n_frames), n_records))
+    return np.unique(np.round(np.linspace(0, n_records - 1, n)).astype(int))
+
+
+def crack_movie(run_dir, model_path, out, *, frames: int = 48, fps: float = 8.0,
+                hold_s: float = 1.5, zoom: float | None = 0.6, dpi: int = 90,
+                label: str | None = None) -> dict:
+    """Write the crack-growth GIF of a run and return ``frames``, ``bytes``, ``cracks``.
+
+    Parameters
+    ----------
+    run_dir, model_path : path
+        The run directory (docs/run-format.md) and the model file it used.
+    out : path
+        The .gif to write (atomically).
+    frames : int
+        Records shown at most (evenly spaced over the run).
+    fps : float
+        Frames per second; the last frame is held ``hold_s`` seconds.
+    zoom : float or None
+        Window half width as a fraction of the radius (Figure 14's 0.6), None: whole specimen.
+    dpi : int
+        Resolution of the 6.4 x 4 in frame.
+    """
+    if fps <= 0:
+        raise ValueError(f"movie fps {fps}; expected a positive number")
+    apply_style()
+    panel = _Panel(run_dir, model_path, label)
+    history = panel.run.history
+    cracks = panel.cracks
+    shown = frame_records(len(history), frames)
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=dpi, layout="constrained")
+    panel.base(ax, default_window(panel.geo, zoom), background=True)
+    crack_type_legend(fig, loc="outside lower center", ncol=4, fontsize=7)
+    inset = ax.inset_axes((0.0, 0.68, 0.3, 0.3))
+    disp_mm = history["disp_m"].to_numpy(float) * MM
+    load_kn = history["load_N"].to_numpy(float) * 1e-3
+    inset.plot(disp_mm, load_kn, color="0.3", lw=1.0)
+    (marker,) = inset.plot([], [], "o", color="#d62728", ms=4)
+    inset.set_xlabel("displacement [mm]", fontsize=6, labelpad=1)
+    inset.set_ylabel("load [kN]", fontsize=6, labelpad=1)
+    inset.tick_params(labelsize=5, pad=1)
+    inset.patch.set_alpha(0.8)
+    title = ax.set_title("")
+    crack_steps = cracks["step"].to_numpy(np.int64) if len(cracks) else np.zeros(0, np.int64)
+    steps = history["step"].to_numpy(np.int64)
+    images, drawn_to = [], -1
+    for k in shown:
+        new = (crack_steps > drawn_to) & (crack_steps <= steps[k])
+        draw_cracks_by_type(ax, cracks[new], linewidth=1.2)
+        drawn_to = int(steps[k])
+        marker.set_data([disp_mm[k]], [load_kn[k]])
+        title.set_text(f"{panel.label}: step {steps[k]:,}, {int((crack_steps <= steps[k]).sum())} "
+                       f"cracks, {load_kn[k]:.3g} kN")
+        fig.canvas.draw()
+        images.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+    plt.close(fig)
+    durations = [1000.0 / fps] * len(images)
+    durations[-1] += 1000.0 * hold_s
+    out = Path(out)
+    with atomic_path(out) as tmp:
+        iio.imwrite(tmp, np.stack(images), extension=".gif", duration=durations, loop=0)
+    return {"frames": len(images), "bytes": out.stat().st_size, "cracks": int(len(cracks))}
