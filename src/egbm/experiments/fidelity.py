@@ -584,26 +584,29 @@ def pareto_figure(table: pd.DataFrame, out: str | Path, *, tolerance: float = 0.
     """Cost (particle-steps, which the machine's load does not move) against |K_IC error| per
     specimen: one marker per setting (colour = knob), references as open markers, the Pareto
     front as a step line, the tolerance line dashed."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import seaborn as sns
 
+    from egbm.plots.theme import use_theme
+
+    use_theme()
     specimens = list(dict.fromkeys(table["specimen"]))
     ncols = min(3, len(specimens))
     nrows = math.ceil(len(specimens) / ncols)
     fig, axes = plt.subplots(nrows, ncols, figsize=(6.0 * ncols + 1.8, 4.8 * nrows),
                              squeeze=False, sharey=True)
     flat = axes.ravel()
-    colours = dict(zip(KNOB_LABELS, plt.cm.tab10.colors, strict=False))
+    colours = dict(zip(KNOB_LABELS, sns.color_palette("colorblind", len(KNOB_LABELS)), strict=True))
     for ax, specimen in zip(flat, specimens, strict=False):
         t = table[(table["specimen"] == specimen) & ~table["is_reference"]]
         # one marker per distinct run (the base appears under every knob)
         t = t.drop_duplicates(["knob", "run_id"])
         err = 100 * t["abs_k_ic_rel_err"]
         for knob, g in t.groupby("knob", sort=False):
-            ax.scatter(g["particle_steps"], 100 * g["abs_k_ic_rel_err"], color=colours.get(knob),
-                       label=KNOB_LABELS.get(knob, knob), s=36, zorder=3)
+            sns.scatterplot(x=g["particle_steps"].to_numpy(float),
+                            y=100 * g["abs_k_ic_rel_err"].to_numpy(float),
+                            color=colours.get(knob), label=KNOB_LABELS.get(knob, knob), s=36,
+                            zorder=3, ax=ax)
             for _, r in g.iterrows():
                 ax.annotate(f"{r['value']:g}", (r["particle_steps"], 100 * r["abs_k_ic_rel_err"]),
                             textcoords="offset points", xytext=(4, 3), fontsize=7)

@@ -13,6 +13,9 @@ from matplotlib.colors import ListedColormap  # noqa: E402
 from scipy import stats  # noqa: E402
 
 from egbm.minerals import COLOURS, LABELS, NAMES  # noqa: E402
+from egbm.plots.theme import use_theme  # noqa: E402
+
+use_theme()  # the project's one figure theme (seaborn), before anything is drawn
 
 _LABEL_CMAP = ListedColormap(["#ffffff"] + [COLOURS[NAMES[c]] for c in sorted(NAMES)])
 

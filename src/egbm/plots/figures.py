@@ -15,6 +15,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+import seaborn as sns
 from matplotlib.colors import TwoSlopeNorm
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
@@ -495,12 +496,16 @@ def fig17_toughness(
     apply_style()
     frame = _specimen_order(_table(runs, "runs table"))
     x = np.arange(len(frame))
-    colours = [
-        VGBM_COLOUR if k == "voronoi" else EGBM_COLOUR
-        for k in frame.get("kind", ["image"] * len(frame))
-    ]
+    kinds = frame["kind"] if "kind" in frame else pd.Series("image", index=frame.index)
+    bars = pd.DataFrame({
+        "specimen": frame["specimen"].astype(str).to_numpy(),
+        "k_ic_MPa": frame["k_ic_Pa_sqrt_m"].to_numpy(float) / 1e6,
+        "group": np.where(kinds.to_numpy() == "voronoi", "VGBM", "EGBM"),
+    })
     fig, ax = plt.subplots(figsize=(max(6.0, 0.42 * len(frame) + 1.5), 3.8))
-    ax.bar(x, frame["k_ic_Pa_sqrt_m"] / 1e6, color=colours, width=0.7)
+    sns.barplot(bars, x="specimen", y="k_ic_MPa", hue="group", order=list(bars["specimen"]),
+                palette={"EGBM": EGBM_COLOUR, "VGBM": VGBM_COLOUR}, width=0.7, dodge=False,
+                legend=False, ax=ax)
     ax.axhspan(
         paper_egbm_range[0] / 1e6,
         paper_egbm_range[1] / 1e6,
@@ -520,6 +525,7 @@ def fig17_toughness(
         lab_k_ic / 1e6, color="black", lw=1.0, ls="--", label=f"laboratory {lab_k_ic / 1e6:.3f}"
     )
     ax.set_xticks(x, frame["specimen"], rotation=60, ha="right")
+    ax.set_xlabel("")
     ax.set_ylabel(r"$K_{IC}$ (MPa m$^{0.5}$)")
     ax.set_title("Figure 17: fracture toughness of the EGBMs and VGBMs")
     handles, names = ax.get_legend_handles_labels()
@@ -674,25 +680,17 @@ def fig_group_comparison(runs, stats_table, out) -> None:
         "inter_share": ("Intergranular share (%)", 100),
     }
     fig, axes = plt.subplots(1, len(metrics), figsize=(3.6 * len(metrics), 3.8), squeeze=False)
-    rng = np.random.default_rng(0)  # horizontal jitter only
     for ax, metric in zip(axes.flat, metrics):
         row = st.loc[metric]
         name, scale = labels.get(metric, (metric, 1.0))
-        for pos, (group, colour, suffix) in enumerate(
-            (
-                (row["group_first"], EGBM_COLOUR, "first"),
-                (row["group_second"], VGBM_COLOUR, "second"),
-            )
-        ):
-            vals = frame.loc[frame["kind"] == group, metric].dropna().to_numpy(float) * scale
-            ax.scatter(
-                pos + rng.uniform(-0.12, 0.12, len(vals)),
-                vals,
-                color=colour,
-                alpha=0.7,
-                s=22,
-                zorder=3,
-            )
+        groups = [row["group_first"], row["group_second"]]
+        values = frame.loc[frame["kind"].isin(groups), ["kind", metric]].dropna()
+        values[metric] = values[metric].astype(float) * scale
+        # a swarm places the specimens side by side without random jitter
+        sns.swarmplot(values, x="kind", y=metric, hue="kind", order=groups,
+                      palette={groups[0]: EGBM_COLOUR, groups[1]: VGBM_COLOUR}, alpha=0.8,
+                      size=5, legend=False, ax=ax, zorder=3)
+        for pos, suffix in enumerate(("first", "second")):
             mean = row[f"mean_{suffix}"] * scale
             lo, hi = row[f"ci_low_{suffix}"] * scale, row[f"ci_high_{suffix}"] * scale
             ax.errorbar(
@@ -712,6 +710,7 @@ def fig_group_comparison(runs, stats_table, out) -> None:
             ],
         )
         ax.set_xlim(-0.5, 1.7)
+        ax.set_xlabel("")
         ax.set_ylabel(name)
         ax.set_title(
             f"Mann-Whitney U = {row['mannwhitney_u']:.0f}, p = {row['p_value']:.3g}", fontsize=9

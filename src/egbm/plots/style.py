@@ -7,7 +7,6 @@ from collections.abc import Sequence
 import matplotlib
 
 matplotlib.use("Agg", force=False)
-import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.collections import EllipseCollection, LineCollection  # noqa: E402
@@ -17,6 +16,7 @@ from matplotlib.patches import Polygon  # noqa: E402
 from egbm.analysis.cracks import CRACK_TYPE_LABELS, CRACK_TYPES  # noqa: E402
 from egbm.analysis.runio import ModelInfo, ScbGeometry  # noqa: E402
 from egbm.minerals import COLOURS, NAMES  # noqa: E402
+from egbm.plots.theme import use_theme  # noqa: E402
 
 #: crack-type colours as in the paper's Figures 14 and 15: intragranular tensile red,
 #: intergranular tensile green, intergranular shear blue; intragranular shear (rare) black
@@ -37,19 +37,8 @@ MM = 1e3
 
 
 def apply_style() -> None:
-    """A clean, readable default look for every figure."""
-    plt.rcParams.update(
-        {
-            "font.size": 9,
-            "axes.titlesize": 10,
-            "axes.labelsize": 9,
-            "legend.fontsize": 8,
-            "axes.spines.top": False,
-            "axes.spines.right": False,
-            "figure.dpi": 100,
-            "savefig.dpi": 150,
-        }
-    )
+    """The project's one figure theme (seaborn ``ticks``; :func:`egbm.plots.theme.use_theme`)."""
+    use_theme()
 
 
 def outline_xy(geo: ScbGeometry, notch_width: float, n: int = 200) -> np.ndarray:

@@ -8,6 +8,9 @@ import numpy as np
 
 from egbm.io import save_figure
 from egbm.minerals import COLOURS, LABELS, NAMES
+from egbm.plots.theme import use_theme
+
+use_theme()  # the project's one figure theme (seaborn), before anything is drawn
 
 MODEL_SJOINT = 2
 

@@ -9,7 +9,10 @@ import numpy as np
 
 from egbm.io import save_figure
 from egbm.minerals import COLOURS, LABELS, NAMES
+from egbm.plots.theme import use_theme
 from egbm.synth.photo import load_truth
+
+use_theme()  # the project's one figure theme (seaborn), before anything is drawn
 
 
 def _hex_rgb(h: str) -> tuple[float, float, float]:

@@ -6,7 +6,10 @@ import numpy as np
 from scipy import stats
 
 from egbm import minerals
+from egbm.plots.theme import use_theme
 from egbm.thinsection.orientation import centre_on
+
+use_theme()  # the project's one figure theme (seaborn), before anything is drawn
 
 
 def figure7(lengths_m, angles_deg, block: dict, mineral: str):
