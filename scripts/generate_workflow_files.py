@@ -1,0 +1,206 @@
+"""Write the files derived from the schemas and the lock, or check that they are current.
+
+- ``config/README.md``: every config key (from workflow/schemas/config.schema.yaml, its
+  description, else the comment beside the key in config/config.yaml) and every column of the
+  specimen sheet (workflow/schemas/specimens.schema.yaml), with type, bounds and default;
+- ``workflow/envs/egbm.yaml``: the conda environment for ``snakemake --sdm conda``: Python 3.11
+  and pip, then exactly the versions of environment.lock (without hashes, which conda's pip
+  step cannot mix with the local package) and egbm itself from the checkout.
+
+Usage: ``python scripts/generate_workflow_files.py`` (write) or ``--check`` (exit 1 and name
+the stale files). tests/workflow/test_generated_files.py runs the check.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG_SCHEMA = ROOT / "workflow/schemas/config.schema.yaml"
+SHEET_SCHEMA = ROOT / "workflow/schemas/specimens.schema.yaml"
+CONFIG = ROOT / "config/config.yaml"
+LOCK = ROOT / "environment.lock"
+CONFIG_README = ROOT / "config/README.md"
+CONDA_ENV = ROOT / "workflow/envs/egbm.yaml"
+KEY_LINE = re.compile(r"^(\s*)([A-Za-z0-9_.-]+):(.*?)(?:\s+#\s*(.*))?$")
+
+
+def config_comments(text: str) -> dict[str, str]:
+    """Dotted key -> the comment written beside it in config.yaml (block-style keys only)."""
+    stack: list[tuple[int, str]] = []
+    out = {}
+    for line in text.splitlines():
+        if not line.strip() or line.lstrip().startswith(("#", "-")):
+            continue
+        m = KEY_LINE.match(line)
+        if not m:
+            continue
+        indent, key, _value, comment = len(m.group(1)), m.group(2), m.group(3), m.group(4)
+        while stack and stack[-1][0] >= indent:
+            stack.pop()
+        stack.append((indent, key))
+        if comment:
+            # tracker references in comments are history, not documentation
+            out[".".join(k for _, k in stack)] = re.sub(r"\s*\(issue \d+\)", "",
+                                                        comment).strip()
+    return out
+
+
+def _resolve(node: dict, defs: dict) -> dict:
+    """Merge a ``$ref`` to ``#/$defs/...`` into the node (the node's own keys win)."""
+    if "$ref" in node:
+        target = defs[node["$ref"].split("/")[-1]]
+        node = {**_resolve(target, defs), **{k: v for k, v in node.items() if k != "$ref"}}
+    return node
+
+
+def _type_text(node: dict) -> str:
+    if "enum" in node:
+        return "one of " + ", ".join(f"`{v}`" for v in node["enum"])
+    kind = node.get("type", "object" if "properties" in node else "any")
+    kind = " or ".join(kind) if isinstance(kind, list) else kind
+    if kind == "array" and isinstance(node.get("items"), dict) and "type" in node["items"]:
+        kind = f"array of {node['items']['type']}"
+    bounds = []
+    for key, sign in (("minimum", ">="), ("exclusiveMinimum", ">"), ("maximum", "<="),
+                      ("exclusiveMaximum", "<")):
+        if key in node:
+            bounds.append(f"{sign} {node[key]}")
+    return kind + (f" ({', '.join(bounds)})" if bounds else "")
+
+
+def _default_text(value) -> str:
+    if value is None:
+        return ""
+    text = yaml.safe_dump(value, default_flow_style=True, width=10_000).strip()
+    text = text.removesuffix("...").strip()
+    return f"`{text}`" if len(text) <= 60 else "(see config.yaml)"
+
+
+def _cell(text: str) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def _walk(node, defs, path, config_value, comments, rows):
+    node = _resolve(node, defs)
+    described = node.get("description") or comments.get(".".join(path), "")
+    props = node.get("properties")
+    if path:
+        leaf = not props
+        default = _default_text(config_value) if leaf else ""
+        rows.append((".".join(path), _type_text(node), default, described))
+    for key, child in (props or {}).items():
+        value = config_value.get(key) if isinstance(config_value, dict) else None
+        _walk(child, defs, [*path, key], value, comments, rows)
+    named = node.get("additionalProperties")
+    if isinstance(named, dict) and not props:  # a map of user-chosen names (photos, ...)
+        example = next(iter(config_value.values()), None) if isinstance(config_value, dict) \
+            else None
+        _walk(named, defs, [*path, "<name>"], example, comments, rows)
+
+
+def config_readme() -> str:
+    schema = yaml.safe_load(CONFIG_SCHEMA.read_text())
+    sheet = yaml.safe_load(SHEET_SCHEMA.read_text())
+    config_text = CONFIG.read_text()
+    config = yaml.safe_load(config_text)
+    comments = config_comments(config_text)
+    rows: list[tuple[str, str, str, str]] = []
+    _walk(schema, schema.get("$defs", {}), [], config, comments, rows)
+    required = set(schema.get("required", []))
+    lines = [
+        "# Configuring the workflow",
+        "",
+        "<!-- Generated by scripts/generate_workflow_files.py from workflow/schemas/*.yaml and",
+        "     config/config.yaml; do not edit by hand (tests/workflow/test_generated_files.py). -->",
+        "",
+        "The workflow reads `config/config.yaml` (validated against",
+        "`workflow/schemas/config.schema.yaml` before any job starts) and the specimen sheet it",
+        "names (`config/specimens.tsv`, validated row by row against",
+        "`workflow/schemas/specimens.schema.yaml`). Units are the paper's (mm, MPa, GPa, deg);",
+        "the code converts them to SI at the edge. A profile under `config/profiles/` overrides",
+        "some keys: `snakemake -c2 --configfile config/profiles/quick.yaml`.",
+        "",
+        f"{schema.get('description', '')}",
+        "",
+        "## Config keys",
+        "",
+        "Top-level sections marked * are required. Default: the value in config/config.yaml.",
+        "",
+        "| key | type | default | description |",
+        "|---|---|---|---|",
+    ]
+    for key, kind, default, text in rows:
+        star = "*" if key in required else ""
+        lines.append(f"| `{key}`{star} | {_cell(kind)} | {_cell(default)} | {_cell(text)} |")
+    lines += [
+        "",
+        "## The specimen sheet (`config/specimens.tsv`)",
+        "",
+        f"{sheet.get('description', '')} Tab-separated, one header row; required columns:",
+        ", ".join(f"`{c}`" for c in sheet.get("required", [])) + ".",
+        "",
+        "| column | type | description |",
+        "|---|---|---|",
+    ]
+    for column, node in sheet["properties"].items():
+        lines.append(f"| `{column}` | {_cell(_type_text(node))} | "
+                     f"{_cell(node.get('description', ''))} |")
+    return "\n".join(lines) + "\n"
+
+
+def conda_env() -> str:
+    pins = re.findall(r"^([A-Za-z0-9_.-]+==[^\s\\;]+)", LOCK.read_text(), re.M)
+    lines = [
+        "# Conda environment of every rule, for `snakemake --sdm conda` (the default stays the",
+        "# .venv of `make venv`). Generated by scripts/generate_workflow_files.py from",
+        "# environment.lock: the same versions, without hashes; egbm itself from the checkout",
+        "# (`../..` is the repository root both from workflow/envs/ and from the copy Snakemake",
+        "# keeps in .snakemake/conda/, so run Snakemake from the repository root).",
+        "channels:",
+        "  - conda-forge",
+        "  - nodefaults",
+        "dependencies:",
+        "  - python=3.11",
+        "  - pip",
+        "  - pip:",
+        *[f"      - {pin}" for pin in pins],
+        "      - --editable ../..",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+TARGETS = {CONFIG_README: config_readme, CONDA_ENV: conda_env}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--check", action="store_true", help="only check; exit 1 if stale")
+    args = parser.parse_args(argv)
+    stale = []
+    for path, make in TARGETS.items():
+        text = make()
+        if path.exists() and path.read_text() == text:
+            continue
+        if args.check:
+            stale.append(str(path.relative_to(ROOT)))
+            continue
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_text(text)
+        tmp.replace(path)
+        print(f"wrote {path.relative_to(ROOT)}")
+    if stale:
+        print("stale: " + ", ".join(stale) + "; run python scripts/generate_workflow_files.py",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
