@@ -196,3 +196,24 @@ rule ablation:
 rule models:
     input:
         [f"results/models/{s}/{v}.npz" for s, v in all_runs()],
+
+
+# Crack-growth movie of any run, on demand: `snakemake results/movies/<specimen>/<variant>.gif`.
+# The Figure 14 runs (dfn-on of every specimen) are part of the study, so the report carries them.
+rule crack_movie:
+    input:
+        summary="results/runs/{specimen}/{variant}/summary.json",
+        model="results/models/{specimen}/{variant}.npz",
+    output:
+        report("results/movies/{specimen}/{variant}.gif", caption="../report/crack_movie.rst",
+               category="Crack-growth movies", subcategory="{variant}", labels={"specimen": "{specimen}"}),
+    log:
+        "logs/movies/{specimen}/{variant}.log",
+    params:
+        run_dir=lambda w, input: os.path.dirname(input.summary),
+    shell:
+        "egbm plot movie {params.run_dir} --model {input.model} --label {wildcards.specimen}"
+        " --out {output} > {log} 2>&1"
+
+
+FIGURES_AND_TABLES += [f"results/movies/{s}/dfn-on.gif" for s in ALL_IDS]
