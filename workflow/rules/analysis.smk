@@ -7,6 +7,8 @@ def run_dir(specimen, variant):
 
 # K_IC, crack initiation threshold, crack counts by type, main crack, first crack, circles of one run.
 rule analyse_run:
+    conda:
+        "../envs/egbm.yaml"
     input:
         summary="results/runs/{specimen}/{variant}/summary.json",
         model="results/models/{specimen}/{variant}.npz",
@@ -45,6 +47,8 @@ def sweep_analyses():
 
 # All per-run results of the main study (16 EGBMs, 3 VGBMs) as one table.
 rule table_runs:
+    conda:
+        "../envs/egbm.yaml"
     input:
         main_analyses(),
     output:
@@ -57,6 +61,8 @@ rule table_runs:
 
 # DFN on vs off (section 5.3): peak-load change and crack-count changes; quartz share in weakened bonds.
 rule table_ablation:
+    conda:
+        "../envs/egbm.yaml"
     input:
         with_dfn=lambda w: [f"results/runs/{s}/dfn-on/analysis.json" for s in ablation_ids()],
         without_dfn=lambda w: [f"results/runs/{s}/dfn-off/analysis.json" for s in ablation_ids()],
@@ -73,6 +79,8 @@ rule table_ablation:
 
 # K_IC and crack counts against the weakening factor alpha_m (beyond the paper).
 rule table_alpha_sweep:
+    conda:
+        "../envs/egbm.yaml"
     input:
         sweep_analyses(),
     output:
@@ -92,6 +100,8 @@ def classify_cut_args():
 
 # Cracking-pattern types (section 5.4) and their sensitivity to the cut-offs.
 rule table_classification:
+    conda:
+        "../envs/egbm.yaml"
     input:
         rules.table_runs.output,
     output:
@@ -112,6 +122,8 @@ rule table_classification:
 
 # EGBM against VGBM as statistics: bootstrap CIs of group means and a rank test.
 rule table_groups:
+    conda:
+        "../envs/egbm.yaml"
     input:
         rules.table_runs.output,
     output:

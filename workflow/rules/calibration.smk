@@ -19,6 +19,8 @@ def _needs_ucs():
 
 
 rule ucs_model:
+    conda:
+        "../envs/egbm.yaml"
     output:
         model="results/ucs/model.npz",
         meta="results/ucs/build.json",
@@ -35,6 +37,8 @@ rule ucs_model:
 
 
 rule simulate_ucs:
+    conda:
+        "../envs/egbm.yaml"
     input:
         model="results/ucs/model.npz",
     output:
@@ -70,6 +74,8 @@ rule ucs:
 
 
 rule calibrate:
+    conda:
+        "../envs/egbm.yaml"
     input:
         model=lambda w: f"results/models/{config['calibration']['specimen']}/dfn-on.npz",
         ucs=lambda w: ["results/ucs/model.npz"] if _needs_ucs() else [],

@@ -30,6 +30,8 @@ def fidelity_runs():
 
 # A packing at one particle size (the particle-size knob); seed and geometry from the config.
 rule fidelity_packing:
+    conda:
+        "../envs/egbm.yaml"
     output:
         "results/fidelity/packings/{tag}.npz",
     log:
@@ -68,6 +70,8 @@ def fidelity_model_args(w, input):
 
 # One specimen's model at one particle size (same build as specimen.smk, other packing).
 rule fidelity_model:
+    conda:
+        "../envs/egbm.yaml"
     input:
         unpack(fidelity_model_inputs),
     output:
@@ -86,6 +90,8 @@ rule fidelity_model:
 
 # One setting of the grid: the base with one knob changed, run and analysed.
 rule fidelity_run:
+    conda:
+        "../envs/egbm.yaml"
     input:
         model=lambda w: f"results/fidelity/models/{w.specimen}/{FIDELITY_GRID[w.run_id][2]}.npz",
     output:
@@ -105,6 +111,8 @@ rule fidelity_run:
 
 # Errors against each knob's reference, the table and the speed-against-error figure.
 rule fidelity_table:
+    conda:
+        "../envs/egbm.yaml"
     input:
         fidelity_runs(),
     output:

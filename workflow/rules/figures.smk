@@ -16,6 +16,8 @@ def dirs(paths):
 
 # Paper Figure 12: load-displacement curve and crack pattern of the calibration specimen.
 rule figure12:
+    conda:
+        "../envs/egbm.yaml"
     input:
         summary=run_dir(CALIBRATION_ID, "dfn-on") + "/summary.json",
         model=f"results/models/{CALIBRATION_ID}/dfn-on.npz",
@@ -32,6 +34,8 @@ rule figure12:
 
 # Paper Figure 14: crack maps of all models, four colours for the four crack types.
 rule figure14:
+    conda:
+        "../envs/egbm.yaml"
     input:
         **runs_and_models(ALL_IDS),
     output:
@@ -48,6 +52,8 @@ rule figure14:
 
 # Paper Figure 15: percentages of the four crack types per model.
 rule figure15:
+    conda:
+        "../envs/egbm.yaml"
     input:
         rules.table_runs.output,
     output:
@@ -60,6 +66,8 @@ rule figure15:
 
 # Paper Figure 16: y-stress along the measurement columns of the calibration specimen.
 rule figure16:
+    conda:
+        "../envs/egbm.yaml"
     input:
         summary=run_dir(CALIBRATION_ID, "dfn-on") + "/summary.json",
         model=f"results/models/{CALIBRATION_ID}/dfn-on.npz",
@@ -76,6 +84,8 @@ rule figure16:
 
 # Paper Figure 17: K_IC of the EGBMs and VGBMs.
 rule figure17:
+    conda:
+        "../envs/egbm.yaml"
     input:
         rules.table_runs.output,
     output:
@@ -88,6 +98,8 @@ rule figure17:
 
 # Paper Figure 18: cracks coinciding with DFN-weakened bonds in a second colour.
 rule figure18:
+    conda:
+        "../envs/egbm.yaml"
     input:
         **runs_and_models(IMAGE_IDS),
     output:
@@ -104,6 +116,8 @@ rule figure18:
 
 # Paper Figure 19: with and without DFN side by side.
 rule figure19:
+    conda:
+        "../envs/egbm.yaml"
     input:
         with_runs=lambda w: [run_dir(s, "dfn-on") + "/summary.json" for s in ablation_ids()],
         without_runs=lambda w: [run_dir(s, "dfn-off") + "/summary.json" for s in ablation_ids()],
@@ -125,6 +139,8 @@ rule figure19:
 
 # Paper Figure 20: normalised K_IC against crack initiation threshold, four types.
 rule figure20:
+    conda:
+        "../envs/egbm.yaml"
     input:
         classes=rules.table_classification.output.classes,
         cuts=rules.table_classification.output.cuts,
@@ -138,6 +154,8 @@ rule figure20:
 
 # K_IC and crack counts against alpha_m (beyond the paper).
 rule figure_alpha_sweep:
+    conda:
+        "../envs/egbm.yaml"
     input:
         rules.table_alpha_sweep.output,
     output:
@@ -150,6 +168,8 @@ rule figure_alpha_sweep:
 
 # EGBM against VGBM with bootstrap intervals.
 rule figure_groups:
+    conda:
+        "../envs/egbm.yaml"
     input:
         table=rules.table_runs.output,
         stats=rules.table_groups.output,
@@ -201,6 +221,8 @@ rule models:
 # Crack-growth movie of any run, on demand: `snakemake results/movies/<specimen>/<variant>.gif`.
 # The Figure 14 runs (dfn-on of every specimen) are part of the study, so the report carries them.
 rule crack_movie:
+    conda:
+        "../envs/egbm.yaml"
     input:
         summary="results/runs/{specimen}/{variant}/summary.json",
         model="results/models/{specimen}/{variant}.npz",

@@ -3,6 +3,8 @@
 
 # Segment one photograph in L*a*b*, enhance it and vectorise its grain fabric.
 rule segment_photo:
+    conda:
+        "../envs/egbm.yaml"
     input:
         photo=lambda w: config["photos"][w.photo]["file"],
     output:
@@ -36,6 +38,8 @@ rule segment_photo:
 
 # Per-mineral grain-size distributions pooled over the photographs (input of the Voronoi GBMs).
 rule pool_grain_sizes:
+    conda:
+        "../envs/egbm.yaml"
     input:
         expand("results/imaging/{photo}/grains.csv", photo=PHOTOS),
     output:

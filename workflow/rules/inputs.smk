@@ -18,6 +18,8 @@ def photo_thresholds(photo):
 
 # A stand-in granite photograph with its ground truth (mineral and grain rasters) beside it.
 rule synth_photo:
+    conda:
+        "../envs/egbm.yaml"
     output:
         photo="resources/photos/{photo}.png",
         truth="resources/photos/{photo}.truth.npz",
@@ -66,6 +68,8 @@ if config["thinsection"]["synthetic"]:
 
 # The stand-in photographs beside their truth maps (a look at the inputs).
 rule figure_inputs:
+    conda:
+        "../envs/egbm.yaml"
     input:
         photos=expand("resources/photos/{photo}.png", photo=synthetic_photo_names()),
     output:

@@ -10,6 +10,8 @@ def scb_threads(w):
 # An SCB test (Table 3, Figure 10): support rollers at +-s/2, the loading roller moving down.
 # Checkpoints go to results/checkpoints/ (outside the declared outputs), so a killed run resumes.
 rule simulate_scb:
+    conda:
+        "../envs/egbm.yaml"
     input:
         model="results/models/{specimen}/{variant}.npz",
     output:

@@ -5,6 +5,8 @@ SPECIMEN_KEYS = ("microparameters", "dfn", "scb", "seeds", "voronoi")
 
 # Material genesis: one carved SCB packing per particle-size setting, shared by every specimen.
 rule packing:
+    conda:
+        "../envs/egbm.yaml"
     output:
         "results/specimen/packing/{tag}.npz",
     log:
@@ -30,6 +32,8 @@ def image_row(w):
 
 # An image-based EGBM: minerals and grains from the photo window, smooth joints on grain boundaries, DFN.
 rule build_egbm:
+    conda:
+        "../envs/egbm.yaml"
     input:
         packing=lambda w: f"results/specimen/packing/{packing_tag()}.npz",
         grains=lambda w: f"results/imaging/{image_row(w)['photo']}/grains.npz",
@@ -67,6 +71,8 @@ rule build_egbm:
 
 # A Voronoi GBM with a Table A2 composition and the photographs' grain-size statistics.
 rule build_vgbm:
+    conda:
+        "../envs/egbm.yaml"
     input:
         packing=lambda w: f"results/specimen/packing/{packing_tag()}.npz",
         grain_sizes="results/imaging/grain_sizes.json",
@@ -101,6 +107,8 @@ rule build_vgbm:
 
 # DFN-off and alpha_m variants: the same model with only the weakened strengths changed.
 rule model_variant:
+    conda:
+        "../envs/egbm.yaml"
     input:
         "results/models/{specimen}/dfn-on.npz",
     output:
@@ -120,6 +128,8 @@ rule model_variant:
 
 # Paper Figure 13: an EGBM beside a VGBM.
 rule figure13:
+    conda:
+        "../envs/egbm.yaml"
     input:
         egbm=lambda w: f"results/models/{IMAGE_IDS[0]}/dfn-on.npz",
         vgbm=lambda w: f"results/models/{VORONOI_IDS[0]}/dfn-on.npz",

@@ -3,6 +3,8 @@
 
 # Counts, P21, length and orientation fits per mineral; stats.json drives the DFN.
 rule thinsection_stats:
+    conda:
+        "../envs/egbm.yaml"
     input:
         traces=config["thinsection"]["traces"],
         areas=config["thinsection"]["areas"],
@@ -32,6 +34,8 @@ rule thinsection_stats:
 
 # Table 2 as a study table.
 rule table2:
+    conda:
+        "../envs/egbm.yaml"
     input:
         rules.thinsection_stats.output.table2,
     output:
