@@ -17,7 +17,7 @@ rule analyse_run:
     log:
         "logs/analysis/analyse_run/{specimen}-{variant}.log",
     params:
-        run_dir="results/runs/{specimen}/{variant}",
+        run_dir=lambda w, input: os.path.dirname(input.summary),
         lab=config["classification"]["k_ic_lab_mpa_sqrt_m"],
     threads: 1
     message:

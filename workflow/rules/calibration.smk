@@ -47,7 +47,7 @@ rule simulate_ucs:
     log:
         "logs/calibration/simulate_ucs.log",
     params:
-        out="results/ucs/run",
+        out=lambda w, output: os.path.dirname(output.summary),
         checkpoints="results/checkpoints/ucs",
         trigger=lambda w: config_slice("ucs", "dem"),
         rate=lambda w: _ucs_cfg("rate_m_s", 0.2),
@@ -88,7 +88,7 @@ rule calibrate:
         "logs/calibration/calibrate.log",
     params:
         cfg=RESOLVED_CONFIG,
-        out="results/calibration",
+        out=lambda w, output: os.path.dirname(output.parameters),
         trigger=lambda w: config_slice(*CALIBRATION_KEYS),
         ucs=lambda w, input: f"--ucs-model {input.ucs[0]}" if input.ucs else "",
     threads: 1

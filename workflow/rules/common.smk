@@ -83,7 +83,7 @@ def _write_if_changed(path, text):
     if path.exists() and path.read_text() == text:
         return str(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp = path.with_suffix(f"{path.suffix}.tmp")
     tmp.write_text(text)
     tmp.replace(path)
     return str(path)

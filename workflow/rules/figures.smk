@@ -6,7 +6,7 @@ if CALIBRATION_ID not in ALL_IDS:
 
 
 def runs_and_models(ids, variant="dfn-on"):
-    return {"runs": [run_dir(s, variant) + "/summary.json" for s in ids],
+    return {"runs": [f"{run_dir(s, variant)}/summary.json" for s in ids],
             "models": [f"results/models/{s}/{variant}.npz" for s in ids]}
 
 
@@ -19,14 +19,14 @@ rule figure12:
     conda:
         "../envs/egbm.yaml"
     input:
-        summary=run_dir(CALIBRATION_ID, "dfn-on") + "/summary.json",
+        summary=f"{run_dir(CALIBRATION_ID, 'dfn-on')}/summary.json",
         model=f"results/models/{CALIBRATION_ID}/dfn-on.npz",
     output:
         report("results/figures/figure12_calibration.png", caption="../report/figure12.rst", category="Figures"),
     log:
         "logs/figures/figure12.log",
     params:
-        run=run_dir(CALIBRATION_ID, "dfn-on"),
+        run=lambda w, input: os.path.dirname(input.summary),
         label=CALIBRATION_ID,
     shell:
         "egbm plot fig12 {params.run} --model {input.model} --label {params.label} --out {output} > {log} 2>&1"
@@ -69,14 +69,14 @@ rule figure16:
     conda:
         "../envs/egbm.yaml"
     input:
-        summary=run_dir(CALIBRATION_ID, "dfn-on") + "/summary.json",
+        summary=f"{run_dir(CALIBRATION_ID, 'dfn-on')}/summary.json",
         model=f"results/models/{CALIBRATION_ID}/dfn-on.npz",
     output:
         report("results/figures/figure16_circle_stress.png", caption="../report/figure16.rst", category="Figures"),
     log:
         "logs/figures/figure16.log",
     params:
-        run=run_dir(CALIBRATION_ID, "dfn-on"),
+        run=lambda w, input: os.path.dirname(input.summary),
         label=CALIBRATION_ID,
     shell:
         "egbm plot fig16 {params.run} --model {input.model} --label {params.label} --out {output} > {log} 2>&1"
@@ -119,8 +119,8 @@ rule figure19:
     conda:
         "../envs/egbm.yaml"
     input:
-        with_runs=lambda w: [run_dir(s, "dfn-on") + "/summary.json" for s in ablation_ids()],
-        without_runs=lambda w: [run_dir(s, "dfn-off") + "/summary.json" for s in ablation_ids()],
+        with_runs=lambda w: [f"{run_dir(s, 'dfn-on')}/summary.json" for s in ablation_ids()],
+        without_runs=lambda w: [f"{run_dir(s, 'dfn-off')}/summary.json" for s in ablation_ids()],
         models_with=lambda w: [f"results/models/{s}/dfn-on.npz" for s in ablation_ids()],
         models_without=lambda w: [f"results/models/{s}/dfn-off.npz" for s in ablation_ids()],
     output:

@@ -49,6 +49,8 @@ if config["thinsection"]["synthetic"]:
 
     # Two stand-in thin sections: mineral maps and 1,110 traced microcracks (Table 2 counts).
     rule synth_thinsections:
+        conda:
+            "../envs/egbm.yaml"
         output:
             traces="resources/thinsections/traces.csv",
             areas="resources/thinsections/areas.csv",
