@@ -9,7 +9,7 @@ export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
 export MPLBACKEND := Agg
 export PATH := $(CURDIR)/$(BIN):$(PATH)
 
-.PHONY: run test lint venv dry-run fidelity clean-results test-slurm bench
+.PHONY: run test lint venv dry-run fidelity clean-results test-slurm bench report
 
 venv: $(VENV)/.installed
 
@@ -22,6 +22,10 @@ $(VENV)/.installed: environment.lock pyproject.toml
 
 run: venv
 	$(BIN)/snakemake -c$(CORES) $(if $(PROFILE),--configfile config/profiles/$(PROFILE).yaml,)
+
+# The HTML report of the finished run (figures, tables, crack-growth movies, provenance).
+report: venv
+	$(BIN)/snakemake --report results/report.html $(if $(PROFILE),--configfile config/profiles/$(PROFILE).yaml,)
 
 dry-run: venv
 	$(BIN)/snakemake -n -c$(CORES) $(if $(PROFILE),--configfile config/profiles/$(PROFILE).yaml,)
