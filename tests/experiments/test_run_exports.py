@@ -156,3 +156,11 @@ def test_frame_records_are_even_and_bounded():
     np.testing.assert_array_equal(frame_records(3, 48), [0, 1, 2])
     with pytest.raises(ValueError, match="no records"):
         frame_records(0, 5)
+
+
+def test_negative_snapshot_interval_writes_no_run(small_model_path, tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["simulate", str(small_model_path), "--out", str(out), "--snapshot-every", "-1",
+                 *RUN_ARGS]) == 2
+    assert "--snapshot-every -1; expected 0 (off)" in capsys.readouterr().err
+    assert not out.exists()
