@@ -122,14 +122,15 @@ def test_export_cli_writes_the_pvd(small_model_path, run_with_snapshots, tmp_pat
 
 def test_crack_movie_shows_the_cracks_as_they_appear(small_model_path, run_with_snapshots,
                                                       tmp_path):
-    import imageio.v3 as iio
+    from PIL import Image, ImageSequence
 
     from egbm.plots.movie import crack_movie, frame_records
 
     out = tmp_path / "movie.gif"
     assert main(["plot", "movie", str(run_with_snapshots), "--model", str(small_model_path),
                  "--frames", "6", "--out", str(out)]) == 0
-    frames = iio.imread(out, index=None)
+    with Image.open(out) as gif:
+        frames = np.stack([np.asarray(f.convert("RGB")) for f in ImageSequence.Iterator(gif)])
     assert frames.shape[0] == 6
     history = pd.read_csv(run_with_snapshots / "history.csv")
     cracks = pd.read_csv(run_with_snapshots / "cracks.csv")

@@ -1,4 +1,4 @@
-"""A crack-growth movie of one SCB run (animated GIF), from its model file and run files.
+"""A crack-growth movie of one SCB run (animated GIF, Pillow), from its model file and run files.
 
 Each frame shows the model's minerals, the cracks of cracks.csv up to the frame's step coloured
 by type (as Figure 14), and an inset of the load-displacement curve of history.csv with a
@@ -10,13 +10,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import imageio.v3 as iio
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.colors import to_rgb
+from PIL import Image
 
 from egbm.io import atomic_path
 from egbm.plots.figures import _Panel
 from egbm.plots.style import (
+    CRACK_COLOURS,
     MM,
     apply_style,
     crack_type_legend,
@@ -86,9 +88,30 @@ def crack_movie(run_dir, model_path, out, *, frames: int = 48, fps: float = 8.0,
         fig.canvas.draw()
         images.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
     plt.close(fig)
-    durations = [1000.0 / fps] * len(images)
-    durations[-1] += 1000.0 * hold_s
+    durations = [round(1000.0 / fps)] * len(images)
+    durations[-1] += round(1000.0 * hold_s)
+    frames_p = _palette_frames(images)
     out = Path(out)
     with atomic_path(out) as tmp:
-        iio.imwrite(tmp, np.stack(images), extension=".gif", duration=durations, loop=0)
+        frames_p[0].save(tmp, format="GIF", save_all=True, append_images=frames_p[1:],
+                         duration=durations, loop=0, disposal=1)
     return {"frames": len(images), "bytes": out.stat().st_size, "cracks": int(len(cracks))}
+
+
+def _palette_frames(images: list[np.ndarray], colours: int = 96) -> list[Image.Image]:
+    """RGB frames on one shared palette, without dithering.
+
+    Per-frame quantisation with dithering gives every frame its own noise, so the GIF stores
+    each whole frame; on one palette without dithering the unchanged pixels stay identical and
+    Pillow stores only the region that changed (docs/decisions/workflow.md: 30x smaller).
+    """
+    first, last = images[0], images[-1]
+    # the crack colours cover few pixels; a swatch of each keeps them exact in the palette
+    width = first.shape[1]
+    swatch = np.concatenate([np.broadcast_to(np.array(to_rgb(c)) * 255, (40, width, 3))
+                             for c in (*CRACK_COLOURS.values(), "#000000", "#ffffff")])
+    source = np.concatenate([first, last, swatch.astype(np.uint8)], axis=0)
+    palette = Image.fromarray(source).quantize(colors=colours, method=Image.Quantize.MEDIANCUT,
+                                               dither=Image.Dither.NONE)
+    return [Image.fromarray(img).quantize(palette=palette, dither=Image.Dither.NONE)
+            for img in images]
