@@ -73,3 +73,7 @@ def test_figures_and_report_exist(finished_study):
         assert {"egbm_version", "git_commit", "config_hash", "config"} <= set(prov), directory
     html = (finished_study / "results" / "report.html").read_text(errors="replace")
     assert "Figure 14" in html and "Table 2" in html
+    for specimen in ("EGBM-1", "EGBM-2", "VGBM-1"):  # the Figure 14 runs' movies
+        movie = finished_study / "results" / "movies" / specimen / "dfn-on.gif"
+        assert movie.read_bytes()[:6] == b"GIF89a", movie
+    assert "Crack-growth movies" in html
