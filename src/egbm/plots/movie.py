@@ -69,23 +69,41 @@ def crack_movie(run_dir, model_path, out, *, frames: int = 48, fps: float = 8.0,
     disp_mm = history["disp_m"].to_numpy(float) * MM
     load_kn = history["load_N"].to_numpy(float) * 1e-3
     inset.plot(disp_mm, load_kn, color="0.3", lw=1.0)
-    (marker,) = inset.plot([], [], "o", color="#d62728", ms=4)
+    (marker,) = inset.plot([], [], "o", color="#d62728", ms=4, animated=True)
     inset.set_xlabel("displacement [mm]", fontsize=6, labelpad=1)
     inset.set_ylabel("load [kN]", fontsize=6, labelpad=1)
     inset.tick_params(labelsize=5, pad=1)
     inset.patch.set_alpha(0.8)
-    title = ax.set_title("")
     crack_steps = cracks["step"].to_numpy(np.int64) if len(cracks) else np.zeros(0, np.int64)
     steps = history["step"].to_numpy(np.int64)
+
+    def caption(k: int) -> str:
+        return (f"{panel.label}: step {steps[k]:,}, {int((crack_steps <= steps[k]).sum())} "
+                f"cracks, {load_kn[k]:.3g} kN")
+
+    # Lay the figure out once (with the longest caption), then freeze it: every frame restores
+    # the drawn background and draws only the new cracks, the marker and the caption on it
+    # (matplotlib blitting), instead of redrawing every particle.
+    title = fig.suptitle(caption(shown[-1]), fontsize=10)
+    fig.canvas.draw()
+    fig.set_layout_engine("none")
+    title.set_animated(True)  # left out of the background, drawn per frame
+    fig.canvas.draw()
+    background = fig.canvas.copy_from_bbox(fig.bbox)
     images, drawn_to = [], -1
     for k in shown:
+        fig.canvas.restore_region(background)
         new = (crack_steps > drawn_to) & (crack_steps <= steps[k])
+        before = len(ax.collections)
         draw_cracks_by_type(ax, cracks[new], linewidth=1.2)
+        for collection in ax.collections[before:]:
+            ax.draw_artist(collection)
+        background = fig.canvas.copy_from_bbox(fig.bbox)  # the cracks stay for later frames
         drawn_to = int(steps[k])
         marker.set_data([disp_mm[k]], [load_kn[k]])
-        title.set_text(f"{panel.label}: step {steps[k]:,}, {int((crack_steps <= steps[k]).sum())} "
-                       f"cracks, {load_kn[k]:.3g} kN")
-        fig.canvas.draw()
+        inset.draw_artist(marker)
+        title.set_text(caption(k))
+        fig.draw_artist(title)
         images.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
     plt.close(fig)
     durations = [round(1000.0 / fps)] * len(images)
