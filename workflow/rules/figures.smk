@@ -231,6 +231,8 @@ rule crack_movie:
                category="Crack-growth movies", subcategory="{variant}", labels={"specimen": "{specimen}"}),
     log:
         "logs/movies/{specimen}/{variant}.log",
+    benchmark:
+        "results/benchmarks/movies/{specimen}/{variant}.tsv"
     params:
         run_dir=lambda w, input: os.path.dirname(input.summary),
     shell:
