@@ -75,6 +75,10 @@ def test_figures_and_report_exist(finished_study):
         assert {"egbm_version", "git_commit", "config_hash", "config"} <= set(prov), directory
     html = (finished_study / "results" / "report.html").read_text(errors="replace")
     assert "Figure 14" in html and "Table 2" in html
+    for specimen in ("EGBM-1", "EGBM-2", "VGBM-1"):  # the Figure 14 runs' movies
+        movie = finished_study / "results" / "movies" / specimen / "dfn-on.gif"
+        assert movie.read_bytes()[:6] == b"GIF89a", movie
+    assert "Crack-growth movies" in html
 
 
 def test_inserting_a_sheet_row_reruns_only_that_specimen(finished_study, tmp_path):
@@ -92,7 +96,8 @@ def test_inserting_a_sheet_row_reruns_only_that_specimen(finished_study, tmp_pat
     assert specimens == {"EGBM-1b"}, specimens
     counts = job_counts(dry.stdout)
     assert counts.get("build_egbm") == 1 and counts.get("simulate_scb") == 1, counts
-    per_specimen = {"build_egbm", "build_vgbm", "model_variant", "simulate_scb", "analyse_run"}
+    per_specimen = {"build_egbm", "build_vgbm", "model_variant", "simulate_scb", "analyse_run",
+                    "crack_movie"}
     aggregate = {rule for rule in counts if rule not in per_specimen}
     assert all(rule.startswith(("table", "figure", "all", "report", "provenance"))
                for rule in aggregate), aggregate

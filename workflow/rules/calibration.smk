@@ -19,6 +19,8 @@ def _needs_ucs():
 
 
 rule ucs_model:
+    conda:
+        "../envs/egbm.yaml"
     output:
         model="results/ucs/model.npz",
         meta="results/ucs/build.json",
@@ -35,6 +37,8 @@ rule ucs_model:
 
 
 rule simulate_ucs:
+    conda:
+        "../envs/egbm.yaml"
     input:
         model="results/ucs/model.npz",
     output:
@@ -43,7 +47,7 @@ rule simulate_ucs:
     log:
         "logs/calibration/simulate_ucs.log",
     params:
-        out="results/ucs/run",
+        out=lambda w, output: os.path.dirname(output.summary),
         checkpoints="results/checkpoints/ucs",
         trigger=lambda w: config_slice("ucs", "dem"),
         rate=lambda w: _ucs_cfg("rate_m_s", 0.2),
@@ -70,6 +74,8 @@ rule ucs:
 
 
 rule calibrate:
+    conda:
+        "../envs/egbm.yaml"
     input:
         model=lambda w: f"results/models/{config['calibration']['specimen']}/dfn-on.npz",
         ucs=lambda w: ["results/ucs/model.npz"] if _needs_ucs() else [],
@@ -82,7 +88,7 @@ rule calibrate:
         "logs/calibration/calibrate.log",
     params:
         cfg=RESOLVED_CONFIG,
-        out="results/calibration",
+        out=lambda w, output: os.path.dirname(output.parameters),
         trigger=lambda w: config_slice(*CALIBRATION_KEYS),
         ucs=lambda w, input: f"--ucs-model {input.ucs[0]}" if input.ucs else "",
     threads: 1

@@ -18,6 +18,8 @@ def photo_thresholds(photo):
 
 # A stand-in granite photograph with its ground truth (mineral and grain rasters) beside it.
 rule synth_photo:
+    conda:
+        "../envs/egbm.yaml"
     output:
         photo="resources/photos/{photo}.png",
         truth="resources/photos/{photo}.truth.npz",
@@ -47,6 +49,8 @@ if config["thinsection"]["synthetic"]:
 
     # Two stand-in thin sections: mineral maps and 1,110 traced microcracks (Table 2 counts).
     rule synth_thinsections:
+        conda:
+            "../envs/egbm.yaml"
         output:
             traces="resources/thinsections/traces.csv",
             areas="resources/thinsections/areas.csv",
@@ -66,6 +70,8 @@ if config["thinsection"]["synthetic"]:
 
 # The stand-in photographs beside their truth maps (a look at the inputs).
 rule figure_inputs:
+    conda:
+        "../envs/egbm.yaml"
     input:
         photos=expand("resources/photos/{photo}.png", photo=synthetic_photo_names()),
     output:
