@@ -57,7 +57,7 @@ properties:
       additionalProperties: false
       required: [file, pixel_size_mm, thresholds]
       properties:
-        file: {description: path of the sRGB photograph (PNG/JPEG/TIFF, 8-bit RGB), type: string, minLength: 1}
+        file: {description: "path of the sRGB photograph (PNG/JPEG/TIFF, 8-bit RGB)", type: string, minLength: 1}
         pixel_size_mm: {description: pixel size (mm per pixel), $ref: "#/$defs/positive"}
         thresholds:
           description: Table 1 segmentation thresholds (L* in 0-100, b* signed)
