@@ -146,15 +146,20 @@ ablation:
 # Cracking-pattern classification (section 5.4, Figure 20).
 classification:
   k_ic_lab_mpa_sqrt_m: 1.279     # laboratory K_IC used to normalise
-  cutoff_rule: median            # median | fixed
+  cutoff_rule: jenks             # jenks (1-D two-means natural split) | largest_gap | median | fixed
+  bootstrap_samples: 2000        # resamples of the specimens for the per-specimen type stability
   k_norm_cutoff: 1.0             # used when cutoff_rule = fixed
   cit_cutoff: 0.5                # used when cutoff_rule = fixed
   sensitivity: 0.10              # cut-offs moved by +-10 % for the sensitivity table
 
-# Calibration target (section 5.1); a separate target, not part of the default run.
+# Calibration (section 5.1), the study's first stage: every study model takes the calibrated
+# bond-strength factor (docs/calibration.md); enabled: false runs Table A1 as printed.
 calibration:
+  enabled: true
   specimen: EGBM-4
   k_ic_target_mpa_sqrt_m: 1.279
+  tolerance: 0.01                # |K_IC - target| <= 1 % of the target
+  max_runs: 6                    # SCB trials at most before the search gives up
 
 # Fidelity study (issue 10; a separate target: snakemake -c2 fidelity; docs/fidelity.md).
 fidelity:

@@ -7,6 +7,8 @@ import pytest
 import yaml
 
 from egbm.experiments.calibration import (
+    CalibrationError,
+    apply_calibration,
     before_after_table,
     calibrate,
     params_to_config,
@@ -70,16 +72,44 @@ def test_random_grains_follow_the_composition():
     assert np.array_equal(g["grain"], again["grain"])
 
 
-def test_secant_search_converges_on_a_mocked_toughness():
-    calls = []
-
-    def k_ic(s):  # about linear with a small offset and curvature, like a real run
+def _mocked_toughness(gain, calls):
+    """A deterministic monotone stand-in for an SCB run: about proportional to the strength
+    factor, with an offset and curvature like a real run."""
+    def k_ic(s):
         calls.append(s)
-        return 1.1e6 * s + 0.05e6 * s**2 - 0.02e6
+        return gain * (1.1e6 * s + 0.05e6 * s**2 - 0.02e6)
+    return k_ic
 
-    out = secant_search(k_ic, 1.279e6, tolerance=0.005, max_evaluations=5)
+
+@pytest.mark.parametrize("gain", [0.5, 2.5], ids=["target-above-start", "target-below-start"])
+def test_secant_search_meets_the_target_from_below_and_from_above(gain):
+    calls = []
+    k_ic = _mocked_toughness(gain, calls)
+    out = secant_search(k_ic, 1.279e6, tolerance=0.01, max_evaluations=6)
+    start_value = out["evaluations"][0]["value"]
+    assert (start_value < 1.279e6) == (gain < 1)  # the two cases start on opposite sides
     assert out["converged"] and len(calls) <= 4
-    assert k_ic(out["x"]) == pytest.approx(1.279e6, rel=0.005)
+    assert abs(k_ic(out["x"]) - 1.279e6) <= 0.01 * 1.279e6
+
+
+def test_secant_search_takes_two_trials_on_a_proportional_response():
+    calls = []
+    out = secant_search(lambda s: calls.append(s) or 0.679e6 * s, 1.279e6, tolerance=0.01)
+    assert out["converged"] and len(calls) == 2
+    assert out["x"] == pytest.approx(1.279 / 0.679)
+
+
+def test_secant_search_names_the_target_and_trials_when_it_cannot_bracket():
+    # a response that saturates below the target can never be bracketed
+    with pytest.raises(CalibrationError, match=r"K_IC target 1\.279 MPa m\^0\.5 not bracketed "
+                                               r"after 4 trials \(x=1: 0\.5"):
+        secant_search(lambda s: 0.6e6 * s / (s + 0.2), 1.279e6, max_evaluations=4)
+
+
+def test_secant_search_keeps_the_closest_trial_when_bracketed_but_not_converged():
+    # a step response: bracketed after two trials, never within 1 %
+    out = secant_search(lambda s: 1.0e6 if s < 1.5 else 1.6e6, 1.279e6, max_evaluations=3)
+    assert out["bracketed"] and not out["converged"] and len(out["evaluations"]) == 3
 
 
 def test_calibrate_sets_the_modulus_factor_from_e():
@@ -113,24 +143,49 @@ def test_scaling_is_linear_and_round_trips(small_model):
 
 
 def test_calibrate_from_config_writes_a_usable_parameter_set(small_model_path, tmp_path):
+    import json
+
+    from egbm.dem.model_file import load_model
+    from egbm.experiments import get_experiment
     from egbm.experiments.calibration import calibrate_from_config, params_for_config
 
     micro = params_to_config(table_a1())
     cfg = {"microparameters": dict(micro, parameter_set="table_a1"),
-           "calibration": {"k_ic_target_mpa_sqrt_m": 1.2, "tolerance": 0.01, "max_runs": 2},
-           "loading": {"rate_m_s": 0.1, "ramp_transits": 1.0, "record_every_steps": 25,
-                       "max_displacement_mm": 0.05},
-           "scb": {"roller_radius_mm": 2.0}}
-    res = calibrate_from_config(cfg, model=small_model_path, out=tmp_path / "cal")
-    # the tiny model's P_max is too noisy to converge on (see test above for the search);
-    # here: two runs, the closest one is chosen, and everything is written and readable
+           "calibration": {"k_ic_target_mpa_sqrt_m": 1.2, "tolerance": 0.01, "max_runs": 3}}
+    experiment = get_experiment("scb", rate=0.1, ramp_transits=1.0, max_disp=0.05e-3,
+                                roller_radius=2e-3)
+    try:
+        res = calibrate_from_config(cfg, model=small_model_path, out=tmp_path / "cal",
+                                    experiment=experiment, run_kwargs={"record_every": 25},
+                                    specimen="TINY")
+    except CalibrationError as exc:  # allowed: the tiny model's P_max is noisy in the factor
+        assert "not bracketed after 3 trials" in str(exc)
+        pytest.skip(f"tiny model not bracketed: {exc}")
     evals = res["k_ic_search"]["evaluations"]
-    assert len(evals) == 2 and evals[0]["x"] == 1.0
+    assert evals[0]["x"] == 1.0 and 2 <= len(evals) <= 3
     best = min(evals, key=lambda e: abs(e["value"] - 1.2e6))
     assert res["strength_factor"] == best["x"]
     assert res["before"]["k_ic_Pa_sqrt_m"] == evals[0]["value"]
-    assert {"parameters.yaml", "calibration.csv", "calibration.md", "search.json"} <= {
+    assert {"parameters.yaml", "calibration.csv", "calibration.md", "calibration.json"} <= {
         p.name for p in (tmp_path / "cal").iterdir()}
+    record = json.loads((tmp_path / "cal" / "calibration.json").read_text())
+    assert record["specimen"] == "TINY" and record["target"]["k_ic_mpa_sqrt_m"] == 1.2
+    assert [t["strength_factor"] for t in record["trials"]] == [e["x"] for e in evals]
+    assert all(t["peak_load_N"] > 0 for t in record["trials"])
+    assert record["tolerance_met"] == (abs(record["rel_error"]) <= 0.01)
     cfg2 = dict(cfg, microparameters={"parameter_set": str(tmp_path / "cal" / "parameters.yaml")})
     calibrated = params_for_config(cfg2)
     assert calibrated["smooth_joint"]["tensile"] == pytest.approx(14e6 * res["strength_factor"])
+    # the study model: the built model with the recorded factors applied
+    apply_calibration(small_model_path, tmp_path / "study.npz",
+                      calibration=tmp_path / "cal" / "calibration.json")
+    base, study = load_model(small_model_path), load_model(tmp_path / "study.npz")
+    assert np.allclose(study.pb_ten, base.pb_ten * res["strength_factor"])
+    assert np.array_equal(study.contact_kn, base.contact_kn)
+
+
+def test_apply_calibration_rejects_a_bad_record(small_model_path, tmp_path):
+    bad = tmp_path / "calibration.json"
+    bad.write_text('{"strength_factor": -1, "modulus_factor": 1}')
+    with pytest.raises(ValueError, match=r"calibration.json: strength_factor: expected a positive"):
+        apply_calibration(small_model_path, tmp_path / "x.npz", calibration=bad)

@@ -1,12 +1,21 @@
-# Calibration target (paper section 5.1) and the UCS test (Figure 11): separate targets, not part
-# of the default run. `snakemake -c2 calibration`, `snakemake -c2 ucs`.
-# Keys: calibration.* (specimen, k_ic_target_mpa_sqrt_m, optional youngs_modulus_target_gpa,
-# ucs_target_mpa, tolerance, max_runs) and ucs.* (r_min_mm, width_mm, height_mm,
-# grain_diameter_mm, composition, rate_m_s, ramp_transits, max_displacement_mm, min_cracks);
-# see docs/calibration.md.
+# Calibration (paper section 5.1), the study's first stage: with calibration.enabled (default)
+# every study model takes the calibrated factors (rule calibrated_model in specimen.smk).
+# `snakemake -c2 calibration` runs it alone; `snakemake -c2 ucs` runs the UCS test (Figure 11).
+# Keys: calibration.* (enabled, specimen, k_ic_target_mpa_sqrt_m, optional
+# youngs_modulus_target_gpa, ucs_target_mpa, tolerance, max_runs) and ucs.* (r_min_mm, width_mm,
+# height_mm, grain_diameter_mm, composition, rate_m_s, ramp_transits, max_displacement_mm,
+# min_cracks); see docs/calibration.md.
 
-CALIBRATION_KEYS = ("calibration", "ucs", "microparameters", "dem", "loading", "scb", "particles",
-                    "seeds", "circles")
+# The calibration depends on its Table A1 model (a file input: particles, seeds, ... reach it
+# through that file), on the run settings of the SCB trials and on its own block; `enabled` is
+# left out so that switching it does not redo the search.
+CALIBRATION_KEYS = ("microparameters", *SIMULATE_KEYS)
+
+
+def calibration_trigger():
+    cal = {k: v for k, v in config.get("calibration", {}).items() if k != "enabled"}
+    keys = CALIBRATION_KEYS + (("ucs",) if _needs_ucs() else ())
+    return json.dumps({"calibration": cal, "slices": config_slice(*keys)}, sort_keys=True)
 
 
 def _ucs_cfg(key, default):
@@ -71,26 +80,28 @@ rule ucs:
 
 rule calibrate:
     input:
-        model=lambda w: f"results/models/{config['calibration']['specimen']}/dfn-on.npz",
+        model=lambda w: f"results/models/{config['calibration']['specimen']}/built.npz",
         ucs=lambda w: ["results/ucs/model.npz"] if _needs_ucs() else [],
     output:
         parameters="results/calibration/parameters.yaml",
         table="results/calibration/calibration.csv",
         markdown="results/calibration/calibration.md",
-        search="results/calibration/search.json",
+        record="results/calibration/calibration.json",
     log:
         "logs/calibration/calibrate.log",
     params:
         cfg=RESOLVED_CONFIG,
         out="results/calibration",
-        trigger=lambda w: config_slice(*CALIBRATION_KEYS),
+        trigger=lambda w: calibration_trigger(),
         ucs=lambda w, input: f"--ucs-model {input.ucs[0]}" if input.ucs else "",
+        specimen=config["calibration"]["specimen"],
+        run=scb_run_flags(),
     threads: 1
     message:
         "Calibration search on {config[calibration][specimen]}"
     shell:
         "egbm --threads {threads} calibrate --config {params.cfg} --model {input.model}"
-        " {params.ucs} --out {params.out} > {log} 2>&1"
+        " --specimen {params.specimen} {params.ucs} {params.run} --out {params.out} > {log} 2>&1"
 
 
 rule calibration:

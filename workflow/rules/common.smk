@@ -132,3 +132,22 @@ def loading_phase_flags():
     if ld.get("peak_estimate_kn") is not None:
         flags.append(f"--peak-estimate-kn {ld['peak_estimate_kn']}")
     return " ".join(flags)
+
+
+def calibration_enabled():
+    """Whether the study runs on the calibrated set (calibration.enabled, default true)."""
+    return bool(config.get("calibration", {}).get("enabled", True))
+
+
+def scb_run_flags():
+    """The loading, DEM and SCB flags of one SCB run (`egbm simulate` and `egbm calibrate`),
+    from the config slices of simulate.smk's SIMULATE_KEYS; one place for both."""
+    ld, scb = config["loading"], config["scb"]
+    return " ".join([
+        f"--rate-m-s {ld['rate_m_s']}", loading_phase_flags(), dem_flags(),
+        f"--stop-fraction {ld['stop_post_peak_fraction']}",
+        f"--max-disp-mm {ld['max_displacement_mm']}", f"--record-every {ld['record_every_steps']}",
+        f"--roller-radius-mm {scb['roller_radius_mm']}",
+        f"--cap-half-width-mm {scb.get('loading_cap_half_width_mm', 0.0)}",
+        f"--ramp-transits {ld.get('ramp_transits', 0.0)}", f"--min-cracks {ld.get('min_cracks', 1)}",
+        f"--quasi-static-tolerance {ld.get('quasi_static_tolerance', 0.02)}"])

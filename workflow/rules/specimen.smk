@@ -36,7 +36,7 @@ rule build_egbm:
         boundaries=lambda w: f"results/imaging/{image_row(w)['photo']}/boundaries.csv",
         stats="results/thinsection/stats.json",
     output:
-        model="results/models/{specimen}/dfn-on.npz",
+        model="results/models/{specimen}/built.npz",
         meta="results/models/{specimen}/build.json",
         figure="results/models/{specimen}/map.png",
     log:
@@ -72,7 +72,7 @@ rule build_vgbm:
         grain_sizes="results/imaging/grain_sizes.json",
         stats="results/thinsection/stats.json",
     output:
-        model="results/models/{specimen}/dfn-on.npz",
+        model="results/models/{specimen}/built.npz",
         meta="results/models/{specimen}/build.json",
         figure="results/models/{specimen}/map.png",
     log:
@@ -97,6 +97,26 @@ rule build_vgbm:
         " --stats {input.stats} --config {params.cfg} --specimen {wildcards.specimen}"
         " --composition {params.composition} --seed {params.seed}"
         " --out {output.model} --report {output.meta} --figure {output.figure} > {log} 2>&1"
+
+
+# The study model: the built model with the calibrated factors (calibration.enabled, the
+# default; the calibration specimen's own Table A1 build is calibrated on, so there is no cycle),
+# or the built model unchanged (Table A1 as printed).
+rule calibrated_model:
+    input:
+        model="results/models/{specimen}/built.npz",
+        calibration=lambda w: ["results/calibration/calibration.json"] if calibration_enabled() else [],
+    output:
+        "results/models/{specimen}/dfn-on.npz",
+    log:
+        "logs/specimen/calibrated_model/{specimen}.log",
+    params:
+        calibration=lambda w, input: f"--calibration {input.calibration[0]}" if input.calibration else "",
+    threads: 1
+    message:
+        "Study model of {wildcards.specimen} (calibrated: {params.calibration})"
+    shell:
+        "egbm build calibrated --model {input.model} {params.calibration} --out {output} > {log} 2>&1"
 
 
 # DFN-off and alpha_m variants: the same model with only the weakened strengths changed.

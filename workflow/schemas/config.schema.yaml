@@ -228,7 +228,8 @@ properties:
     required: [k_ic_lab_mpa_sqrt_m, cutoff_rule, k_norm_cutoff, cit_cutoff, sensitivity]
     properties:
       k_ic_lab_mpa_sqrt_m: {$ref: "#/$defs/positive"}
-      cutoff_rule: {enum: [median, fixed]}
+      cutoff_rule: {enum: [jenks, largest_gap, median, fixed]}
+      bootstrap_samples: {description: "specimen resamples for the type stability", type: integer, minimum: 10}
       k_norm_cutoff: {$ref: "#/$defs/positive"}
       cit_cutoff: {$ref: "#/$defs/fraction"}
       sensitivity: {type: number, minimum: 0, maximum: 1}
@@ -237,6 +238,7 @@ properties:
     type: object
     additionalProperties: false
     properties:
+      enabled: {description: "run the study on the calibrated set (false: Table A1 as printed)", type: boolean}
       specimen: {type: string}
       k_ic_target_mpa_sqrt_m: {$ref: "#/$defs/positive"}
       youngs_modulus_target_gpa: {description: "E target (GPa); needs the UCS model", $ref: "#/$defs/positive"}

@@ -114,53 +114,100 @@ def scale_model(model: Model, *, strength_factor: float = 1.0,
 
 
 # ---------------------------------------------------------------------------- the searches
-def secant_search(value_of: Callable[[float], float], target: float, *, start: float = 1.0,
-                  tolerance: float = 0.01, max_evaluations: int = 5,
-                  bounds: tuple[float, float] = (0.05, 20.0)) -> dict:
-    """Find x with value_of(x) = target for a function about proportional to x.
+class CalibrationError(RuntimeError):
+    """The calibration search could not bracket its target within the allowed trials."""
 
-    First step proportional (x1 = x0 target / f(x0)), then secants through the last two
-    points, or false position once two points bracket the target; every step changes x by at
-    most a factor of 2, and x is kept within ``bounds``. Stops when
-    |f - target| <= tolerance |target|. Returns ``x``, ``value``, ``converged``,
-    ``evaluations`` (list of {x, value}), ``best`` index.
+
+def secant_search(value_of: Callable[[float], float], target: float, *, start: float = 1.0,
+                  tolerance: float = 0.01, max_evaluations: int = 6,
+                  bounds: tuple[float, float] = (0.02, 50.0), what: str = "K_IC",
+                  unit_scale: float = 1e-6, unit: str = "MPa m^0.5") -> dict:
+    """Find a factor x > 0 with value_of(x) = target for a response about proportional to x.
+
+    Works in log x against log(value / target). With the stiffnesses fixed and every strength
+    scaled by x, the quasi-static SCB response is homogeneous of degree one in x (linear
+    springs, Coulomb friction and c - sigma tan(phi) all scale), so the prior slope is 1:
+
+    1. the first step is proportional, x1 = x0 target / value(x0);
+    2. once two trials bracket the target, regula falsi (Illinois variant) in log x between
+       the bracketing pair; before that, a secant in log-log through the last two trials with
+       its slope clipped to [0.25, 4] (slope 1 where it is undefined); every step changes x by
+       at most a factor of 4 and keeps it within ``bounds``.
+
+    Stops when |value - target| <= tolerance x target.
+
+    Raises
+    ------
+    CalibrationError
+        When ``max_evaluations`` trials neither meet the tolerance nor bracket the target
+        (the message names the target and every trial).
+
+    Returns
+    -------
+    dict
+        ``x`` and ``value`` of the closest trial, ``converged`` (tolerance met),
+        ``bracketed``, ``evaluations`` (list of {x, value}), ``best`` (index), ``tolerance``.
     """
     if not target > 0:
         raise ValueError(f"secant_search: target must be > 0, got {target}")
+    if max_evaluations < 1:
+        raise ValueError(f"secant_search: max_evaluations must be >= 1, got {max_evaluations}")
+    lo_b, hi_b = bounds
     evals: list[dict] = []
     x = float(start)
+    illinois = {"lo": 1.0, "hi": 1.0, "last_side": None}
+
+    def log_err(v: float) -> float:
+        return math.log(v / target) if v > 0 else -math.inf
+
     for _ in range(max_evaluations):
         v = float(value_of(x))
         evals.append({"x": x, "value": v})
-        logger.info("calibration: factor %.5g -> %.5g (target %.5g)", x, v, target)
-        if abs(v - target) <= tolerance * abs(target):
+        logger.info("calibration: factor %.5g -> %s %.5g (target %.5g)", x, what, v, target)
+        if abs(v - target) <= tolerance * target:
             break
         below = [e for e in evals if e["value"] < target]
         above = [e for e in evals if e["value"] > target]
-        if below and above:  # bracketed: false position between the closest pair
-            lo = min(below, key=lambda e: target - e["value"])
-            hi = min(above, key=lambda e: e["value"] - target)
-            pair = (lo, hi)
-        elif len(evals) >= 2:
-            pair = (evals[-2], evals[-1])
+        lx = math.log(x)
+        if below and above:
+            lo = max(below, key=lambda e: e["x"] if e["value"] > 0 else -math.inf)
+            hi = min(above, key=lambda e: e["x"])
+            side = "lo" if v < target else "hi"
+            # Illinois: halve the weight of the end that stayed put twice, so the bracket shrinks
+            if illinois["last_side"] == side:
+                other = "hi" if side == "lo" else "lo"
+                illinois[other] *= 0.5
+            else:
+                illinois["lo"] = illinois["hi"] = 1.0
+            illinois["last_side"] = side
+            if lo["value"] <= 0:
+                lx_new = 0.5 * (math.log(lo["x"]) + math.log(hi["x"]))
+            else:
+                x0, y0 = math.log(lo["x"]), log_err(lo["value"]) * illinois["lo"]
+                x1, y1 = math.log(hi["x"]), log_err(hi["value"]) * illinois["hi"]
+                lx_new = x0 - y0 * (x1 - x0) / (y1 - y0) if y1 != y0 else 0.5 * (x0 + x1)
         else:
-            pair = None
-        if pair is not None and pair[0]["x"] != pair[1]["x"] and \
-                pair[0]["value"] != pair[1]["value"]:
-            (x0, v0), (x1, v1) = ((e["x"], e["value"]) for e in pair)
-            x_new = x1 + (target - v1) * (x1 - x0) / (v1 - v0)
-        else:
-            x_new = x * target / v if v > 0 else 2 * x
-        if not math.isfinite(x_new) or x_new <= 0:
-            x_new = x * target / v if v > 0 else 2 * x
-        # a step of at most x2 either way: K_IC(s) is only linear near the current point
-        x_new = min(max(x_new, 0.5 * x), 2.0 * x)
-        x = float(np.clip(x_new, *bounds))
+            y = log_err(v)
+            slope = 1.0
+            if len(evals) >= 2 and v > 0 and evals[-2]["value"] > 0 and evals[-2]["x"] != x:
+                slope = (y - log_err(evals[-2]["value"])) / (lx - math.log(evals[-2]["x"]))
+                slope = min(max(slope, 0.25), 4.0) if math.isfinite(slope) else 1.0
+            lx_new = lx - y / slope if math.isfinite(y) else lx + math.log(4.0)
+            lx_new = min(max(lx_new, lx - math.log(4.0)), lx + math.log(4.0))
+        x = float(np.clip(math.exp(lx_new), lo_b, hi_b))
     errs = [abs(e["value"] - target) for e in evals]
     best = int(np.argmin(errs))
-    return {"x": evals[best]["x"], "value": evals[best]["value"],
-            "converged": bool(errs[best] <= tolerance * abs(target)), "evaluations": evals,
-            "best": best}
+    converged = bool(errs[best] <= tolerance * target)
+    bracketed = bool(any(e["value"] < target for e in evals)
+                     and any(e["value"] > target for e in evals))
+    if not converged and not bracketed:
+        trials = ", ".join(f"x={e['x']:.4g}: {e['value'] * unit_scale:.4g}" for e in evals)
+        raise CalibrationError(
+            f"calibration: {what} target {target * unit_scale:.4g} {unit} not bracketed after "
+            f"{len(evals)} trials ({trials}); factors are bounded to [{lo_b:g}, {hi_b:g}] "
+            "(raise calibration.max_runs or check the model and the loading)")
+    return {"x": evals[best]["x"], "value": evals[best]["value"], "converged": converged,
+            "bracketed": bracketed, "evaluations": evals, "best": best, "tolerance": tolerance}
 
 
 def calibrate(*, k_ic_of: Callable[[float, float], float], k_ic_target: float,
@@ -245,54 +292,25 @@ def before_after_table(result: dict) -> pd.DataFrame:
 
 
 # ---------------------------------------------------------------------------- config driven
-def scb_experiment_from_config(cfg: dict, **overrides):
-    """The SCB experiment with the config's ``loading``/``scb``/``circles`` settings (SI)."""
-    from egbm.experiments import get_experiment
-
-    ld, scb, circ = cfg.get("loading", {}), cfg.get("scb", {}), cfg.get("circles", {})
-    peak = ld.get("peak_estimate_kn")
-    settings = dict(
-        rate=float(ld.get("rate_m_s", 0.05)),
-        fast_rate=None if ld.get("fast_rate_m_s") is None else float(ld["fast_rate_m_s"]),
-        switch_at=ld.get("switch_at", "crack"),
-        switch_fraction=float(ld.get("switch_fraction", 0.6)),
-        peak_estimate=None if peak is None else float(peak) * 1e3,
-        ramp_transits=float(ld.get("ramp_transits", 0.0)),
-        stop_fraction=float(ld.get("stop_post_peak_fraction", 0.7)),
-        min_cracks=int(ld.get("min_cracks", 1)),
-        max_disp=float(ld.get("max_displacement_mm", 0.5)) * 1e-3,
-        roller_radius=float(scb.get("roller_radius_mm", 2.5)) * 1e-3,
-        cap_half_width=float(scb.get("loading_cap_half_width_mm", 0.0)) * 1e-3,
-        circle_diameter=float(circ.get("diameter_mm", 1.25)) * 1e-3,
-        circle_columns=tuple(x * 1e-3 for x in circ.get("column_offsets_mm", (-1.25, 0, 1.25))),
-        support_columns=bool(circ.get("support_columns", True)))
-    settings.update(overrides)
-    return get_experiment("scb", **settings)
-
-
-def run_settings_from_config(cfg: dict) -> dict:
-    """``run_simulation`` keyword arguments from the config's ``dem``/``loading`` keys."""
-    dem, ld = cfg.get("dem", {}), cfg.get("loading", {})
-    return {"dt_safety": float(dem.get("timestep_safety", 0.4)),
-            "damping": float(dem.get("damping", 0.7)),
-            "density_scale": float(dem.get("density_scale", 1.0)),
-            "damping_memory_transits": float(dem.get("damping_memory_transits", 0.0)),
-            "mass_scaling_quantile": (None if dem.get("mass_scaling_quantile") is None
-                                      else float(dem["mass_scaling_quantile"])),
-            "record_every": int(ld.get("record_every_steps", 200))}
-
-
-def calibrate_from_config(cfg: dict, *, model, out, ucs_model=None, max_runs=None,
+def calibrate_from_config(cfg: dict, *, model, out, experiment, run_kwargs: dict,
+                          ucs_model=None, specimen: str | None = None, max_runs=None,
                           where: str = "config") -> dict:
     """The ``egbm calibrate`` step: search, then write into ``out``:
 
     - ``parameters.yaml``: the calibrated set (``microparameters`` block, config units),
+    - ``calibration.json``: target, specimen, tolerance, every trial (factor, K_IC, P_max,
+      steps, quasi-static difference), the final factors, whether the tolerance was met, and
+      the provenance (model, base parameter set, run settings, time),
     - ``calibration.csv`` and ``calibration.md``: the before/after table,
-    - ``search.json``: every evaluation, the settings and the factors,
     - ``runs/scb-<k>/`` and ``runs/ucs-<k>/``: the run folders (docs/run-format.md).
 
-    Everything is computed before anything is written.
+    ``experiment`` and ``run_kwargs`` are the SCB experiment and ``run_simulation`` settings
+    of a study run (``egbm calibrate`` builds them from the same flags as ``egbm simulate``),
+    so the calibrated K_IC is the K_IC the study measures. Everything is computed before
+    anything is written.
     """
+    import datetime
+
     from egbm.analysis.toughness import scb_fracture_toughness
     from egbm.dem.driver import run_simulation, write_run
     from egbm.dem.model_file import load_model
@@ -312,20 +330,29 @@ def calibrate_from_config(cfg: dict, *, model, out, ucs_model=None, max_runs=Non
     base = load_model(model)
     ucs_base = load_model(ucs_model) if ucs_model is not None else None
     geo = base.meta.get("geometry", {})
-    scb_cfg = cfg.get("scb", {})
-    radius = float(geo.get("radius_m", float(scb_cfg.get("diameter_mm", 50)) * 0.5e-3))
-    span = float(geo.get("span_m", float(scb_cfg.get("span_mm", 30)) * 1e-3))
-    notch = float(geo.get("notch_length_m", float(scb_cfg.get("notch_length_mm", 12.5)) * 1e-3))
+    missing = [k for k in ("radius_m", "span_m", "notch_length_m") if k not in geo]
+    if missing:
+        raise ValueError(f"{model}: model meta geometry lacks {missing}; expected an SCB model "
+                         "written by `egbm build`")
+    radius, span, notch = (float(geo[k]) for k in ("radius_m", "span_m", "notch_length_m"))
     thickness = float(base.thickness)
-    run_kw = run_settings_from_config(cfg)
     runs: list[tuple[str, object]] = []
+    trials: list[dict] = []
 
     def k_ic_of(s, m):
-        res = run_simulation(scale_model(base, strength_factor=s, modulus_factor=m),
-                             scb_experiment_from_config(cfg), circles=False, **run_kw)
+        res = run_simulation(scale_model(base, strength_factor=s, modulus_factor=m), experiment,
+                             circles=False, **run_kwargs)
         runs.append((f"scb-{len(runs)}", res))
-        return scb_fracture_toughness(res.summary["peak_load_N"], radius=radius,
-                                      thickness=thickness, notch=notch, span=span)
+        k = scb_fracture_toughness(res.summary["peak_load_N"] or 0.0, radius=radius,
+                                   thickness=thickness, notch=notch, span=span)
+        qs = res.summary.get("quasi_static") or {}
+        trials.append({"run": runs[-1][0], "strength_factor": s, "modulus_factor": m,
+                       "k_ic_Pa_sqrt_m": float(k),
+                       "peak_load_N": float(res.summary["peak_load_N"] or 0.0),
+                       "steps": int(res.summary["steps"]),
+                       "quasi_static_rel_diff": qs.get("rel_diff"),
+                       "wall_s": float(res.summary.get("wall_s", math.nan))})
+        return k
 
     def modulus_of(s, m):
         from egbm.experiments import get_experiment
@@ -336,7 +363,7 @@ def calibrate_from_config(cfg: dict, *, model, out, ucs_model=None, max_runs=Non
                              max_disp=float(ld.get("max_displacement_mm", 1.0)) * 1e-3,
                              min_cracks=int(ld.get("min_cracks", 10)))
         res = run_simulation(scale_model(ucs_base, strength_factor=s, modulus_factor=m), exp,
-                             circles=False, **run_kw)
+                             circles=False, **run_kwargs)
         runs.append((f"ucs-{len(runs)}", res))
         u = res.summary["ucs"]
         return {"youngs_modulus_Pa": u["youngs_modulus_Pa"], "ucs_Pa": u["ucs_Pa"]}
@@ -349,22 +376,84 @@ def calibrate_from_config(cfg: dict, *, model, out, ucs_model=None, max_runs=Non
     calibrated = scale_params(base_params, strength_factor=result["strength_factor"],
                               modulus_factor=result["modulus_factor"])
     table = before_after_table(result)
+    chosen = cfg["microparameters"].get("parameter_set", "table_a1")
+    best = next(t for t in trials if t["strength_factor"] == result["strength_factor"]
+                and t["modulus_factor"] == result["modulus_factor"])
+    record = {
+        "specimen": specimen or base.meta.get("specimen"),
+        "target": {"k_ic_mpa_sqrt_m": k_target / 1e6,
+                   "youngs_modulus_gpa": None if e_target is None else e_target / 1e9,
+                   "ucs_mpa": None if u_target is None else u_target / 1e6},
+        "tolerance": tolerance, "max_runs": max_runs,
+        "trials": trials,
+        "n_scb_trials": len(trials),
+        "strength_factor": result["strength_factor"],
+        "modulus_factor": result["modulus_factor"],
+        "k_ic_mpa_sqrt_m": result["k_ic_Pa_sqrt_m"] / 1e6,
+        "peak_load_kn": best["peak_load_N"] / 1e3,
+        "rel_error": (result["k_ic_Pa_sqrt_m"] - k_target) / k_target,
+        "tolerance_met": result["converged"],
+        "bracketed": result["k_ic_search"]["bracketed"],
+        "before": result["before"], "after": result["after"], "ucs_runs": result["ucs_runs"],
+        "provenance": {"model": str(model), "base_parameter_set": chosen,
+                       "ucs_model": None if ucs_model is None else str(ucs_model),
+                       "experiment": type(experiment).__name__,
+                       "run_settings": run_kwargs,
+                       "written_utc": datetime.datetime.now(datetime.UTC)
+                       .strftime("%Y-%m-%dT%H:%M:%SZ")},
+    }
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     for name, res in runs:
         write_run(out / "runs" / name, res, [])
-    chosen = cfg["microparameters"].get("parameter_set", "table_a1")
     write_parameter_set(out / "parameters.yaml", calibrated,
                         note=f"calibrated from {chosen}: bond strengths x "
                              f"{result['strength_factor']:.5g}, moduli x "
                              f"{result['modulus_factor']:.5g} (egbm calibrate)")
     write_csv(out / "calibration.csv", table)
     write_text(out / "calibration.md", _markdown(table, result, chosen))
-    write_json(out / "search.json", {**result, "base_parameter_set": chosen,
-                                     "run_settings": run_kw, "model": str(model),
-                                     "ucs_model": None if ucs_model is None else str(ucs_model),
-                                     "runs": [name for name, _ in runs]})
+    write_json(out / "calibration.json", record)
+    result["record"] = record
     return result
+
+
+def read_calibration(path) -> dict:
+    """The factors of a ``calibration.json`` (``strength_factor``, ``modulus_factor``)."""
+    import json
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: calibration record not found (run `egbm calibrate`)")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    for key in ("strength_factor", "modulus_factor"):
+        value = data.get(key)
+        if not isinstance(value, (int, float)) or not value > 0:
+            raise ValueError(f"{path}: {key}: expected a positive number, got {value!r}")
+    return data
+
+
+def apply_calibration(model_path, out, *, calibration=None) -> dict:
+    """Write ``model_path`` scaled by the factors of a ``calibration.json`` (or unchanged,
+    ``calibration=None``) to ``out``. Scaling the built arrays equals a build with the scaled
+    parameter set (module docstring). Returns the factors applied."""
+    from egbm.dem.model_file import load_model, write_model
+
+    model = load_model(model_path)
+    if calibration is None:
+        factors = {"strength": 1.0, "modulus": 1.0, "source": "none (Table A1 as configured)"}
+        scaled = model.copy()
+        scaled.meta["calibration_factors"] = factors
+    else:
+        data = read_calibration(calibration)
+        scaled = scale_model(model, strength_factor=float(data["strength_factor"]),
+                             modulus_factor=float(data["modulus_factor"]))
+        factors = dict(scaled.meta["calibration_factors"], source=str(calibration))
+        scaled.meta["calibration_factors"] = factors
+    write_model(out, scaled)
+    return factors
 
 
 def _markdown(table: pd.DataFrame, result: dict, chosen: str) -> str:
@@ -382,6 +471,6 @@ def _markdown(table: pd.DataFrame, result: dict, chosen: str) -> str:
     return "\n".join(lines).replace("nan%", "-").replace("| nan |", "| - |") + "\n"
 
 
-__all__ = ["before_after_table", "calibrate", "calibrate_from_config", "params_for_config",
-           "params_to_config", "run_settings_from_config", "scale_model", "scale_params",
-           "scb_experiment_from_config", "secant_search", "write_parameter_set"]
+__all__ = ["CalibrationError", "apply_calibration", "before_after_table", "calibrate",
+           "calibrate_from_config", "params_for_config", "params_to_config", "read_calibration",
+           "scale_model", "scale_params", "secant_search", "write_parameter_set"]

@@ -26,6 +26,14 @@ def _register_simulate(subparsers) -> None:
     p.add_argument("model", help="model file (.npz, docs/model-format.md)")
     p.add_argument("--experiment", required=True, choices=("scb", "ucs"))
     p.add_argument("--out", required=True, help="run directory (docs/run-format.md)")
+    add_run_arguments(p)
+    p.set_defaults(func=simulate_main)
+
+
+def add_run_arguments(p) -> None:
+    """The loading and DEM flags of one run; ``egbm simulate`` and ``egbm calibrate`` share
+    them, so the workflow passes both the same flags and a calibration trial is run exactly
+    like a study run."""
     p.add_argument("--rate-m-s", type=float, default=0.05,
                    help="loading velocity [m/s] (SCB roller; UCS: platen closing speed)")
     p.add_argument("--fast-rate-m-s", type=float, default=None,
@@ -64,7 +72,6 @@ def _register_simulate(subparsers) -> None:
     p.add_argument("--quasi-static-tolerance", type=float, default=0.02,
                    help="accepted |P - sum of supports| / P at the peak")
     p.add_argument("--no-circles", action="store_true", help="skip measurement circles")
-    p.set_defaults(func=simulate_main)
 
 
 def experiment_from_args(args):
@@ -83,6 +90,16 @@ def experiment_from_args(args):
     return get_experiment(args.experiment, **common)
 
 
+def run_kwargs_from_args(args) -> dict:
+    """``run_simulation`` keyword arguments of the run flags (numerics and records; not the
+    experiment, the circles or the checkpoints)."""
+    return dict(dt_safety=args.dt_safety, damping=args.damping, density_scale=args.density_scale,
+                damping_memory_transits=args.damping_memory_transits,
+                mass_scaling_quantile=args.mass_scaling_quantile, max_steps=args.max_steps,
+                record_every=args.record_every,
+                quasi_static_tolerance=args.quasi_static_tolerance)
+
+
 def simulate_main(args: argparse.Namespace) -> int:
     from egbm.dem.driver import run_simulation
     from egbm.dem.model_file import load_model
@@ -90,13 +107,9 @@ def simulate_main(args: argparse.Namespace) -> int:
     model = load_model(args.model)
     experiment = experiment_from_args(args)
     ck = args.checkpoint_dir or str(Path(args.out).with_name(Path(args.out).name + ".checkpoint"))
-    result = run_simulation(model, experiment, dt_safety=args.dt_safety, damping=args.damping,
-                            density_scale=args.density_scale,
-                            damping_memory_transits=args.damping_memory_transits,
-                            mass_scaling_quantile=args.mass_scaling_quantile, max_steps=args.max_steps,
-                            record_every=args.record_every, circles=not args.no_circles,
-                            checkpoint_dir=ck, checkpoint_every=args.checkpoint_every,
-                            out_dir=args.out, quasi_static_tolerance=args.quasi_static_tolerance)
+    result = run_simulation(model, experiment, **run_kwargs_from_args(args),
+                            circles=not args.no_circles, checkpoint_dir=ck,
+                            checkpoint_every=args.checkpoint_every, out_dir=args.out)
     s = result.summary
     qs = s.get("quasi_static") or {}
     logger.info("%s: peak %.4g N at %.4g mm, %d steps, %.1f s, stop %s, quasi-static diff %s, "
@@ -156,7 +169,9 @@ def _register_calibrate(subparsers) -> None:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--max-runs", type=int, default=None, help="SCB runs at most (default "
                                                               "calibration.max_runs or 6)")
-    p.set_defaults(func=_calibrate_main)
+    p.add_argument("--specimen", default=None, help="specimen id recorded in calibration.json")
+    add_run_arguments(p)
+    p.set_defaults(func=_calibrate_main, experiment="scb")
 
 
 def _calibrate_main(args) -> int:
@@ -164,7 +179,10 @@ def _calibrate_main(args) -> int:
     from egbm.experiments.calibration import calibrate_from_config
 
     cfg = load_config(args.config)
+    # the SCB trials are built from the same flags as `egbm simulate --experiment scb`
     out = calibrate_from_config(cfg, model=args.model, ucs_model=args.ucs_model, out=args.out,
+                                experiment=experiment_from_args(args),
+                                run_kwargs=run_kwargs_from_args(args), specimen=args.specimen,
                                 max_runs=args.max_runs, where=args.config)
     print(f"{args.out}: strength factor {out['strength_factor']:.4f}, modulus factor "
           f"{out['modulus_factor']:.4f}, K_IC {out['k_ic_Pa_sqrt_m'] / 1e6:.4f} MPa m^0.5 "

@@ -75,6 +75,14 @@ def register(sub) -> None:
     g.add_argument("--alpha-m", type=float)
     va.set_defaults(func=_variant)
 
+    ca = b.add_parser("calibrated", help="a built model with the calibrated factors applied "
+                                         "(docs/calibration.md)")
+    ca.add_argument("--model", required=True, help="model built from the configured parameter set")
+    ca.add_argument("--calibration", default=None,
+                    help="calibration.json of `egbm calibrate` (omit: the model unchanged)")
+    ca.add_argument("--out", required=True)
+    ca.set_defaults(func=_calibrated)
+
     fm = b.add_parser("map", help="map of minerals, grain boundaries (smooth joints) and DFN traces")
     fm.add_argument("--model", required=True)
     fm.add_argument("--out", required=True)
@@ -253,6 +261,15 @@ def _vgbm(args) -> int:
                       dfn_stats=stats, dfn=dfn, seed=int(seed), specimen=args.specimen or Path(args.out).stem,
                       tolerance_pct=tol, span=span, report_json=args.report)
     return _finish(args, meta)
+
+
+def _calibrated(args) -> int:
+    from egbm.experiments.calibration import apply_calibration
+
+    f = apply_calibration(args.model, args.out, calibration=args.calibration)
+    print(f"{args.out}: bond strengths x {f['strength']:.5g}, moduli x {f['modulus']:.5g} "
+          f"({f['source']})")
+    return 0
 
 
 def _variant(args) -> int:
