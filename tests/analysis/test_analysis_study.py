@@ -72,6 +72,47 @@ def test_median_rule_splits_sixteen_into_halves():
     assert table["type"].isin([1, 2]).sum() == 8 and table["type"].isin([1, 3]).sum() == 8
 
 
+def test_natural_split_rules_find_the_gap_between_two_clusters():
+    low = [0.60, 0.62, 0.65, 0.66, 0.70]
+    high = [0.95, 0.97, 0.98, 1.00, 1.02, 1.05]
+    values = low + high
+    for rule in ("jenks", "largest_gap"):
+        cut = study.natural_split(values, rule)
+        assert cut == pytest.approx(0.5 * (0.70 + 0.95)), rule
+    # jenks minimises the within-group squares: check against every split by brute force
+    x = np.sort([0.1, 0.2, 0.25, 0.5, 0.55, 0.9, 0.93, 1.0])
+    sse = [np.var(x[:k]) * k + np.var(x[k:]) * (len(x) - k) for k in range(1, len(x))]
+    k = int(np.argmin(sse)) + 1
+    assert study.natural_split(x, "jenks") == pytest.approx(0.5 * (x[k - 1] + x[k]))
+    # the largest gap and jenks can disagree: one far outlier
+    y = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 3.0]
+    assert study.natural_split(y, "largest_gap") == pytest.approx(1.75)
+    assert study.natural_split(y, "median") == pytest.approx(0.3)
+    with pytest.raises(ValueError, match="rule must be one of"):
+        study.natural_split(y, "otsu")
+
+
+def test_bootstrap_stability_is_seeded_and_low_only_near_a_cut():
+    rng = np.random.default_rng(1)
+    rows = [{"specimen": f"EGBM-{n}", "k_ic_Pa_sqrt_m": LAB * (0.6 if n <= 8 else 1.1)
+             + rng.normal(0, 0.01 * LAB),
+             "crack_initiation_threshold": (0.3 if n % 2 else 0.9) + rng.normal(0, 0.01)}
+            for n in range(1, 17)]
+    rows[0]["k_ic_Pa_sqrt_m"] = 0.85 * LAB  # between the clusters: its type depends on the cut
+    runs = frame(rows)
+    st = study.classification_stability(runs, rule="jenks", n_resamples=300, seed=4)
+    again = study.classification_stability(runs, rule="jenks", n_resamples=300, seed=4)
+    pd.testing.assert_frame_equal(st, again)
+    by = st.set_index("specimen")["stability"]
+    assert (by.drop("EGBM-1") > 0.9).all()
+    assert by["EGBM-1"] < 0.9
+    table, cuts = study.classify_patterns(runs, rule="jenks")
+    assert cuts["k_rule"] == cuts["cit_rule"] == "jenks"
+    assert table["type"].tolist() == st["type"].tolist()
+    fixed = study.classification_stability(runs, k_cut=1.0, cit_cut=0.5, n_resamples=50)
+    assert (fixed["stability"] == 1.0).all()  # fixed cut-offs do not move with the resample
+
+
 def test_sensitivity_table_reports_the_specimens_that_move():
     runs = frame(
         [

@@ -87,7 +87,7 @@ def classify_cut_args():
     c = config["classification"]
     if c["cutoff_rule"] == "fixed":
         return f"--k-cut {c['k_norm_cutoff']} --cit-cut {c['cit_cutoff']}"
-    return ""
+    return f"--rule {c['cutoff_rule']}"
 
 
 # Cracking-pattern types (section 5.4) and their sensitivity to the cut-offs.
@@ -105,8 +105,11 @@ rule table_classification:
         cuts=classify_cut_args(),
         lab=config["classification"]["k_ic_lab_mpa_sqrt_m"],
         step=config["classification"]["sensitivity"],
+        bootstrap=config["classification"].get("bootstrap_samples", 2000),
+        seed=config["seeds"]["bootstrap"],
     shell:
         "egbm analyse classify --runs {input} {params.cuts} --lab-kic-mpa {params.lab} --step {params.step}"
+        " --bootstrap {params.bootstrap} --seed {params.seed}"
         " --out {output.classes} --sensitivity-out {output.sensitivity} --cuts-out {output.cuts} > {log} 2>&1"
 
 

@@ -104,24 +104,23 @@ def _cmd_classify(args) -> int:
     runs = runs_frame(args.runs)
     kind = None if args.kind == "all" else args.kind
     lab = args.lab_kic_mpa * 1e6
-    table, cuts = study.classify_patterns(
-        runs, k_cut=args.k_cut, cit_cut=args.cit_cut, kind=kind, lab_k_ic=lab
-    )
+    rule = "fixed" if args.k_cut is not None and args.cit_cut is not None else args.rule
+    common = dict(k_cut=args.k_cut, cit_cut=args.cit_cut, kind=kind, lab_k_ic=lab, rule=rule)
+    table, cuts = study.classify_patterns(runs, **common)
+    stability = study.classification_stability(runs, **common, n_resamples=args.bootstrap,
+                                               seed=args.seed)
+    table = table.merge(stability[["specimen", "stability"]], on="specimen", how="left")
     sens = None
     if args.sensitivity_out:
-        sens = study.classification_sensitivity(
-            runs,
-            k_cut=args.k_cut,
-            cit_cut=args.cit_cut,
-            kind=kind,
-            lab_k_ic=lab,
-            factors=(1 - args.step, 1 + args.step),
-        )
+        sens = study.classification_sensitivity(runs, **common,
+                                                factors=(1 - args.step, 1 + args.step))
     write_csv(args.out, table)
     if sens is not None:
         write_csv(args.sensitivity_out, sens)
     if args.cuts_out:
-        write_json(args.cuts_out, {**cuts, "lab_k_ic_Pa_sqrt_m": lab, "kind": kind})
+        write_json(args.cuts_out, {**cuts, "rule": rule, "lab_k_ic_Pa_sqrt_m": lab, "kind": kind,
+                                   "bootstrap_samples": args.bootstrap, "seed": args.seed,
+                                   "mean_stability": float(table["stability"].mean())})
     return 0
 
 
@@ -237,10 +236,10 @@ def register(subparsers) -> None:
     p.add_argument("--runs", nargs="+", required=True, help="results (JSON, or one runs CSV)")
     p.add_argument("--out", required=True, help="CSV of types")
     p.add_argument(
-        "--k-cut", type=float, default=None, help="cut-off on K_IC/lab K_IC (default: median)"
+        "--k-cut", type=float, default=None, help="cut-off on K_IC/lab K_IC (default: --rule)"
     )
     p.add_argument(
-        "--cit-cut", type=float, default=None, help="cut-off on the CIT (default: median)"
+        "--cit-cut", type=float, default=None, help="cut-off on the CIT (default: --rule)"
     )
     p.add_argument(
         "--kind", default="image", help="specimen kind classified ('all' for every kind)"
@@ -253,6 +252,11 @@ def register(subparsers) -> None:
         "--step", type=float, default=0.1, help="relative cut-off move for the sensitivity (0.1)"
     )
     p.add_argument("--cuts-out", help="JSON with the cut-offs used")
+    p.add_argument("--rule", choices=study.CUTOFF_RULES, default="jenks",
+                   help="cut-off rule where --k-cut/--cit-cut are not given (default jenks)")
+    p.add_argument("--bootstrap", type=int, default=2000,
+                   help="specimen resamples for the per-specimen type stability")
+    p.add_argument("--seed", type=int, default=0, help="bootstrap seed")
     p.set_defaults(func=_cmd_classify)
 
     p = sub.add_parser("compare", help="EGBM vs VGBM: bootstrap CIs and Mann-Whitney test")

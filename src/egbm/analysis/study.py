@@ -293,17 +293,62 @@ def pattern_type(k_norm: float, cit: float, *, k_cut: float, cit_cut: float) -> 
     ]
 
 
+#: cut-off rules: data-driven natural splits, the median, or fixed numbers
+CUTOFF_RULES = ("jenks", "largest_gap", "median", "fixed")
+
+
+def natural_split(values, rule: str = "jenks") -> float:
+    """A cut-off between two groups of 1-D ``values``.
+
+    ``jenks``: the exact 1-D two-means (Jenks natural breaks with two classes): the split of
+    the sorted values that minimises the summed within-group squared deviations;
+    ``largest_gap``: the widest gap between neighbouring sorted values; ``median``: the median.
+    The natural-split rules return the midpoint of the gap they choose, so every value lies
+    clearly on one side ("high" means >= the cut).
+    """
+    x = np.sort(np.asarray(values, float))
+    x = x[np.isfinite(x)]
+    if rule == "median":
+        return float(np.median(x)) if len(x) else math.nan
+    if rule not in ("jenks", "largest_gap"):
+        raise ValueError(f"natural_split: rule must be one of {CUTOFF_RULES[:3]}, got {rule!r}")
+    if len(x) < 2 or x[0] == x[-1]:
+        return float(x[0]) if len(x) else math.nan
+    if rule == "largest_gap":
+        k = int(np.argmax(np.diff(x))) + 1
+    else:
+        # within-group sum of squares of every split point k (x[:k] | x[k:]), from prefix sums
+        c1, c2 = np.cumsum(x), np.cumsum(x * x)
+        n = len(x)
+        k_all = np.arange(1, n)
+        left = c2[k_all - 1] - c1[k_all - 1] ** 2 / k_all
+        right = (c2[-1] - c2[k_all - 1]) - (c1[-1] - c1[k_all - 1]) ** 2 / (n - k_all)
+        distinct = x[k_all] > x[k_all - 1]  # only split between different values
+        sse = np.where(distinct, left + right, np.inf)
+        k = int(k_all[np.argmin(sse)])
+    return float(0.5 * (x[k - 1] + x[k]))
+
+
 def cutoffs(
-    frame: pd.DataFrame, *, k_cut: float | None = None, cit_cut: float | None = None
+    frame: pd.DataFrame,
+    *,
+    k_cut: float | None = None,
+    cit_cut: float | None = None,
+    rule: str = "median",
 ) -> dict:
-    """Cut-offs on normalised K_IC and CIT: given numbers, else the median of each axis."""
+    """Cut-offs on normalised K_IC and CIT: given numbers (``fixed``), else ``rule`` applied to
+    each axis (:func:`natural_split`: ``jenks``, ``largest_gap`` or ``median``)."""
+    if rule not in CUTOFF_RULES:
+        raise ValueError(f"classification: cut-off rule must be one of {CUTOFF_RULES}, got {rule!r}")
+    data_rule = "median" if rule == "fixed" else rule
     return {
-        "k_cut": float(frame["k_ic_normalised"].median()) if k_cut is None else float(k_cut),
-        "cit_cut": float(frame["crack_initiation_threshold"].median())
+        "k_cut": natural_split(frame["k_ic_normalised"], data_rule) if k_cut is None
+        else float(k_cut),
+        "cit_cut": natural_split(frame["crack_initiation_threshold"], data_rule)
         if cit_cut is None
         else float(cit_cut),
-        "k_rule": "median" if k_cut is None else "fixed",
-        "cit_rule": "median" if cit_cut is None else "fixed",
+        "k_rule": data_rule if k_cut is None else "fixed",
+        "cit_rule": data_rule if cit_cut is None else "fixed",
     }
 
 
@@ -334,6 +379,7 @@ def classify_patterns(
     cit_cut: float | None = None,
     kind: str | None = "image",
     lab_k_ic: float = LAB_K_IC,
+    rule: str = "median",
 ) -> tuple[pd.DataFrame, dict]:
     """Classify runs into the four cracking-pattern types of paper section 5.4.
 
@@ -342,7 +388,9 @@ def classify_patterns(
     runs : DataFrame
         :func:`runs_table` rows (one per specimen).
     k_cut, cit_cut : float, optional
-        Cut-offs on K_IC / lab_k_ic and on the CIT; default the median of each axis.
+        Cut-offs on K_IC / lab_k_ic and on the CIT; default ``rule`` on each axis.
+    rule : str
+        ``jenks``, ``largest_gap``, ``median`` (:func:`natural_split`) or ``fixed``.
     kind : str or None
         Restrict to one specimen kind (default EGBMs, ``image``).
     lab_k_ic : float
@@ -358,7 +406,7 @@ def classify_patterns(
         (``n_with_paper_type``) got the same type (``n_agree_with_paper``).
     """
     frame = _prepare_classification(runs, kind, lab_k_ic)
-    cuts = cutoffs(frame, k_cut=k_cut, cit_cut=cit_cut)
+    cuts = cutoffs(frame, k_cut=k_cut, cit_cut=cit_cut, rule=rule)
     types = [
         pattern_type(k, c, k_cut=cuts["k_cut"], cit_cut=cuts["cit_cut"])
         for k, c in zip(frame["k_ic_normalised"], frame["crack_initiation_threshold"])
@@ -382,13 +430,15 @@ def classification_sensitivity(
     kind: str | None = "image",
     lab_k_ic: float = LAB_K_IC,
     factors=(0.9, 1.1),
+    rule: str = "median",
 ) -> pd.DataFrame:
     """How the types change when each cut-off moves by the given factors (default +-10 %).
 
     Returns one row per scenario (``base``, then each axis x factor): the cut-offs, the count of
     each type, ``n_changed`` versus the base and ``changes`` ("specimen:old->new; ...").
     """
-    base, cuts = classify_patterns(runs, k_cut=k_cut, cit_cut=cit_cut, kind=kind, lab_k_ic=lab_k_ic)
+    base, cuts = classify_patterns(runs, k_cut=k_cut, cit_cut=cit_cut, kind=kind, lab_k_ic=lab_k_ic,
+                                   rule=rule)
     scenarios = [("base", 1.0, cuts["k_cut"], cuts["cit_cut"])]
     for f in factors:
         scenarios.append(("k_cut", f, cuts["k_cut"] * f, cuts["cit_cut"]))
@@ -409,6 +459,43 @@ def classification_sensitivity(
         row["changes"] = "; ".join(f"{s}:{a}->{b}" for s, a, b in changed)
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def classification_stability(
+    runs: pd.DataFrame,
+    *,
+    k_cut: float | None = None,
+    cit_cut: float | None = None,
+    kind: str | None = "image",
+    lab_k_ic: float = LAB_K_IC,
+    rule: str = "median",
+    n_resamples: int = 2000,
+    seed: int = 0,
+) -> pd.DataFrame:
+    """Per specimen, the fraction of bootstrap resamples in which its type stays.
+
+    Each resample draws the specimens with replacement, recomputes the cut-offs by ``rule``
+    on the drawn values (fixed cut-offs stay fixed) and classifies every specimen with them;
+    ``stability`` is the share of resamples that give the specimen its full-data type
+    (``numpy.random.default_rng(seed)``: same inputs and seed, same numbers).
+
+    Returns ``specimen``, ``type``, ``stability``, ``n_resamples``.
+    """
+    base, _ = classify_patterns(runs, k_cut=k_cut, cit_cut=cit_cut, kind=kind, lab_k_ic=lab_k_ic,
+                                rule=rule)
+    k = base["k_ic_normalised"].to_numpy(float)
+    c = base["crack_initiation_threshold"].to_numpy(float)
+    data_rule = "median" if rule == "fixed" else rule
+    rng = np.random.default_rng(seed)
+    same = np.zeros(len(base))
+    for _ in range(n_resamples):
+        idx = rng.integers(0, len(base), len(base))
+        kc = natural_split(k[idx], data_rule) if k_cut is None else float(k_cut)
+        cc = natural_split(c[idx], data_rule) if cit_cut is None else float(cit_cut)
+        types = np.array([pattern_type(a, b, k_cut=kc, cit_cut=cc) for a, b in zip(k, c)])
+        same += types == base["type"].to_numpy()
+    return pd.DataFrame({"specimen": base["specimen"], "type": base["type"],
+                         "stability": same / n_resamples, "n_resamples": n_resamples})
 
 
 # --- EGBM vs VGBM --------------------------------------------------------------------------------

@@ -545,81 +545,75 @@ def fig17_toughness(
 def fig20_classification(classes, out, *, cuts=None) -> None:
     """Figure 20: normalised K_IC against crack initiation threshold, four types, cut-off lines.
 
-    ``classes``: table from ``egbm analyse classify``; ``cuts``: dict or JSON path with ``k_cut``
-    and ``cit_cut`` (default: the medians of the table).
+    ``classes``: table from ``egbm analyse classify`` (with its ``stability`` column, the
+    bootstrap share of resamples that keep each specimen's type: marker opacity and label);
+    ``cuts``: dict or JSON path with ``k_cut``, ``cit_cut`` and their rule (default: the
+    medians of the table).
     """
+    import seaborn as sns
+
     apply_style()
-    frame = _table(classes, "classification table")
+    frame = _table(classes, "classification table").copy()
     if cuts is None:
         cuts = {
             "k_cut": frame["k_ic_normalised"].median(),
             "cit_cut": frame["crack_initiation_threshold"].median(),
+            "k_rule": "median", "cit_rule": "median",
         }
     elif not isinstance(cuts, dict):
         cuts = json.loads(Path(cuts).read_text())
-    fig, ax = plt.subplots(figsize=(5.6, 4.6))
-    for t in (1, 2, 3, 4):
-        sub = frame[frame["type"] == t]
-        ax.scatter(
-            sub["crack_initiation_threshold"],
-            sub["k_ic_normalised"],
-            marker=TYPE_MARKERS[t],
-            color=TYPE_COLOURS[t],
-            s=45,
-            edgecolors="black",
-            linewidths=0.4,
-            zorder=3,
-            label=f"Type {t}: {TYPE_NAMES[t]} (n = {len(sub)})",
-        )
+    if "stability" not in frame.columns:
+        frame["stability"] = np.nan
+    frame["Type"] = [f"Type {t}: {TYPE_NAMES[t]} (n = {(frame['type'] == t).sum()})"
+                     for t in frame["type"]]
+    order = [f"Type {t}: {TYPE_NAMES[t]} (n = {(frame['type'] == t).sum()})" for t in (1, 2, 3, 4)]
+    palette = dict(zip(order, (TYPE_COLOURS[t] for t in (1, 2, 3, 4))))
+    markers = dict(zip(order, (TYPE_MARKERS[t] for t in (1, 2, 3, 4))))
+    fig, ax = plt.subplots(figsize=(5.8, 4.9))
+    sns.scatterplot(data=frame, x="crack_initiation_threshold", y="k_ic_normalised", hue="Type",
+                    style="Type", hue_order=order, style_order=order, palette=palette,
+                    markers=markers, s=55, edgecolor="black", linewidth=0.4, zorder=3, ax=ax,
+                    legend=True)
+    # stability as opacity: a stable type is drawn solid, an unstable one faint, plus a ring
+    stab = frame["stability"].fillna(1.0).clip(0, 1).to_numpy()
+    for coll in ax.collections:
+        offsets = coll.get_offsets()
+        if len(offsets) == 0:
+            continue
+        cit = frame["crack_initiation_threshold"].to_numpy(float)
+        kn = frame["k_ic_normalised"].to_numpy(float)
+        alphas = []
+        for xy in offsets:
+            hit = np.isclose(cit, xy[0]) & np.isclose(kn, xy[1])
+            alphas.append(0.25 + 0.75 * float(stab[hit][0]) if hit.any() else 1.0)
+        coll.set_alpha(None)
+        faces = coll.get_facecolors()
+        if len(faces) == len(alphas):
+            faces[:, 3] = alphas
+            coll.set_facecolors(faces)
+    unstable = frame[frame["stability"] < 0.8]
+    ax.scatter(unstable["crack_initiation_threshold"], unstable["k_ic_normalised"], s=150,
+               facecolors="none", edgecolors="grey", linewidths=0.8, zorder=2,
+               label="type kept in < 80 % of resamples")
     for _, row in frame.iterrows():
-        ax.annotate(
-            re.sub(r"(?i)^egbm[-_ ]?", "", str(row["specimen"])),
-            (row["crack_initiation_threshold"], row["k_ic_normalised"]),
-            textcoords="offset points",
-            xytext=(4, 3),
-            fontsize=7,
-        )
+        label = re.sub(r"(?i)^egbm[-_ ]?", "", str(row["specimen"]))
+        if np.isfinite(row["stability"]):
+            label += f" ({row['stability']:.0%})"
+        ax.annotate(label, (row["crack_initiation_threshold"], row["k_ic_normalised"]),
+                    textcoords="offset points", xytext=(4, 3), fontsize=6.5)
     ax.axvline(cuts["cit_cut"], color="grey", ls="--", lw=0.9)
     ax.axhline(cuts["k_cut"], color="grey", ls="--", lw=0.9)
-    ax.text(
-        cuts["cit_cut"],
-        ax.get_ylim()[1],
-        f" CIT cut {cuts['cit_cut']:.2f}",
-        va="top",
-        fontsize=7,
-        color="grey",
-    )
-    ax.text(
-        ax.get_xlim()[1],
-        cuts["k_cut"],
-        f"K cut {cuts['k_cut']:.2f} ",
-        ha="right",
-        va="bottom",
-        fontsize=7,
-        color="grey",
-    )
-    x0, x1 = ax.get_xlim()
-    y0, y1 = ax.get_ylim()
-    for t, (qx, qy, ha, va) in {
-        1: (x1, y1, "right", "top"),
-        2: (x0, y1, "left", "top"),
-        3: (x1, y0, "right", "bottom"),
-        4: (x0, y0, "left", "bottom"),
-    }.items():
-        ax.text(
-            qx,
-            qy,
-            f"Type {t}",
-            ha=ha,
-            va=va,
-            fontsize=9,
-            color=TYPE_COLOURS[t],
-            alpha=0.6,
-            fontweight="bold",
-        )
+    ax.text(cuts["cit_cut"], ax.get_ylim()[1],
+            f" CIT cut {cuts['cit_cut']:.3f} ({cuts.get('cit_rule', '')})", va="top",
+            fontsize=7, color="grey")
+    ax.text(ax.get_xlim()[1], cuts["k_cut"],
+            f"K cut {cuts['k_cut']:.3f} ({cuts.get('k_rule', '')}) ", ha="right",
+            va="bottom", fontsize=7, color="grey")
     ax.set_xlabel("Crack initiation threshold (load at first crack / peak load)")
     ax.set_ylabel(r"Normalised $K_{IC}$ ($K_{IC}$ / 1.279 MPa m$^{0.5}$)")
-    ax.set_title("Figure 20: cracking-pattern types of the EGBMs")
+    ax.set_title("Figure 20: cracking-pattern types of the EGBMs\n"
+                 "(label: EGBM number, bootstrap share of resamples keeping its type)",
+                 fontsize=9)
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False, fontsize=7)
     save_figure(out, fig)
 
