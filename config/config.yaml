@@ -152,6 +152,10 @@ classification:
   cit_cutoff: 0.5                # used when cutoff_rule = fixed
   sensitivity: 0.10              # cut-offs moved by +-10 % for the sensitivity table
 
+# The paper's claims as tested statements (results/tables/claims.csv).
+claims:
+  fracture_zone_half_width_mm: 5.0   # quartz counted within this distance of the ligament (DFN-off claim)
+
 # Calibration (section 5.1), the study's first stage: every study model takes the calibrated
 # bond-strength factor (docs/calibration.md); enabled: false runs Table A1 as printed.
 calibration:

@@ -125,3 +125,56 @@ rule table_groups:
         seed=config["seeds"]["bootstrap"],
     shell:
         "egbm analyse compare --runs {input} --seed {params.seed} --out {output} > {log} 2>&1"
+
+
+def claims_cracks():
+    return [f"results/runs/{s}/dfn-on/cracks.csv" for s in IMAGE_IDS]
+
+
+# The paper's mechanism claims (sections 5.2-5.4) as tested statements: statistic, 95 % CI or
+# p, n and a verdict per claim (docs/results.md).
+rule table_claims:
+    input:
+        runs=rules.table_runs.output,
+        classes=rules.table_classification.output.classes,
+        cuts=rules.table_classification.output.cuts,
+        ablation=lambda w: rules.table_ablation.output.table if ablation_ids() else [],
+        share=lambda w: rules.table_ablation.output.share if ablation_ids() else [],
+        cracks=claims_cracks(),
+        models=lambda w: [f"results/models/{s}/dfn-on.npz" for s in ablation_ids()],
+    output:
+        report("results/tables/claims.csv", caption="../report/claims.rst", category="Tables"),
+    log:
+        "logs/analysis/table_claims.log",
+    params:
+        ablation=lambda w, input: f"--ablation {input.ablation}" if input.ablation else "",
+        share=lambda w, input: f"--quartz-share {input.share}" if input.share else "",
+        models=lambda w, input: f"--models {' '.join(input.models)}" if input.models else "",
+        zone=config.get("claims", {}).get("fracture_zone_half_width_mm", 5.0),
+        seed=config["seeds"]["bootstrap"],
+    shell:
+        "egbm analyse claims --runs {input.runs} --classes {input.classes} --cuts {input.cuts}"
+        " {params.ablation} {params.share} --cracks {input.cracks} {params.models}"
+        " --fracture-zone-mm {params.zone} --seed {params.seed} --out {output} > {log} 2>&1"
+
+
+# Every comparison with the paper's numbers that docs/results.md makes, as one table.
+rule table_paper_comparison:
+    input:
+        runs=rules.table_runs.output,
+        ablation=lambda w: rules.table_ablation.output.table if ablation_ids() else [],
+        share=lambda w: rules.table_ablation.output.share if ablation_ids() else [],
+        calibration=lambda w: ["results/calibration/calibration.json"] if calibration_enabled() else [],
+    output:
+        report("results/tables/paper_comparison.csv", caption="../report/paper_comparison.rst",
+               category="Tables"),
+    log:
+        "logs/analysis/table_paper_comparison.log",
+    params:
+        ablation=lambda w, input: f"--ablation {input.ablation}" if input.ablation else "",
+        share=lambda w, input: f"--quartz-share {input.share}" if input.share else "",
+        calibration=lambda w, input: f"--calibration {input.calibration[0]}" if input.calibration else "",
+        specimen=config["calibration"]["specimen"],
+    shell:
+        "egbm analyse paper-comparison --runs {input.runs} {params.ablation} {params.share}"
+        " {params.calibration} --calibration-specimen {params.specimen} --out {output} > {log} 2>&1"

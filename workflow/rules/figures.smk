@@ -170,10 +170,11 @@ def _final_figures_and_tables():
         "results/figures/figure15_crack_types.png",
         "results/figures/figure16_circle_stress.png",
         "results/figures/figure17_toughness.png",
+        "results/tables/paper_comparison.csv",
     ]
     if IMAGE_IDS:
         outs += ["results/figures/figure18_dfn_cracks.png", "results/tables/classification.csv",
-                 "results/figures/figure20_classification.png"]
+                 "results/figures/figure20_classification.png", "results/tables/claims.csv"]
     if IMAGE_IDS and VORONOI_IDS:
         outs += ["results/figures/figure13_egbm_vs_vgbm.png", "results/tables/egbm_vs_vgbm.csv",
                  "results/figures/egbm_vs_vgbm.png"]

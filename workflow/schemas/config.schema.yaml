@@ -233,8 +233,14 @@ properties:
       k_norm_cutoff: {$ref: "#/$defs/positive"}
       cit_cutoff: {$ref: "#/$defs/fraction"}
       sensitivity: {type: number, minimum: 0, maximum: 1}
+  claims:
+    description: the paper's claims as tested statements (results/tables/claims.csv)
+    type: object
+    additionalProperties: false
+    properties:
+      fracture_zone_half_width_mm: {description: "quartz counted within this distance of the ligament (mm)", $ref: "#/$defs/positive"}
   calibration:
-    description: the calibration target (section 5.1; docs/calibration.md)
+    description: the calibration, the study's first stage (section 5.1; docs/calibration.md)
     type: object
     additionalProperties: false
     properties:

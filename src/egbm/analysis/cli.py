@@ -137,6 +137,83 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def _read_table(path, what, required=("specimen",)) -> pd.DataFrame:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: {what} not found")
+    frame = pd.read_csv(path)
+    missing = [c for c in required if c not in frame.columns]
+    if missing:
+        raise ValueError(f"{path}: {what} lacks the column(s) {missing}")
+    frame["specimen"] = frame["specimen"].astype(str)
+    return frame
+
+
+def _cmd_claims(args) -> int:
+    from egbm.dem.model_file import load_model
+
+    from .claims import claims_table, pooled_intragranular, quartz_fraction_near_ligament
+    from .comparison import read_json
+    from .runio import read_cracks
+
+    runs = runs_frame([args.runs])
+    classes = _read_table(args.classes, "classification table",
+                          ("specimen", "crack_initiation_threshold", "type"))
+    cuts = read_json(args.cuts, "classification cut-offs")
+    ablation = _read_table(args.ablation, "DFN ablation table",
+                           ("specimen", "peak_load_change_pct")) if args.ablation else None
+    share = read_json(args.quartz_share, "quartz share") if args.quartz_share else None
+    cracks = pooled_intragranular([read_cracks(p) for p in args.cracks or []])
+    width = args.fracture_zone_mm * 1e-3
+    near = {}
+    for path in args.models or []:
+        model = load_model(path)
+        geo = model.meta.get("geometry", {})
+        if "notch_length_m" not in geo or "radius_m" not in geo:
+            raise ValueError(f"{path}: model meta geometry lacks notch_length_m/radius_m")
+        spec = str(model.meta.get("specimen", Path(path).parent.name))
+        near[spec] = quartz_fraction_near_ligament(model, half_width=width,
+                                                   notch=float(geo["notch_length_m"]),
+                                                   radius=float(geo["radius_m"]))
+    table = claims_table(runs=runs, classes=classes, cuts=cuts, ablation=ablation,
+                         quartz_share=share, intra_cracks=cracks, quartz_near_ligament=near,
+                         fracture_zone_half_width=width, seed=args.seed,
+                         n_resamples=args.resamples)
+    write_csv(args.out, table)
+    for row in table.itertuples():
+        print(f"{row.claim_id}: {row.statistic:.3g} [{row.ci_low:.3g}, {row.ci_high:.3g}] "
+              f"p={row.p_value:.3g} n={row.n}: {row.verdict}")
+    return 0
+
+
+def _cmd_paper_comparison(args) -> int:
+    from .comparison import paper_comparison, read_json
+
+    table = paper_comparison(
+        runs=runs_frame([args.runs]),
+        ablation=_read_table(args.ablation, "DFN ablation table") if args.ablation else None,
+        quartz_share=read_json(args.quartz_share, "quartz share") if args.quartz_share else None,
+        calibration=read_json(args.calibration, "calibration record") if args.calibration
+        else None,
+        calibration_specimen=args.calibration_specimen,
+        ucs_summary=read_json(args.ucs_summary, "UCS run summary") if args.ucs_summary else None)
+    write_csv(args.out, table)
+    return 0
+
+
+def _cmd_compare_studies(args) -> int:
+    from .comparison import compare_studies
+
+    out = compare_studies(args.a, args.b)
+    if args.out:
+        write_json(args.out, out)
+    print(f"{out['n_specimens']} specimens: K_IC MAE {out['k_ic_mae_mpa_sqrt_m']:.3f} MPa m^0.5 "
+          f"(mean relative error {out['k_ic_mean_rel_error']:.1%}), Spearman rho "
+          f"{out['k_ic_spearman_rho']:.3f}; same type {out['n_same_type']} of "
+          f"{out['n_classified']} (kappa {out['cohen_kappa']:.2f})")
+    return 0
+
+
 def _cmd_path_distance(args) -> int:
     paths = []
     for name in (args.a, args.b):
@@ -258,6 +335,38 @@ def register(subparsers) -> None:
                    help="specimen resamples for the per-specimen type stability")
     p.add_argument("--seed", type=int, default=0, help="bootstrap seed")
     p.set_defaults(func=_cmd_classify)
+
+    p = sub.add_parser("claims", help="the paper's mechanism claims as tested statements")
+    p.add_argument("--runs", required=True, help="scb_runs.csv")
+    p.add_argument("--classes", required=True, help="classification.csv")
+    p.add_argument("--cuts", required=True, help="classification_cuts.json")
+    p.add_argument("--ablation", help="dfn_ablation.csv")
+    p.add_argument("--quartz-share", help="dfn_quartz_share.json")
+    p.add_argument("--cracks", nargs="*", help="cracks.csv of the EGBM runs (orientations)")
+    p.add_argument("--models", nargs="*", help="DFN-on models of the DFN-off specimens")
+    p.add_argument("--fracture-zone-mm", type=float, default=5.0,
+                   help="half width of the fracture zone around the ligament [mm]")
+    p.add_argument("--resamples", type=int, default=2000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="claims.csv to write")
+    p.set_defaults(func=_cmd_claims)
+
+    p = sub.add_parser("paper-comparison", help="measured against the paper's numbers")
+    p.add_argument("--runs", required=True, help="scb_runs.csv")
+    p.add_argument("--ablation", help="dfn_ablation.csv")
+    p.add_argument("--quartz-share", help="dfn_quartz_share.json")
+    p.add_argument("--calibration", help="calibration.json (omit: the study ran uncalibrated)")
+    p.add_argument("--calibration-specimen", help="the calibration specimen's id")
+    p.add_argument("--ucs-summary", help="summary.json of a UCS run")
+    p.add_argument("--out", required=True, help="paper_comparison.csv to write")
+    p.set_defaults(func=_cmd_paper_comparison)
+
+    p = sub.add_parser("compare-studies",
+                       help="two studies' results: K_IC MAE, Spearman rho, type agreement")
+    p.add_argument("a", help="results folder (or working directory) of study A, e.g. quick")
+    p.add_argument("b", help="results folder (or working directory) of study B, e.g. paper")
+    p.add_argument("--out", help="JSON to write")
+    p.set_defaults(func=_cmd_compare_studies)
 
     p = sub.add_parser("compare", help="EGBM vs VGBM: bootstrap CIs and Mann-Whitney test")
     p.add_argument("--runs", nargs="+", required=True, help="results (JSON, or one runs CSV)")
