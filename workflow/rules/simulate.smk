@@ -24,18 +24,8 @@ rule simulate_scb:
         out="results/runs/{specimen}/{variant}",
         checkpoints="results/checkpoints/{specimen}-{variant}",
         trigger=lambda w: config_slice(*SIMULATE_KEYS),
-        rate=config["loading"]["rate_m_s"],
-        dem=dem_flags(),
-        phases=loading_phase_flags(),
-        stop=config["loading"]["stop_post_peak_fraction"],
-        max_disp=config["loading"]["max_displacement_mm"],
-        record=config["loading"]["record_every_steps"],
+        run=scb_run_flags(),
         checkpoint=config["loading"]["checkpoint_every_steps"],
-        roller=config["scb"]["roller_radius_mm"],
-        cap=config["scb"].get("loading_cap_half_width_mm", 0.0),
-        ramp=config["loading"].get("ramp_transits", 0.0),
-        min_cracks=config["loading"].get("min_cracks", 1),
-        qs_tol=config["loading"].get("quasi_static_tolerance", 0.02),
     threads: scb_threads
     resources:
         mem_mb=lambda w, input, threads, attempt: cluster.scb_resources(
@@ -45,9 +35,5 @@ rule simulate_scb:
     message:
         "SCB test of {wildcards.specimen} ({wildcards.variant})"
     shell:
-        "egbm --threads {threads} simulate {input.model} --experiment scb --out {params.out}"
-        " --rate-m-s {params.rate} {params.phases} {params.dem} --stop-fraction {params.stop}"
-        " --max-disp-mm {params.max_disp} --record-every {params.record}"
-        " --checkpoint-every {params.checkpoint} --checkpoint-dir {params.checkpoints}"
-        " --roller-radius-mm {params.roller} --cap-half-width-mm {params.cap} --ramp-transits {params.ramp}"
-        " --min-cracks {params.min_cracks} --quasi-static-tolerance {params.qs_tol} > {log} 2>&1"
+        "egbm --threads {threads} simulate {input.model} --experiment scb --out {params.out} {params.run}"
+        " --checkpoint-every {params.checkpoint} --checkpoint-dir {params.checkpoints} > {log} 2>&1"
