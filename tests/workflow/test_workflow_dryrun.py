@@ -25,8 +25,11 @@ def test_default_config_lists_the_whole_study(workdir):
     assert counts["simulate_scb"] == 19 + 10 + 6
     assert counts["analyse_run"] == 35
     assert counts["model_variant"] == 10 + 6
+    # calibration first: one search on the calibration specimen, then every study model
+    assert counts["calibrate"] == 1
+    assert counts["calibrated_model"] == 19
     for rule in ("table_runs", "table_ablation", "table_alpha_sweep", "table_classification",
-                 "table_groups", "figure12", "figure13", "figure14", "figure15", "figure16",
+                 "table_groups", "table_claims", "table_paper_comparison", "figure12", "figure13", "figure14", "figure15", "figure16",
                  "figure17", "figure18", "figure19", "figure20", "thinsection_stats"):
         assert counts[rule] == 1, rule
 
@@ -36,8 +39,14 @@ def test_ablation_subset_reruns_only_chosen_dfn_off_runs(workdir):
     counts = dry_run(workdir, "ablation", "--config", f"ablation={override}")
     assert counts["simulate_scb"] == 2
     assert counts["model_variant"] == 2
-    assert "build_vgbm" not in counts  # only the two chosen EGBMs are built
-    assert counts["build_egbm"] == 2
+    assert "build_vgbm" not in counts
+    # the two chosen EGBMs and the calibration specimen (EGBM-4), whose search sets their strengths
+    assert counts["build_egbm"] == 3 and counts["calibrate"] == 1
+    overlay = workdir / "uncalibrated.yaml"
+    overlay.write_text("calibration:\n  enabled: false\n")
+    uncalibrated = dry_run(workdir, "ablation", "--configfile", str(overlay), "--config",
+                           f"ablation={override}")
+    assert uncalibrated["build_egbm"] == 2 and "calibrate" not in uncalibrated
 
 
 def test_one_sheet_row_adds_a_specimen_to_every_stage(tmp_path):

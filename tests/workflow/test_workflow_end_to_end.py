@@ -73,3 +73,47 @@ def test_figures_and_report_exist(finished_study):
         assert {"egbm_version", "git_commit", "config_hash", "config"} <= set(prov), directory
     html = (finished_study / "results" / "report.html").read_text(errors="replace")
     assert "Figure 14" in html and "Table 2" in html
+
+
+def test_calibration_runs_first_and_sets_every_study_model(finished_study):
+    import numpy as np
+
+    from egbm.dem.model_file import load_model
+
+    record = json.loads((finished_study / "results" / "calibration" / "calibration.json").read_text())
+    assert record["specimen"] == "EGBM-1" and record["target"]["k_ic_mpa_sqrt_m"] == 1.279
+    assert 1 <= record["n_scb_trials"] <= record["max_runs"]
+    assert record["tolerance_met"] == (abs(record["rel_error"]) <= record["tolerance"])
+    for specimen in ("EGBM-2", "VGBM-1"):
+        built = load_model(finished_study / "results" / "models" / specimen / "built.npz")
+        study = load_model(finished_study / "results" / "models" / specimen / "dfn-on.npz")
+        assert np.allclose(study.pb_ten, built.pb_ten * record["strength_factor"])
+        assert np.allclose(study.sj_coh, built.sj_coh * record["strength_factor"])
+    # the calibrated EGBM-1 study run measures the K_IC the search found (same model, same flags)
+    runs = pd.read_csv(finished_study / "results" / "tables" / "scb_runs.csv").set_index("specimen")
+    assert runs.loc["EGBM-1", "k_ic_Pa_sqrt_m"] / 1e6 == pytest.approx(record["k_ic_mpa_sqrt_m"],
+                                                                       rel=1e-6)
+
+
+def test_claims_and_paper_comparison_tables(finished_study):
+    tables = finished_study / "results" / "tables"
+    claims = pd.read_csv(tables / "claims.csv")
+    assert claims["claim_id"].is_unique and len(claims) >= 10
+    assert set(claims["verdict"]) <= {"supported", "not supported", "not testable here"}
+    comparison = pd.read_csv(tables / "paper_comparison.csv").set_index("quantity")
+    assert comparison.loc["EGBM K_IC min", "paper"] == 0.75
+    assert comparison.loc["VGBM-1 K_IC", "paper"] == 0.73
+
+
+def test_calibration_reruns_only_for_its_own_config_slices(finished_study):
+    from wfhelpers import job_counts
+
+    def planned(*config):
+        result = snakemake(finished_study, "-n", "-c2", "--config", *config)
+        assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+        return job_counts(result.stdout)
+
+    unrelated = planned("classification={'sensitivity': 0.2}")
+    assert "table_classification" in unrelated and "calibrate" not in unrelated
+    loading = planned("loading={'rate_m_s': 0.03}")
+    assert loading.get("calibrate") == 1
