@@ -126,6 +126,13 @@ def test_calibrate_sets_the_modulus_factor_from_e():
     table = before_after_table(res)
     kic = table.set_index("quantity").loc["K_IC"]
     assert kic["before"] == pytest.approx(0.9) and abs(kic["rel_error_after"]) <= 0.002
+    from egbm.experiments.calibration import _targets_met
+
+    met = _targets_met(res, 0.002)
+    assert met["k_ic"]["met"] and met["youngs_modulus"]["met"]
+    # UCS is reported against its target, not searched: 120 MPa x s misses 150 MPa here
+    assert not met["ucs"]["searched"]
+    assert met["ucs"]["rel_error"] == pytest.approx(120e6 * res["strength_factor"] / 150e6 - 1)
 
 
 def test_scaling_is_linear_and_round_trips(small_model):

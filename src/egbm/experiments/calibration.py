@@ -394,6 +394,7 @@ def calibrate_from_config(cfg: dict, *, model, out, experiment, run_kwargs: dict
         "rel_error": (result["k_ic_Pa_sqrt_m"] - k_target) / k_target,
         "tolerance_met": result["converged"],
         "bracketed": result["k_ic_search"]["bracketed"],
+        "targets_met": _targets_met(result, tolerance),
         "before": result["before"], "after": result["after"], "ucs_runs": result["ucs_runs"],
         "provenance": {"model": str(model), "base_parameter_set": chosen,
                        "ucs_model": None if ucs_model is None else str(ucs_model),
@@ -415,6 +416,22 @@ def calibrate_from_config(cfg: dict, *, model, out, experiment, run_kwargs: dict
     write_json(out / "calibration.json", record)
     result["record"] = record
     return result
+
+
+def _targets_met(result: dict, tolerance: float) -> dict:
+    """Per configured target: achieved value, relative error and whether it lies within the
+    tolerance (UCS is reported, not searched: one strength factor serves K_IC)."""
+    out = {}
+    for key, name in (("k_ic_Pa_sqrt_m", "k_ic"), ("youngs_modulus_Pa", "youngs_modulus"),
+                      ("ucs_Pa", "ucs")):
+        target = result["targets"].get(key)
+        achieved = result["after"].get(key)
+        if target is None or achieved is None:
+            continue
+        rel = (achieved - target) / target
+        out[name] = {"target": target, "achieved": achieved, "rel_error": rel,
+                     "met": bool(abs(rel) <= tolerance), "searched": name != "ucs"}
+    return out
 
 
 def read_calibration(path) -> dict:
