@@ -63,7 +63,9 @@ def binomial_share(k: int, n: int, *, p0: float = 0.5, alternative: str = "two-s
     if n <= 0:
         return {"share": math.nan, "ci": (math.nan, math.nan), "p": math.nan, "n": 0}
     test = stats.binomtest(int(k), int(n), p=p0, alternative=alternative)
-    ci = test.proportion_ci(confidence_level=confidence, method="exact")
+    # the interval is always the two-sided one; only the p-value follows ``alternative``
+    ci = stats.binomtest(int(k), int(n), p=p0).proportion_ci(confidence_level=confidence,
+                                                             method="exact")
     return {"share": k / n, "ci": (float(ci.low), float(ci.high)), "p": float(test.pvalue),
             "n": int(n)}
 
@@ -137,10 +139,12 @@ def claims_table(*, runs: pd.DataFrame, classes: pd.DataFrame, cuts: Mapping,
                          note=note + "; a row or column is empty"))
     else:
         fisher = stats.fisher_exact(table, alternative="greater")
-        odds = fisher.statistic
+        odds = stats.contingency.odds_ratio(table)  # conditional MLE with its exact CI
+        ci = odds.confidence_interval(confidence_level=1 - alpha)
         rows.append(_row("initiation_low_cit", "Initiation at a grain boundary gives a low CIT",
-                         "5.4", "odds ratio (Fisher's exact, one-sided greater)", odds,
-                         p=fisher.pvalue, n=int(table.sum()),
+                         "5.4", "odds ratio (conditional; Fisher's exact p, one-sided greater)",
+                         odds.statistic, ci=(ci.low, ci.high), p=fisher.pvalue,
+                         n=int(table.sum()),
                          verdict=SUPPORTED if fisher.pvalue < alpha else NOT_SUPPORTED,
                          rule=f"supported if p < {alpha}", note=note))
 
