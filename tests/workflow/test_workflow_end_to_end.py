@@ -105,15 +105,18 @@ def test_claims_and_paper_comparison_tables(finished_study):
     assert comparison.loc["VGBM-1 K_IC", "paper"] == 0.73
 
 
-def test_calibration_reruns_only_for_its_own_config_slices(finished_study):
+def test_calibration_reruns_only_for_its_own_config_slices(finished_study, tmp_path):
     from wfhelpers import job_counts
 
-    def planned(*config):
-        result = snakemake(finished_study, "-n", "-c2", "--config", *config)
+    def planned(name, overlay):
+        path = tmp_path / f"{name}.yaml"
+        path.write_text(overlay)
+        result = snakemake(finished_study, "-n", "-c2", "--configfile",
+                           str(finished_study / "config" / "config.yaml"), str(path))
         assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
         return job_counts(result.stdout)
 
-    unrelated = planned("classification={'sensitivity': 0.2}")
+    unrelated = planned("unrelated", "classification:\n  sensitivity: 0.2\n")
     assert "table_classification" in unrelated and "calibrate" not in unrelated
-    loading = planned("loading={'rate_m_s': 0.03}")
+    loading = planned("loading", "loading:\n  rate_m_s: 0.03\n")
     assert loading.get("calibrate") == 1
