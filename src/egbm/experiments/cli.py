@@ -27,6 +27,21 @@ def _register_simulate(subparsers) -> None:
     p.add_argument("model", help="model file (.npz, docs/model-format.md)")
     p.add_argument("--experiment", required=True, choices=("scb", "ucs"))
     p.add_argument("--out", required=True, help="run directory (docs/run-format.md)")
+    add_run_arguments(p)
+    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help="on an error, also print the full traceback (as `egbm --debug`)")
+    p.add_argument("--snapshot-every", type=int, default=0, metavar="N",
+                   help="keep the particle and contact state every N records in snapshots.npz "
+                        "(for `egbm export-vtk`; 0, the default: none)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar even on a terminal (periodic log lines instead)")
+    p.set_defaults(func=simulate_main)
+
+
+def add_run_arguments(p) -> None:
+    """The loading and DEM flags of one run; ``egbm simulate`` and ``egbm calibrate`` share
+    them, so the workflow passes both the same flags and a calibration trial is run exactly
+    like a study run."""
     p.add_argument("--rate-m-s", type=float, default=0.05,
                    help="loading velocity [m/s] (SCB roller; UCS: platen closing speed)")
     p.add_argument("--fast-rate-m-s", type=float, default=None,
@@ -74,14 +89,6 @@ def _register_simulate(subparsers) -> None:
                    help="SCB: x [mm] of the circle columns from the notch tip to the top")
     p.add_argument("--no-support-columns", action="store_true",
                    help="SCB: no circle columns above the supports")
-    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                   help="on an error, also print the full traceback (as `egbm --debug`)")
-    p.add_argument("--snapshot-every", type=int, default=0, metavar="N",
-                   help="keep the particle and contact state every N records in snapshots.npz "
-                        "(for `egbm export-vtk`; 0, the default: none)")
-    p.add_argument("--no-progress", action="store_true",
-                   help="no progress bar even on a terminal (periodic log lines instead)")
-    p.set_defaults(func=simulate_main)
 
 
 def experiment_from_args(args):
@@ -104,6 +111,16 @@ def experiment_from_args(args):
     return get_experiment(args.experiment, platen_emod=args.boundary_modulus_gpa * 1e9, **common)
 
 
+def run_kwargs_from_args(args) -> dict:
+    """``run_simulation`` keyword arguments of the run flags (numerics and records; not the
+    experiment, the circles or the checkpoints)."""
+    return dict(dt_safety=args.dt_safety, damping=args.damping, density_scale=args.density_scale,
+                damping_memory_transits=args.damping_memory_transits,
+                mass_scaling_quantile=args.mass_scaling_quantile, max_steps=args.max_steps,
+                record_every=args.record_every,
+                quasi_static_tolerance=args.quasi_static_tolerance)
+
+
 def simulate_main(args: argparse.Namespace) -> int:
     from egbm.dem.driver import run_simulation
     from egbm.dem.engine import SimulationError
@@ -124,14 +141,9 @@ def simulate_main(args: argparse.Namespace) -> int:
         observers.append(ProgressBar(args.max_steps, label=Path(args.out).name))
     ck = args.checkpoint_dir or str(Path(args.out).with_name(Path(args.out).name + ".checkpoint"))
     try:
-        result = run_simulation(model, experiment, dt_safety=args.dt_safety, damping=args.damping,
-                                density_scale=args.density_scale,
-                                damping_memory_transits=args.damping_memory_transits,
-                                mass_scaling_quantile=args.mass_scaling_quantile,
-                                max_steps=args.max_steps, record_every=args.record_every,
+        result = run_simulation(model, experiment, **run_kwargs_from_args(args),
                                 circles=not args.no_circles, checkpoint_dir=ck,
                                 checkpoint_every=args.checkpoint_every, out_dir=args.out,
-                                quasi_static_tolerance=args.quasi_static_tolerance,
                                 observers=observers,
                                 progress_every_s=math.inf if bar else 10.0)
     except SimulationError as exc:
@@ -198,7 +210,9 @@ def _register_calibrate(subparsers) -> None:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--max-runs", type=int, default=None, help="SCB runs at most (default "
                                                               "calibration.max_runs or 6)")
-    p.set_defaults(func=_calibrate_main)
+    p.add_argument("--specimen", default=None, help="specimen id recorded in calibration.json")
+    add_run_arguments(p)
+    p.set_defaults(func=_calibrate_main, experiment="scb")
 
 
 def _calibrate_main(args) -> int:
@@ -206,7 +220,10 @@ def _calibrate_main(args) -> int:
     from egbm.experiments.calibration import calibrate_from_config
 
     cfg = load_config(args.config)
+    # the SCB trials are built from the same flags as `egbm simulate --experiment scb`
     out = calibrate_from_config(cfg, model=args.model, ucs_model=args.ucs_model, out=args.out,
+                                experiment=experiment_from_args(args),
+                                run_kwargs=run_kwargs_from_args(args), specimen=args.specimen,
                                 max_runs=args.max_runs, where=args.config)
     print(f"{args.out}: strength factor {out['strength_factor']:.4f}, modulus factor "
           f"{out['modulus_factor']:.4f}, K_IC {out['k_ic_Pa_sqrt_m'] / 1e6:.4f} MPa m^0.5 "
