@@ -147,7 +147,7 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
                    damping_memory_transits=0.0, mass_scaling_quantile=None, max_steps=10_000_000,
                    record_every=200, circles=True, checkpoint_dir=None, checkpoint_every=20_000,
                    progress_every_s=10.0, out_dir=None, specimen=None,
-                   quasi_static_tolerance=0.02) -> RunResult:
+                   quasi_static_tolerance=0.02, static_start_fraction=None) -> RunResult:
     """Run ``experiment`` on ``model`` until its stop rule fires or ``max_steps``.
 
     Parameters
@@ -177,6 +177,11 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
         Specimen id for the summary (default: the model's).
     quasi_static_tolerance : float
         Relative load/support-sum difference at the peak accepted as quasi-static.
+    static_start_fraction : float, optional
+        Solve the elastic phase statically (:func:`egbm.dem.static.static_start`) and start
+        the explicit run at this fraction of the predicted first-break load P1, in (0, 1);
+        None or 0: explicit from zero load. Needs an experiment with ``static_loading``
+        (SCB). ``max_steps`` then counts the explicit steps after the start.
 
     Returns
     -------
@@ -184,6 +189,14 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
     """
     if record_every < 1 or max_steps < 1:
         raise ValueError("record_every and max_steps must be >= 1")
+    if static_start_fraction:
+        if not 0.0 < static_start_fraction < 1.0:
+            raise ValueError(f"static_start_fraction must lie in (0, 1) (or be None/0 for the "
+                             f"explicit start), got {static_start_fraction}")
+        if not hasattr(experiment, "static_loading"):
+            raise ValueError(f"experiment {experiment.name!r} has no static_loading(); a static "
+                             "start (static_start_fraction) is available for SCB only")
+        experiment.start_static()
     t_start = time.perf_counter()
     boundaries = experiment.boundaries(model)
     fixed = experiment.fixed_particles(model) if hasattr(experiment, "fixed_particles") else None
@@ -205,6 +218,8 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
     history: list[dict] = []
     cracks: list[dict] = []
     circle_rows: list[dict] = []
+    static_info = None
+    timing = {"setup_s": time.perf_counter() - t_start}
     ck_every = max(record_every, (checkpoint_every // record_every) * record_every)
     ck_path = _checkpoint_path(checkpoint_dir)
     if ck_path is not None and (ck_path.exists() or previous_path(ck_path).exists()):
@@ -219,13 +234,25 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
             sim.bdisp_total = state["bdisp_total"].copy()
             tables = json.loads(str(state["tables_json"]))
             history, cracks, circle_rows = tables["history"], tables["cracks"], tables["circles"]
+            static_info = tables.get("static_start")
             logger.info("resumed from %s at step %d", used, sim.step)
+    if static_start_fraction and not history:
+        from egbm.dem.static import static_start
+
+        static_info, history = static_start(sim, experiment, float(static_start_fraction),
+                                            record_every=record_every)
+        timing["static_s"] = static_info["solve_s"] + static_info["hand_off_s"]
     step_load_of = getattr(experiment, "step_load", None) or _default_step_load
     stop_reason = None if not history else experiment.stop(history)
     last_progress = time.perf_counter()
     steps_at_start = sim.step
-    while stop_reason is None and sim.step < max_steps:
-        n = min(record_every, max_steps - sim.step)
+    # the explicit steps are counted from the (static or zero) start
+    step_origin = static_info["start_step"] if static_info else 0
+    step_limit = step_origin + max_steps
+    t_explicit = time.perf_counter()
+    row_wall = []  # wall clock at every explicit record (per-phase timing)
+    while stop_reason is None and sim.step < step_limit:
+        n = min(record_every, step_limit - sim.step)
         if hasattr(experiment, "control"):
             experiment.control(sim, history, n)
         step0 = sim.step
@@ -253,13 +280,15 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
                                 "sxx_Pa": s[0], "syy_Pa": s[1], "sxy_Pa": s[2]})
         stop_reason = experiment.stop(history)
         now = time.perf_counter()
+        row_wall.append((sim.step, now))
         if now - last_progress >= progress_every_s:
             rate = (sim.step - steps_at_start) / (now - t_start)
             logger.info("step %d  t=%.4g s  load=%.4g N  broken=%d  %.0f steps/s", sim.step,
                         sim.time, row["load_N"], row["broken"], rate)
             last_progress = now
-        if ck_path is not None and sim.step % ck_every == 0 and stop_reason is None:
-            _write_checkpoint(ck_path, sim, history, cracks, circle_rows)
+        if ck_path is not None and (sim.step - step_origin) % ck_every == 0 \
+                and stop_reason is None:
+            _write_checkpoint(ck_path, sim, history, cracks, circle_rows, static_info)
     if stop_reason is None:
         stop_reason = "max_steps"
     wall = time.perf_counter() - t_start
@@ -270,6 +299,12 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
                                                  "syy_Pa", "sxy_Pa"])
     ipk = int(hist["load_N"].idxmax()) if len(hist) else 0
     peak = hist.iloc[ipk] if len(hist) else None
+    if row_wall:
+        peak_step = int(peak["step"]) if peak is not None else row_wall[-1][0]
+        t_peak = next((t for s_, t in row_wall if s_ >= peak_step), row_wall[-1][1])
+        timing.update(first_window_s=row_wall[0][1] - t_explicit,
+                      explicit_pre_peak_s=t_peak - t_explicit,
+                      explicit_post_peak_s=row_wall[-1][1] - t_peak)
     quasi = {}
     if peak is not None and not math.isnan(peak["support_left_N"]):
         quasi = quasi_static_difference(float(peak["load_N"]), float(peak["support_left_N"]),
@@ -279,7 +314,7 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
     summary = {
         "experiment": experiment.name, "specimen": specimen or model.meta.get("specimen"),
         "particles": model.n_particles, "contacts": model.n_contacts, "dt_s": sim.dt,
-        "dt_critical_s": sim.dt_critical, "steps": sim.step, "wall_s": wall,
+        "dt_critical_s": sim.dt_critical, "steps": sim.step - step_origin, "wall_s": wall,
         "particle_steps_per_s": (sim.step - steps_at_start) * model.n_particles / max(wall, 1e-9),
         "peak_load_N": float(peak["load_N"]) if peak is not None else None,
         "disp_at_peak_m": float(peak["disp_m"]) if peak is not None else None,
@@ -290,9 +325,12 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
                          damping_memory_transits=damping_memory_transits,
                          damping_memory_s=sim.damping_memory,
                          mass_scaling_quantile=mass_scaling_quantile, record_every=record_every,
-                         max_steps=max_steps),
+                         max_steps=max_steps, static_start_fraction=static_start_fraction),
+        "timing": timing,
         "provenance": provenance(None, model=model.source),
     }
+    if static_info is not None:
+        summary["static_start"] = static_info
     if hasattr(experiment, "summarise") and len(hist):
         summary.update(experiment.summarise(hist, sim))
     result = RunResult(hist, crack_df, circ_df, summary, sim)
@@ -335,11 +373,13 @@ def quasi_static_difference(load: float, support_left: float, support_right: flo
             "tolerance": float(tolerance), "passed": bool(rel <= tolerance)}
 
 
-def _write_checkpoint(path: Path, sim: Simulation, history, cracks, circle_rows) -> None:
+def _write_checkpoint(path: Path, sim: Simulation, history, cracks, circle_rows,
+                      static_info=None) -> None:
     state = sim.get_state()
     state["bdisp_total"] = sim.bdisp_total
     state["tables_json"] = np.array(json.dumps(
-        {"history": history, "cracks": cracks, "circles": circle_rows},
+        {"history": history, "cracks": cracks, "circles": circle_rows,
+         "static_start": static_info},
         default=lambda o: o.item() if hasattr(o, "item") else str(o)))
     write_checkpoint(path, state)
 

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from egbm.dem._jit import inline, kernel
 
 #: bond/joint states (PFC ``pb_state``/``sj_state``)
@@ -118,3 +120,77 @@ def single_sjoint(dn, ds, fn, fs, un, state, kn, ks, rbar, thick, ten, coh, tan_
     area = 2.0 * rbar * thick
     return sjoint_update(dn, ds, fn, fs, un, state, kn * area, ks * area, ten * area,
                          coh * area, tan_fa, mu)
+
+
+# ---------------------------------------------------------------------------------- statics
+# Small-displacement stiffness and strength of each law over flat arrays of contacts (numpy,
+# SI), for the static solver of :mod:`egbm.dem.static`. Each law's functions take the
+# per-contact constants of the time loop (``kernels.K_*`` columns) and nothing else.
+
+def linear_stiffness(kn, ks, mu):
+    """(k_normal, k_shear) [N/m] of linear contacts in compression, sticking: the shear
+    stiffness is 0 where ``mu`` is 0 (a frictionless contact slides freely)."""
+
+    kn = np.asarray(kn, float)
+    return kn, np.where(np.asarray(mu, float) > 0.0, np.asarray(ks, float), 0.0)
+
+
+def pbond_stiffness(kna, ksa, kni):
+    """(k_normal [N/m], k_shear [N/m], k_bending [N m/rad]) of intact parallel bonds:
+    kbar_n A, kbar_s A, kbar_n I (contact-laws.md section 1.3)."""
+
+    return np.asarray(kna, float), np.asarray(ksa, float), np.asarray(kni, float)
+
+
+def sjoint_stiffness(kna, ksa):
+    """(k_normal, k_shear) [N/m] of bonded smooth joints along and across the joint normal
+    (k_n A, k_s A; section 2.2). A bonded joint carries tension as well as compression."""
+
+    return np.asarray(kna, float), np.asarray(ksa, float)
+
+
+def _first_root(slope, value0):
+    """Smallest d >= 0 with slope * d + value0 >= 0, per element (inf if never; 0 if already)."""
+
+    slope = np.asarray(slope, float)
+    value0 = np.asarray(value0, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        root = np.where(slope > 0.0, -value0 / slope, np.inf)
+    return np.where(value0 >= 0.0, 0.0, np.maximum(root, 0.0))
+
+
+def pbond_break_factor(fn1, fs1, m1, fn0, fs0, m0, ten_a, coh_a, tan_fa, cm):
+    """Load factor at which each intact parallel bond reaches its strength, for bond forces
+    that grow affinely with the load factor d: fn = fn0 + d fn1 [N] (compression positive),
+    fs = fs0 + d fs1 [N], M = m0 + d m1 [N m].
+
+    The criteria are those of :func:`pbond_update`: tension -fn + cm |M| >= sigma_c A (with
+    the moment term of mcf = beta-bar), shear |fs| >= c A - sigma A tan(phi) with sigma A =
+    -fn (below the tensile strength, the only range reached before a tensile break).
+    Returns (d_break (C,), mode (C,) BROKEN_TENSION or BROKEN_SHEAR); inf where never.
+    """
+
+    fn1, fs1, m1, fn0, fs0, m0 = (np.asarray(a, float) for a in (fn1, fs1, m1, fn0, fs0, m0))
+    d_ten = np.full(fn1.shape, np.inf)
+    d_shr = np.full(fn1.shape, np.inf)
+    for sign in (1.0, -1.0):  # |M| = max(M, -M): each branch is affine in d
+        d_ten = np.minimum(d_ten, _first_root(-fn1 + sign * cm * m1,
+                                              -fn0 + sign * cm * m0 - ten_a))
+        d_shr = np.minimum(d_shr, _first_root(sign * fs1 - fn1 * tan_fa,
+                                              sign * fs0 - fn0 * tan_fa - coh_a))
+    mode = np.where(d_ten <= d_shr, BROKEN_TENSION, BROKEN_SHEAR).astype(np.int8)
+    return np.minimum(d_ten, d_shr), mode
+
+
+def sjoint_break_factor(fn1, fs1, fn0, fs0, ten_a, coh_a, tan_fa):
+    """Load factor at which each bonded smooth joint breaks (criteria of
+    :func:`sjoint_update`): tension fn <= -sigma_c A, shear |fs| >= c A + fn tan(phi), for
+    fn = fn0 + d fn1, fs = fs0 + d fs1 [N]. Returns (d_break, mode) as
+    :func:`pbond_break_factor`."""
+
+    fn1, fs1, fn0, fs0 = (np.asarray(a, float) for a in (fn1, fs1, fn0, fs0))
+    d_ten = _first_root(-fn1, -fn0 - ten_a)
+    d_shr = np.minimum(_first_root(fs1 - fn1 * tan_fa, fs0 - fn0 * tan_fa - coh_a),
+                       _first_root(-fs1 - fn1 * tan_fa, -fs0 - fn0 * tan_fa - coh_a))
+    mode = np.where(d_ten <= d_shr, BROKEN_TENSION, BROKEN_SHEAR).astype(np.int8)
+    return np.minimum(d_ten, d_shr), mode

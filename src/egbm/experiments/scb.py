@@ -164,6 +164,7 @@ class SCBExperiment:
         self._cap = None
         self._cap_work = 0.0
         self._cap_velocity = 0.0
+        self._static_start = False
 
     # ------------------------------------------------------------------ geometry
     def geometry(self, model: Model) -> tuple[float, float, float]:
@@ -259,7 +260,8 @@ class SCBExperiment:
         """Loading-roller speed [m/s] at time t [s] given the switch time."""
         first, final = self._phase_rates()
         ramp = self.ramp_transits * (self._t_wave or 0.0)
-        v = first * (smooth_step(t / ramp) if ramp > 0 else 1.0)
+        # a static start hands over a state already moving at the first rate: no start ramp
+        v = first * (smooth_step(t / ramp) if ramp > 0 and not self._static_start else 1.0)
         if t_switch is not None and t >= t_switch:
             u = (t - t_switch) / ramp if ramp > 0 else 1.0
             v = v + (final - v) * smooth_step(u)
@@ -275,6 +277,40 @@ class SCBExperiment:
             sim.set_particle_velocity(self._cap, velocity=(0.0, -v))
             self._cap_work = float(np.sum(sim.fixed_work))
             self._cap_velocity = v
+
+    # ------------------------------------------------------------------ static start
+    def start_static(self) -> None:
+        """The run starts from a static solution (:func:`egbm.dem.static.static_start`): the
+        roller moves at the first-phase rate from the first explicit step on (no start
+        ramp; the hand-off gives every particle its quasi-static velocity)."""
+        self._static_start = True
+
+    def static_rate(self) -> float:
+        """Roller speed the explicit run continues with after a static start [m/s]."""
+        return self._phase_rates()[0]
+
+    def static_loading(self, sim: Simulation):
+        """The prescribed motion per metre of roller travel: the loading roller (boundary 0)
+        and the loading cap move down, the supports stay. Returns (particle_unit (N, 3),
+        boundary_unit (B, 2)), model order."""
+        pu = np.zeros((sim.n, 3))
+        if self._cap is not None:
+            pu[self._cap, 1] = -1.0
+        bu = np.zeros((len(sim.boundaries), 2))
+        bu[sim.boundary_index("load"), 1] = -1.0
+        return pu, bu
+
+    def static_rows(self, sol, d: float) -> dict:
+        """History columns of the static state at roller travel ``d`` [m]: the load is the
+        reaction against the prescribed motion (cap and roller), the supports' vertical
+        reactions on the specimen (positive upward)."""
+        sim = sol.sim
+        f = sol.reactions(d)
+        n = sim.n
+        return {"disp_m": float(d), "load_N": float(sol.load(d)),
+                "support_left_N": float(-f[n + sim.boundary_index("support_left"), 1]),
+                "support_right_N": float(-f[n + sim.boundary_index("support_right"), 1]),
+                "velocity_m_s": self.static_rate()}
 
     # ------------------------------------------------------------------ records
     def measure(self, sim: Simulation, reactions: np.ndarray) -> dict:

@@ -1,0 +1,692 @@
+"""Static solution of a bonded model's elastic phase, and the hand-off to the explicit run.
+
+Before the first bond breaks, a bonded-disk model under a slowly moving roller is a linear
+elastic structure with unilateral contacts (supports, unbonded linear contacts). Instead of
+integrating it explicitly for tens of thousands of steps, :func:`solve_static` assembles its
+small-displacement stiffness in (u_x, u_y, theta) per particle from each law's stiffness
+(:mod:`egbm.dem.laws`), finds the active set of the unilateral contacts by iteration, and
+solves the free degrees of freedom with a sparse LU factorisation (scipy.sparse.linalg.splu).
+With a fixed active set everything is affine in the prescribed displacement d,
+
+    u(d) = d u_unit + u_offset,
+
+where u_offset comes from contacts that overlap (or have a gap) at the start; so every load
+level is a scaling of two solutions. :meth:`StaticSolution.first_break` gives the load factor
+at which the first bond or joint reaches its strength (the quasi-static first-break load
+P1 and the contact), and :func:`hand_off` writes the state at a fraction of P1 into a
+:class:`egbm.dem.engine.Simulation` (positions, rotations, bond/joint/contact forces and
+shear histories, boundary positions, the quasi-static velocity field) so that the explicit run
+continues from there.
+
+Kinematics are those of the time loop, linearised about the start geometry (kernels.py):
+for a contact with normal n (i to j), tangent t = (-n_y, n_x) and lever arms x_c - x_i = a_i n,
+x_c - x_j = a_j n, a law with frame normal m (n, or the smooth joint's normal), p = (-m_y, m_x):
+
+    closing   dn = m.(u_i - u_j) + (t.m)(a_i th_i - a_j th_j)
+    sliding   ds = p.(u_j - u_i) + (t.p)(a_j th_j - a_i th_i)
+    bending   dth = th_j - th_i
+
+with forces fn = k_n (g + dn) (g: the start overlap of a unilateral contact, 0 otherwise),
+fs = -k_s ds, M = -k_r dth. Walls and rollers are extra nodes whose motion is prescribed.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.sparse.linalg import splu
+
+from egbm.dem import kernels as K
+from egbm.dem.laws import (
+    BONDED,
+    linear_stiffness,
+    pbond_break_factor,
+    pbond_stiffness,
+    sjoint_break_factor,
+    sjoint_stiffness,
+)
+
+logger = logging.getLogger(__name__)
+
+#: active-set iterations before the solver gives up (each is one factorisation)
+MAX_ACTIVE_SET_ITERATIONS = 60
+#: a unilateral contact opens or closes only when its strain passes this fraction of the
+#: prescribed displacement (1e-4 of d: a contact force of about 1e-4 of a bond's)
+ACTIVE_SET_TOLERANCE = 1e-4
+
+
+class StaticSolveError(RuntimeError):
+    """The static problem has no unique solution (a mechanism) or the active set cycles; the
+    message names the particles involved."""
+
+
+# row kinds of the assembled law rows
+ROW_BOND, ROW_UNILATERAL_N, ROW_UNILATERAL_S = 0, 1, 2
+
+
+@dataclass
+class _Rows:
+    """One scalar spring per row: e = b . q[nodes] + g, force s = k e (see module docstring).
+
+    ``node_i``/``node_j`` index particles (< N) or boundaries (N + b); ``b`` (R, 6) are the
+    coefficients of (u_ix, u_iy, th_i, u_jx, u_jy, th_j); ``kind`` ROW_*; ``owner`` the row's
+    unilateral normal row (itself for normal rows, -1 for bond rows) so that a contact's shear
+    row is active with its normal row."""
+
+    node_i: np.ndarray
+    node_j: np.ndarray
+    b: np.ndarray
+    k: np.ndarray
+    g: np.ndarray
+    kind: np.ndarray
+    owner: np.ndarray = field(default=None)
+
+
+def _frame_rows(ni, nj, n, t, m, ai, aj):
+    """Closing and sliding coefficient rows (C, 6) for law-frame normal m."""
+    p = np.column_stack([-m[:, 1], m[:, 0]])
+    tm = np.einsum("ij,ij->i", t, m)
+    tp = np.einsum("ij,ij->i", t, p)
+    bn = np.column_stack([m[:, 0], m[:, 1], tm * ai, -m[:, 0], -m[:, 1], -tm * aj])
+    bs = np.column_stack([-p[:, 0], -p[:, 1], -tp * ai, p[:, 0], p[:, 1], tp * aj])
+    return bn, bs
+
+
+def _assemble_rows(sim) -> tuple[_Rows, dict]:
+    """Every law's rows at the simulation's current (start) geometry, internal order."""
+    n = sim.n
+    pos, rad = sim._pos, sim._radius
+    ci, cj = sim._ci.astype(np.int64), sim._cj.astype(np.int64)
+    nc = ci.size
+    d = pos[cj] - pos[ci]
+    dist = np.hypot(d[:, 0], d[:, 1])
+    nrm = d / dist[:, None]
+    tan = np.column_stack([-nrm[:, 1], nrm[:, 0]])
+    gap = dist - rad[ci] - rad[cj]
+    ai = rad[ci] + 0.5 * gap
+    aj = ai - dist
+    kp = sim.kp
+    pb = np.zeros(nc, bool)
+    pb[:sim.pb_end] = True
+    sj = np.zeros(nc, bool)
+    sj[sim.pb_end:sim.sj_end] = True
+    bonded = sim.cstate == BONDED
+    bn, bs = _frame_rows(ci, cj, nrm, tan, nrm, ai, aj)
+    parts = []  # (node_i, node_j, b, k, g, kind, contact, role)
+
+    def add(sel, b, k, g, kind, role, ni=ci, nj=cj):
+        if np.any(sel):
+            parts.append((ni[sel], nj[sel], b[sel], k[sel], g[sel], np.full(sel.sum(), kind),
+                          np.flatnonzero(sel), np.full(sel.sum(), role)))
+
+    zero = np.zeros(nc)
+    # parallel bonds: normal, shear and bending of the bond (bilateral while intact)
+    kbn, kbs, kbr = pbond_stiffness(kp[:, K.K_KNA], kp[:, K.K_KSA], kp[:, K.K_KNI])
+    bt = np.zeros((nc, 6))
+    bt[:, 2], bt[:, 5] = -1.0, 1.0
+    ipb = pb & bonded
+    add(ipb, bn, kbn, zero, ROW_BOND, 0)
+    add(ipb, bs, kbs, zero, ROW_BOND, 1)
+    add(ipb, bt, kbr, zero, ROW_BOND, 2)
+    # smooth joints along their own normal (bilateral while bonded)
+    sjn = kp[:, [K.K_SNX, K.K_SNY]]
+    jbn, jbs = _frame_rows(ci, cj, nrm, tan, np.where(sj[:, None], sjn, nrm), ai, aj)
+    kjn, kjs = sjoint_stiffness(kp[:, K.K_KNA], kp[:, K.K_KSA])
+    isj = sj & bonded
+    add(isj, jbn, kjn, zero, ROW_BOND, 3)
+    add(isj, jbs, kjs, zero, ROW_BOND, 4)
+    # the linear part of bonds and every linear contact: unilateral, sticking
+    lin = ~sj
+    kln, kls = linear_stiffness(kp[:, K.K_KN], kp[:, K.K_KS], kp[:, K.K_MU])
+    lin_n = lin & (kln > 0)
+    add(lin_n, bn, kln, -gap, ROW_UNILATERAL_N, 5)
+    add(lin_n & (kls > 0), bs, kls, zero, ROW_UNILATERAL_S, 6)
+    # boundary contacts: node i is the boundary (N + b), node j the particle
+    nbc = sim.bc_p.size
+    if nbc:
+        bp = sim.bc_p.astype(np.int64)
+        bb = sim.bc_b.astype(np.int64)
+        bpar = sim.bpar[bb]
+        wall = bpar[:, K.BP_TYPE] == K.WALL
+        bn_ = np.where(wall[:, None], bpar[:, [K.BP_A, K.BP_B]], 0.0)
+        dx = pos[bp] - bpar[:, [K.BP_X, K.BP_Y]]
+        dd = np.hypot(dx[:, 0], dx[:, 1])
+        rn = dx / np.where(dd > 0, dd, 1.0)[:, None]
+        bnorm = np.where(wall[:, None], bn_, rn)
+        bgap = np.where(wall, np.einsum("ij,ij->i", dx, bnorm) - rad[bp],
+                        dd - rad[bp] - bpar[:, K.BP_A])
+        btan = np.column_stack([-bnorm[:, 1], bnorm[:, 0]])
+        arm = -(rad[bp] + 0.5 * bgap)
+        bbn, bbs = _frame_rows(None, None, bnorm, btan, bnorm, np.zeros(nbc), arm)
+        kbn_, kbs_ = linear_stiffness(bpar[:, K.BP_KN], bpar[:, K.BP_KS], bpar[:, K.BP_MU])
+        nodes_b = n + bb
+        sel = np.ones(nbc, bool)
+        base = nc
+        for sel_, b_, k_, g_, kind, role in ((sel, bbn, kbn_, -bgap, ROW_UNILATERAL_N, 7),
+                                             (kbs_ > 0, bbs, kbs_, np.zeros(nbc),
+                                              ROW_UNILATERAL_S, 8)):
+            if np.any(sel_):
+                parts.append((nodes_b[sel_], bp[sel_], b_[sel_], k_[sel_], g_[sel_],
+                              np.full(sel_.sum(), kind), base + np.flatnonzero(sel_),
+                              np.full(sel_.sum(), role)))
+    cat = [np.concatenate([p[k] for p in parts]) if parts else np.zeros(0) for k in range(8)]
+    rows = _Rows(cat[0].astype(np.int64), cat[1].astype(np.int64), cat[2].reshape(-1, 6),
+                 cat[3].astype(float), cat[4].astype(float), cat[5].astype(np.int8))
+    contact = cat[6].astype(np.int64)
+    role = cat[7].astype(np.int8)
+    # a shear row follows its own contact's normal row
+    owner = np.full(rows.k.size, -1, np.int64)
+    normal_rows = np.flatnonzero(rows.kind == ROW_UNILATERAL_N)
+    key_n = contact[normal_rows]
+    order = np.argsort(key_n)
+    shear_rows = np.flatnonzero(rows.kind == ROW_UNILATERAL_S)
+    loc = order[np.searchsorted(key_n[order], contact[shear_rows])]
+    owner[normal_rows] = normal_rows
+    owner[shear_rows] = normal_rows[loc]
+    rows.owner = owner
+    geo = {"contact": contact, "role": role, "n_contacts": nc}
+    return rows, geo
+
+
+def _stiffness(rows: _Rows, active: np.ndarray, ndof: int) -> sp.csc_matrix:
+    """K = sum over active rows of k b b^T on the two nodes' 6 dofs."""
+    sel = np.flatnonzero(active)
+    dofs = np.column_stack([3 * rows.node_i[sel] + d for d in range(3)]
+                           + [3 * rows.node_j[sel] + d for d in range(3)])
+    b = rows.b[sel]
+    vals = rows.k[sel, None, None] * b[:, :, None] * b[:, None, :]
+    r = np.repeat(dofs, 6, axis=1).ravel()
+    c = np.tile(dofs, (1, 6)).ravel()
+    return sp.csc_matrix((vals.ravel(), (r, c)), shape=(ndof, ndof))
+
+
+def _row_strain(rows: _Rows, q: np.ndarray, with_offset: bool) -> np.ndarray:
+    qi = q[rows.node_i]
+    qj = q[rows.node_j]
+    e = np.einsum("ij,ij->i", rows.b[:, :3], qi) + np.einsum("ij,ij->i", rows.b[:, 3:], qj)
+    return e + rows.g if with_offset else e
+
+
+def _node_forces(rows: _Rows, active: np.ndarray, e: np.ndarray, nnodes: int) -> np.ndarray:
+    """Generalised force Q = -sum b k e on every node (N + B, 3) (force on the node)."""
+    s = np.where(active, rows.k * e, 0.0)
+    q = np.zeros((nnodes, 3))
+    for d in range(3):
+        q[:, d] = (np.bincount(rows.node_i, -rows.b[:, d] * s, nnodes)
+                   + np.bincount(rows.node_j, -rows.b[:, 3 + d] * s, nnodes))
+    return q
+
+
+@dataclass
+class StaticSolution:
+    """The affine static solution u(d) = d unit + offset on one active set (internal order).
+
+    ``unit``/``offset`` (N + B, 3): particle then boundary displacements [m per m of d, m]
+    and rotations [rad per m, rad]; ``load_unit``/``load_offset`` [N/m, N]: the load conjugate
+    to d, P(d) = d load_unit + load_offset. See :func:`solve_static`.
+    """
+
+    sim: object
+    rows: _Rows
+    geo: dict
+    active: np.ndarray
+    unit: np.ndarray
+    offset: np.ndarray
+    prescribed_unit: np.ndarray
+    prescribed: np.ndarray
+    pinned: np.ndarray
+    iterations: int
+    factor_nnz: int
+    dofs: int
+    solve_s: float
+    load_unit: float = 0.0
+    load_offset: float = 0.0
+
+    def strains(self, d: float) -> np.ndarray:
+        """Row strains e(d) (active or not)."""
+        return (d * _row_strain(self.rows, self.unit, False)
+                + _row_strain(self.rows, self.offset, True))
+
+    def node_forces(self, d: float) -> np.ndarray:
+        """Force on every node (N + B, 3) at d [N, N m]."""
+        return _node_forces(self.rows, self.active, self.strains(d), self.unit.shape[0])
+
+    def reactions(self, d: float) -> np.ndarray:
+        """Force on every node (N + B, 3) at d, from two cached evaluations (affine in d)."""
+        if not hasattr(self, "_f_affine"):
+            f0 = self.node_forces(0.0)
+            self._f_affine = (self.node_forces(1.0) - f0, f0)
+        f1, f0 = self._f_affine
+        return d * f1 + f0
+
+    def load(self, d: float) -> float:
+        """P(d) [N]: minus the work-conjugate reaction of the prescribed motion."""
+        return d * self.load_unit + self.load_offset
+
+    def displacement_at_load(self, load: float) -> float:
+        return (load - self.load_offset) / self.load_unit
+
+    def first_break(self) -> dict:
+        """The smallest load factor d at which an intact bond or joint reaches its strength,
+        on this active set: ``d_m``, ``load_N``, ``contact`` (internal kernel index),
+        ``law`` ("pbond"/"sjoint"), ``mode`` (laws.BROKEN_*)."""
+        sim = self.sim
+        rows, geo = self.rows, self.geo
+        e_u = _row_strain(rows, self.unit, False)
+        e_o = _row_strain(rows, self.offset, True)
+        nc = geo["n_contacts"]
+        f_u = np.zeros((nc, 5))  # pbond fn, fs, M; sjoint fn, fs
+        f_o = np.zeros((nc, 5))
+        sign = np.array([1.0, -1.0, -1.0, 1.0, -1.0])
+        bond = rows.kind == ROW_BOND
+        for role in range(5):
+            sel = bond & (geo["role"] == role)
+            c = geo["contact"][sel]
+            f_u[c, role] = sign[role] * rows.k[sel] * e_u[sel]
+            f_o[c, role] = sign[role] * rows.k[sel] * e_o[sel]
+        kp = sim.kp
+        best = {"d_m": math.inf, "contact": -1, "law": None, "mode": 0}
+        bonded = sim.cstate == BONDED
+        for law, lo, hi in (("pbond", 0, sim.pb_end), ("sjoint", sim.pb_end, sim.sj_end)):
+            idx = np.arange(lo, hi)[bonded[lo:hi]]
+            if idx.size == 0:
+                continue
+            if law == "pbond":
+                d, mode = pbond_break_factor(
+                    f_u[idx, 0], f_u[idx, 1], f_u[idx, 2], f_o[idx, 0], f_o[idx, 1],
+                    f_o[idx, 2], kp[idx, K.K_TENA], kp[idx, K.K_COHA], kp[idx, K.K_TAN],
+                    kp[idx, K.K_CM])
+            else:
+                d, mode = sjoint_break_factor(f_u[idx, 3], f_u[idx, 4], f_o[idx, 3],
+                                              f_o[idx, 4], kp[idx, K.K_TENA],
+                                              kp[idx, K.K_COHA], kp[idx, K.K_TAN])
+            k = int(np.argmin(d))
+            if d[k] < best["d_m"]:
+                best = {"d_m": float(d[k]), "contact": int(idx[k]), "law": law,
+                        "mode": int(mode[k])}
+        best["load_N"] = self.load(best["d_m"]) if math.isfinite(best["d_m"]) else math.inf
+        return best
+
+
+def _components_pinned(rows, active, nnodes, n, grounded_nodes):
+    """Particles of connected components (through active rows) that hold no prescribed node:
+    free rigid bodies (debris) with no stiffness against rigid motion."""
+    sel = np.flatnonzero(active & (rows.k > 0))
+    a = rows.node_i[sel]
+    b = rows.node_j[sel]
+    g = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(nnodes, nnodes))
+    ncomp, label = connected_components(g, directed=False)
+    has_ground = np.zeros(ncomp, bool)
+    has_ground[label[grounded_nodes]] = True
+    floating = ~has_ground[label]
+    floating[n:] = False
+    return floating
+
+
+def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None) -> StaticSolution:
+    """Solve the simulation's bonded model statically for a unit prescribed displacement.
+
+    Parameters
+    ----------
+    sim : Simulation
+        At its start state (step 0); fixed particles and all boundaries are prescribed.
+    particle_unit : (N, 3) array, optional
+        Motion (u_x, u_y, theta) of each fixed particle per metre of d, model order (rows of
+        free particles are ignored); default 0.
+    boundary_unit : (B, 2) array, optional
+        Translation of each boundary per metre of d; default 0.
+    target : callable, optional
+        ``target(solution) -> d``: the displacement at which the active set must hold (e.g.
+        the first break, or a fraction of it); default: the first break.
+
+    Returns
+    -------
+    StaticSolution
+        Particles of free-floating clusters (no path of stiffness to a prescribed particle or
+        boundary, e.g. unbonded debris) are pinned at zero displacement, which is what the
+        explicit run does with them while nothing touches them; ``pinned`` lists them.
+
+    Raises
+    ------
+    StaticSolveError
+        If the stiffness of the connected part is singular (a mechanism: the message names
+        the particles that move most), the solution is not finite, or the active set cycles.
+    """
+    t0 = time.perf_counter()
+    n = sim.n
+    nb = len(sim.boundaries)
+    nnodes = n + nb
+    ndof = 3 * nnodes
+    rows, geo = _assemble_rows(sim)
+    pu = np.zeros((nnodes, 3))
+    if particle_unit is not None:
+        pu[:n] = np.asarray(particle_unit, float)[sim._perm]
+    if boundary_unit is not None:
+        pu[n:, :2] = np.asarray(boundary_unit, float).reshape(nb, 2)
+    prescribed = np.zeros(nnodes, bool)
+    prescribed[:n] = sim._fixed
+    prescribed[n:] = True
+    pu[:n][~sim._fixed] = 0.0
+    if target is None:
+        def target(sol):
+            return sol.first_break()["d_m"]
+    # start: bonds, and unilateral contacts that touch or overlap at the start
+    normal = rows.kind == ROW_UNILATERAL_N
+    closed = np.where(normal, rows.g >= 0.0, True)
+    active = np.where(rows.owner >= 0, closed[np.maximum(rows.owner, 0)], True)
+    seen = set()
+    single = False  # after a cycle: change one contact per iteration (the worst violation)
+    for it in range(1, MAX_ACTIVE_SET_ITERATIONS + 1):
+        sol = _solve_active(sim, rows, geo, active, pu, prescribed, n, nnodes, ndof, it)
+        d = target(sol)
+        if not math.isfinite(d):
+            d = 0.0
+        e = sol.strains(d)
+        # a contact changes only by more than ACTIVE_SET_TOLERANCE x d (a contact at about
+        # zero strain flips back and forth otherwise: with sticking shear springs the
+        # contact problem is not a potential minimum and its solution need not be unique)
+        tol = ACTIVE_SET_TOLERANCE * max(abs(d) * float(np.abs(pu).max()), 1e-300)
+        on = active & normal
+        violation = np.where(normal & ~active, e - tol, np.where(on, -e - tol, -np.inf))
+        if not np.any(violation > 0):
+            sol.solve_s = time.perf_counter() - t0
+            return sol
+        seen.add(np.packbits(active).tobytes())
+        flip = np.flatnonzero(violation > 0)
+        logger.debug("active set iteration %d: d = %.4g m, flip rows %s (%s)", it, d,
+                     flip[:10], violation[flip[:10]])
+        if single:
+            flip = flip[[int(np.argmax(violation[flip]))]]
+        closed = np.where(normal, active, True)
+        closed[flip] = ~closed[flip]
+        new = np.where(rows.owner >= 0, closed[np.maximum(rows.owner, 0)], True)
+        if np.packbits(new).tobytes() in seen:
+            if single:
+                raise StaticSolveError(f"static solve: the active set of the unilateral "
+                                       f"contacts cycles after {it} iterations (at d = "
+                                       f"{d:.4g} m)")
+            single = True
+            seen = {np.packbits(active).tobytes()}
+            closed = np.where(normal, active, True)
+            worst = flip[[int(np.argmax(violation[flip]))]]
+            closed[worst] = ~closed[worst]
+            new = np.where(rows.owner >= 0, closed[np.maximum(rows.owner, 0)], True)
+        active = new
+    raise StaticSolveError(f"static solve: the active set did not settle in "
+                           f"{MAX_ACTIVE_SET_ITERATIONS} iterations")
+
+
+def _solve_active(sim, rows, geo, active, pu, prescribed, n, nnodes, ndof, iteration):
+    kmat = _stiffness(rows, active, ndof)
+    grounded = np.flatnonzero(prescribed)
+    pinned = _components_pinned(rows, active, nnodes, n, grounded)
+    fixed_dof = np.repeat(prescribed | pinned, 3)
+    # a dof that no active row touches carries no force: pin it as well
+    diag = kmat.diagonal()
+    fixed_dof |= diag <= 0.0
+    free = np.flatnonzero(~fixed_dof)
+    fixd = np.flatnonzero(fixed_dof)
+    q_pres = pu.ravel().copy()
+    q_pres[~np.repeat(prescribed, 3)] = 0.0
+    # offsets: sum b k g over active rows, on the free dofs
+    s0 = np.where(active, rows.k * rows.g, 0.0)
+    gvec = sum(np.bincount(3 * rows.node_i + d, rows.b[:, d] * s0, ndof)
+               + np.bincount(3 * rows.node_j + d, rows.b[:, 3 + d] * s0, ndof)
+               for d in range(3))
+    kff = kmat[free][:, free].tocsc()
+    kfp = kmat[free][:, fixd]
+    rhs = np.column_stack([-(kfp @ q_pres[fixd]), -gvec[free]])
+    unit = q_pres.copy()
+    offset = np.zeros(ndof)
+    nnz = 0
+    if free.size:
+        try:
+            lu = splu(kff, permc_spec="MMD_AT_PLUS_A")
+        except RuntimeError as exc:  # exactly singular
+            raise StaticSolveError(_mechanism_message(sim, kff, free, None, str(exc))) from None
+        x = lu.solve(rhs)
+        nnz = int(lu.L.nnz + lu.U.nnz)
+        resid = np.abs(kff @ x - rhs).max(axis=0)
+        scale = np.maximum(np.abs(rhs).max(axis=0), 1e-300)
+        if not np.all(np.isfinite(x)) or np.any(resid > 1e-6 * scale):
+            raise StaticSolveError(_mechanism_message(sim, kff, free, x, "ill-conditioned"))
+        unit[free] = x[:, 0]
+        offset[free] = x[:, 1]
+    unit = unit.reshape(nnodes, 3)
+    offset = offset.reshape(nnodes, 3)
+    # a mechanism that LU did not flag: displacements far beyond the prescribed motion
+    ref = max(float(np.abs(pu).max()), 1e-300)
+    if np.abs(unit[:n, :2]).max() > 1e4 * ref:
+        raise StaticSolveError(_mechanism_message(sim, kff, free, unit.ravel()[free][:, None],
+                                                  "displacements 1e4 x the prescribed motion"))
+    sol = StaticSolution(sim, rows, geo, active, unit, offset, pu, prescribed, pinned[:n],
+                         iteration, nnz, int(free.size), 0.0)
+    fu = _node_forces(rows, active, _row_strain(rows, unit, False), nnodes)
+    fo = _node_forces(rows, active, _row_strain(rows, offset, True), nnodes)
+    # P = -sum over prescribed nodes of Q . U (the force the specimen exerts against the motion)
+    sol.load_unit = float(-np.sum(fu[prescribed] * pu[prescribed]))
+    sol.load_offset = float(-np.sum(fo[prescribed] * pu[prescribed]))
+    return sol
+
+
+def _mechanism_message(sim, kff, free, x, why) -> str:
+    node = free // 3
+    if x is not None and np.all(np.isfinite(x)):
+        mag = np.abs(x).max(axis=1)
+        worst = node[np.argsort(mag)[::-1]]
+    else:
+        # fewest stiffness entries first: the loosely held particles
+        counts = np.diff(kff.tocsc().indptr)
+        worst = node[np.argsort(counts, kind="stable")]
+    worst = [int(p) for p in dict.fromkeys(worst.tolist()) if p < sim.n][:10]
+    ids = [int(sim._perm[p]) for p in worst]
+    return (f"static solve: the stiffness is singular ({why}): a mechanism, e.g. a particle or "
+            f"cluster held by a single unbonded contact; particles (model ids) {ids}. Bond "
+            "them, remove them, or run without loading.static_start_fraction")
+
+
+# ------------------------------------------------------------------------------ hand-off
+def unbalanced_force_ratio(sim) -> dict:
+    """Largest unbalanced force on a free particle at the current state, relative to the mean
+    bond/joint force (evaluated with the time loop's own laws, zero increment, on copies)."""
+    kh = sim.kh.copy()
+    cout = np.zeros((sim._ci.size, K.N_COUT))
+    K.contact_pass(sim.step, 0.0, sim.thickness, sim._pos, sim._vel, sim._omg, sim._radius,
+                   sim._ci, sim._cj, sim.cstate.copy(), sim.kp, kh, sim.brk_step.copy(),
+                   sim.brk.copy(), sim.pb_end, sim.sj_end, sim.overlap_limit, cout, False)
+    force = np.zeros((sim.n, 2))
+    moment = np.zeros(sim.n)
+    K.scatter_ser(sim._ci, sim._cj, cout, force, moment)
+    K.boundary_pass(0.0, sim._pos, sim._vel, sim._omg, sim._radius, sim.bpar, sim.bc_p,
+                    sim.bc_b, sim.bc_fs.copy(), sim.bc_fn.copy(), force, moment,
+                    np.zeros((len(sim.boundaries), 2)), np.zeros(len(sim.boundaries)))
+    free = ~sim._fixed
+    fmag = np.hypot(force[free, 0], force[free, 1])
+    bonded = np.flatnonzero(sim.cstate[:sim.sj_end] == BONDED)
+    fb = np.hypot(cout[bonded, K.O_FX], cout[bonded, K.O_FY])
+    mean_bond = float(fb.mean()) if fb.size else 0.0
+    worst = float(fmag.max()) if fmag.size else 0.0
+    return {"max_unbalanced_N": worst, "mean_bond_force_N": mean_bond,
+            "ratio": worst / mean_bond if mean_bond > 0 else math.nan}
+
+
+def hand_off(sim, sol: StaticSolution, d: float, *, rate: float) -> dict:
+    """Write the static state at prescribed displacement ``d`` [m] into ``sim`` and give it
+    the quasi-static velocity field ``rate`` x unit solution [m/s].
+
+    Positions and rotations; parallel-bond forces and moments, smooth-joint forces and normal
+    displacement, linear-contact and boundary-contact shear forces (the histories the laws
+    carry); boundary positions. The neighbour list is rebuilt at the new positions (histories
+    carry over), and the next explicit step takes no increment from the set velocities
+    (``fresh``), so it starts from exactly these forces. Returns the state's diagnostics.
+    """
+    rows, geo = sol.rows, sol.geo
+    n = sim.n
+    nc = geo["n_contacts"]
+    q = d * sol.unit + sol.offset
+    e = sol.strains(d)
+    act = sol.active
+    contact, role = geo["contact"], geo["role"]
+    kh = np.zeros((nc, K.N_KH))
+    kh[:sim.n_persistent] = sim.kh_p
+    kh[sim.n_persistent:] = sim.d_kh
+    col = {0: K.KH_PFN, 1: K.KH_PFS, 2: K.KH_PM, 3: K.KH_SFN, 4: K.KH_SFS, 5: K.KH_FNL,
+           6: K.KH_FS}
+    sign = {0: 1.0, 1: -1.0, 2: -1.0, 3: 1.0, 4: -1.0, 5: 1.0, 6: -1.0}
+    for r, c in col.items():
+        sel = (role == r) & (contact < nc)
+        val = np.where(act[sel], sign[r] * rows.k[sel] * e[sel], 0.0)
+        kh[contact[sel], c] = val
+        if r == 3:  # the joint's normal overlap u_n
+            kh[contact[sel], K.KH_SUN] = e[sel]
+    nbc = sim.bc_p.size
+    bc_fn = np.zeros(nbc)
+    bc_fs = np.zeros(nbc)
+    for r, arr, s in ((7, bc_fn, 1.0), (8, bc_fs, -1.0)):
+        sel = role == r
+        arr[contact[sel] - nc] = np.where(act[sel], s * rows.k[sel] * e[sel], 0.0)
+    # friction: the sticking shear force may exceed mu fn; the first step slides it
+    lin_fs = np.abs(kh[:, K.KH_FS])
+    mu_fn = sim.kp[:, K.K_MU] * kh[:, K.KH_FNL]
+    over_mu = int(np.count_nonzero((lin_fs > mu_fn * (1 + 1e-9)) & (lin_fs > 0)))
+    sim.kh_p = kh[:sim.n_persistent].copy()
+    sim.d_kh = kh[sim.n_persistent:].copy()
+    sim.bc_fn, sim.bc_fs = bc_fn, bc_fs
+    sim._pos = sim._pos + q[:n, :2]
+    sim._rot = sim._rot + q[:n, 2]
+    vel = rate * sol.unit[:n, :2]
+    omg = rate * sol.unit[:n, 2]
+    sim._vel = vel.copy()
+    sim._omg = omg.copy()
+    sim._vel_prev = vel.copy()
+    sim._omg_prev = omg.copy()
+    if sim.damping_memory > 0:  # a steady drift is its own running mean
+        sim._vel_ref = vel.copy()
+        sim._omg_ref = omg.copy()
+    for b in range(len(sim.boundaries)):
+        sim.bpar[b, K.BP_X] += q[n + b, 0]
+        sim.bpar[b, K.BP_Y] += q[n + b, 1]
+    # work done by the prescribed motion along the static branch (trapezoid of P(d))
+    work = 0.5 * (sol.load(0.0) + sol.load(d)) * d
+    sim.bwork[:] = 0.0
+    sim.fixed_work[:] = 0.0
+    if np.any(sim._fixed):
+        fixed = np.flatnonzero(sim._fixed)
+        sim.fixed_work[fixed] = -work / fixed.size
+    else:
+        moving = np.flatnonzero(np.abs(sol.prescribed_unit[n:, :2]).sum(1) > 0)
+        if moving.size:
+            sim.bwork[moving[0]] = work
+    sim.fresh = True
+    # the kernels read kh/cstate from the assembled arrays: rebuild at the new positions
+    sim.rebuild()
+    forces = unbalanced_force_ratio(sim)
+    return {"over_friction_contacts": over_mu, **forces}
+
+
+# ------------------------------------------------------------------------------ static start
+def _model_contact(sim, c: int) -> dict:
+    """Model-file description of internal kernel contact ``c`` (persistent contacts only)."""
+    m = sim.model
+    mc = int(sim.p_order[c])
+    i, j = int(m.contact_i[mc]), int(m.contact_j[mc])
+    xy = 0.5 * (m.particle_pos[i] + m.particle_pos[j])
+    return {"contact": mc, "particle_i": i, "particle_j": j, "x_m": float(xy[0]),
+            "y_m": float(xy[1])}
+
+
+def static_start(sim, experiment, fraction: float, *, record_every: int) -> tuple[dict, list]:
+    """Solve ``experiment``'s elastic phase on ``sim`` statically, predict the first break and
+    hand the state at ``fraction`` x P1 over to the explicit run.
+
+    The experiment provides ``static_loading(sim) -> (particle_unit (N, 3), boundary_unit
+    (B, 2))`` (the prescribed motion per metre of loading displacement, model order),
+    ``static_rate()`` (the loading velocity the explicit run continues with [m/s]) and
+    ``static_rows(sol, d) -> dict`` (the history columns of a static state). Sets ``sim.step``
+    to the steps the explicit protocol would have taken to reach the start at that rate, so
+    that step, time and displacement stay consistent.
+
+    Returns (summary entry ``static_start``, history rows of the static branch from the origin
+    to the start at the record spacing).
+    """
+    from egbm.dem.laws import BROKEN_TENSION
+
+    if not 0.0 < fraction < 1.0:
+        raise ValueError(f"static_start_fraction must lie in (0, 1), got {fraction}")
+    t0 = time.perf_counter()
+    pu, bu = experiment.static_loading(sim)
+    rate = float(experiment.static_rate())
+    first_sol = solve_static(sim, particle_unit=pu, boundary_unit=bu)
+    brk = first_sol.first_break()
+    if not math.isfinite(brk["d_m"]) or brk["load_N"] <= 0:
+        raise StaticSolveError(f"static solve: no bond or joint reaches its strength under "
+                               f"the prescribed loading (first-break load {brk['load_N']})")
+    p1 = brk["load_N"]
+    target = fraction * p1
+    sol = solve_static(sim, particle_unit=pu, boundary_unit=bu,
+                       target=lambda s: s.displacement_at_load(target))
+    d_start = sol.displacement_at_load(target)
+    early = sol.first_break()
+    if not early["d_m"] > d_start:
+        raise StaticSolveError(f"static solve: a bond breaks at {early['load_N']:.4g} N, before "
+                               f"the start load {target:.4g} N (start fraction {fraction})")
+    solve_s = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    diag = hand_off(sim, sol, d_start, rate=rate)
+    hand_off_s = time.perf_counter() - t1
+    step_start = max(1, int(round(d_start / (rate * sim.dt))))
+    e_u = _row_strain(sol.rows, sol.unit, False)
+    e_o = _row_strain(sol.rows, sol.offset, True)
+    k = np.where(sol.active, sol.rows.k, 0.0)
+    # strain energy 0.5 sum k e^2 with e = d e_u + e_o: a quadratic in d
+    quad = (0.5 * float(np.sum(k * e_u * e_u)), float(np.sum(k * e_u * e_o)),
+            0.5 * float(np.sum(k * e_o * e_o)))
+    rows = []
+    for step in list(range(0, step_start, record_every)) + [step_start]:
+        d = d_start if step == step_start else step * rate * sim.dt
+        row = {"step": step, "time_s": step * sim.dt}
+        row.update(experiment.static_rows(sol, d))
+        work = 0.5 * (sol.load(0.0) + sol.load(d)) * d
+        row.update(broken=0, kinetic_J=0.0, strain_J=quad[0] * d * d + quad[1] * d + quad[2],
+                   friction_J=0.0, damping_J=0.0, boundary_work_J=work, bond_break_J=0.0)
+        rows.append(row)
+    sim.step = step_start
+    sim._step_base = 0
+    sim._time_base = 0.0
+    if hasattr(sim, "bdisp_total"):
+        moving = np.abs(sol.prescribed_unit[sim.n:, :2]).sum(1)
+        sim.bdisp_total[:] = d_start * moving
+    first = {"law": brk["law"], "mode": "tensile" if brk["mode"] == BROKEN_TENSION else "shear",
+             **_model_contact(sim, brk["contact"])}
+    info = {
+        "fraction": float(fraction), "p1_N": float(p1), "d1_m": float(brk["d_m"]),
+        "first_break": first, "start_load_N": float(target), "start_disp_m": float(d_start),
+        "start_step": int(step_start), "stiffness_N_m": float(sol.load_unit),
+        "offset_load_N": float(sol.load_offset),
+        "active_set_iterations": {"first_break": int(first_sol.iterations),
+                                  "start": int(sol.iterations)},
+        "dofs": int(sol.dofs), "factor_nnz": int(sol.factor_nnz),
+        "factor_mb": 12.0 * sol.factor_nnz / 1e6,
+        "pinned_particles": [int(p) for p in sim._perm[np.flatnonzero(sol.pinned)]][:100],
+        "n_pinned": int(np.count_nonzero(sol.pinned)),
+        "solve_s": float(solve_s), "hand_off_s": float(hand_off_s),
+        "unbalanced_force_ratio": diag["ratio"], "max_unbalanced_N": diag["max_unbalanced_N"],
+        "mean_bond_force_N": diag["mean_bond_force_N"],
+        "over_friction_contacts": diag["over_friction_contacts"],
+    }
+    if info["n_pinned"]:
+        logger.warning("static start: %d particle(s) in free-floating clusters pinned at zero "
+                       "displacement (model ids %s%s)", info["n_pinned"],
+                       info["pinned_particles"][:10], "..." if info["n_pinned"] > 10 else "")
+    logger.info("static start: P1 = %.5g N (%s %s, particles %d-%d), start at %.5g N = %.3g mm, "
+                "equivalent step %d, %d + %d active-set iterations, %d dofs, %.2f s, "
+                "unbalanced force %.3g x mean bond force", p1, first["law"], first["mode"],
+                first["particle_i"], first["particle_j"], target, d_start * 1e3, step_start,
+                first_sol.iterations, sol.iterations, sol.dofs, solve_s, diag["ratio"])
+    return info, rows
