@@ -122,11 +122,14 @@ def dem_flags():
 
 
 def loading_phase_flags():
-    """The `egbm simulate` flags of an optional fast elastic phase (loading.fast_rate_m_s)."""
+    """The `egbm simulate` flags of the loading phases: a static elastic phase
+    (loading.static_start_fraction) and an optional fast elastic phase (loading.fast_rate_m_s)."""
     ld = config["loading"]
+    static = (f"--static-start-fraction {ld['static_start_fraction']}"
+              if ld.get("static_start_fraction") else "")
     if ld.get("fast_rate_m_s") is None:
-        return ""
-    flags = [f"--fast-rate-m-s {ld['fast_rate_m_s']}",
+        return static
+    flags = [static, f"--fast-rate-m-s {ld['fast_rate_m_s']}",
              f"--switch-at {ld.get('switch_at', 'crack')}",
              f"--switch-fraction {ld.get('switch_fraction', 0.6)}"]
     if ld.get("peak_estimate_kn") is not None:

@@ -86,6 +86,18 @@ class _Rows:
     g: np.ndarray
     kind: np.ndarray
     owner: np.ndarray = field(default=None)
+    mu: np.ndarray = field(default=None)
+
+
+def _terms(rows: _Rows, active: np.ndarray, slip: np.ndarray):
+    """(coef, partner) of every row: its force is s = coef x e[partner]. A sticking spring:
+    coef = k, partner = itself; a sliding shear row carries fs = slip mu fn of its contact's
+    normal row (s = -fs): coef = -slip mu k_normal, partner = the normal row; inactive: 0."""
+    sliding = slip != 0
+    own = np.maximum(rows.owner, 0)
+    coef = np.where(active, np.where(sliding, -slip * rows.mu * rows.k[own], rows.k), 0.0)
+    partner = np.where(sliding, own, np.arange(rows.k.size))
+    return coef, partner
 
 
 def _frame_rows(ni, nj, n, t, m, ai, aj):
@@ -190,17 +202,27 @@ def _assemble_rows(sim) -> tuple[_Rows, dict]:
     owner[normal_rows] = normal_rows
     owner[shear_rows] = normal_rows[loc]
     rows.owner = owner
+    # friction coefficient of every shear row of a unilateral contact
+    rows.mu = np.zeros(rows.k.size)
+    srow = rows.kind == ROW_UNILATERAL_S
+    on_p = srow & (contact < nc)
+    rows.mu[on_p] = kp[contact[on_p], K.K_MU]
+    on_b = srow & (contact >= nc)
+    if np.any(on_b):
+        rows.mu[on_b] = sim.bpar[sim.bc_b[contact[on_b] - nc], K.BP_MU]
     geo = {"contact": contact, "role": role, "n_contacts": nc}
     return rows, geo
 
 
-def _stiffness(rows: _Rows, active: np.ndarray, ndof: int) -> sp.csc_matrix:
-    """K = sum over active rows of k b b^T on the two nodes' 6 dofs."""
-    sel = np.flatnonzero(active)
+def _stiffness(rows: _Rows, coef: np.ndarray, partner: np.ndarray, ndof: int) -> sp.csc_matrix:
+    """K = sum over rows of coef b b_partner^T on the contact's two nodes' 6 dofs (symmetric
+    unless a contact slides)."""
+    sel = np.flatnonzero(coef != 0)
     dofs = np.column_stack([3 * rows.node_i[sel] + d for d in range(3)]
                            + [3 * rows.node_j[sel] + d for d in range(3)])
     b = rows.b[sel]
-    vals = rows.k[sel, None, None] * b[:, :, None] * b[:, None, :]
+    bp = rows.b[partner[sel]]
+    vals = coef[sel, None, None] * b[:, :, None] * bp[:, None, :]
     r = np.repeat(dofs, 6, axis=1).ravel()
     c = np.tile(dofs, (1, 6)).ravel()
     return sp.csc_matrix((vals.ravel(), (r, c)), shape=(ndof, ndof))
@@ -213,9 +235,9 @@ def _row_strain(rows: _Rows, q: np.ndarray, with_offset: bool) -> np.ndarray:
     return e + rows.g if with_offset else e
 
 
-def _node_forces(rows: _Rows, active: np.ndarray, e: np.ndarray, nnodes: int) -> np.ndarray:
-    """Generalised force Q = -sum b k e on every node (N + B, 3) (force on the node)."""
-    s = np.where(active, rows.k * e, 0.0)
+def _node_forces(rows: _Rows, coef, partner, e: np.ndarray, nnodes: int) -> np.ndarray:
+    """Generalised force Q = -sum b s, s = coef e[partner], on every node (N + B, 3)."""
+    s = coef * e[partner]
     q = np.zeros((nnodes, 3))
     for d in range(3):
         q[:, d] = (np.bincount(rows.node_i, -rows.b[:, d] * s, nnodes)
@@ -236,6 +258,7 @@ class StaticSolution:
     rows: _Rows
     geo: dict
     active: np.ndarray
+    slip: np.ndarray
     unit: np.ndarray
     offset: np.ndarray
     prescribed_unit: np.ndarray
@@ -255,7 +278,15 @@ class StaticSolution:
 
     def node_forces(self, d: float) -> np.ndarray:
         """Force on every node (N + B, 3) at d [N, N m]."""
-        return _node_forces(self.rows, self.active, self.strains(d), self.unit.shape[0])
+        return _node_forces(self.rows, *self.terms(), self.strains(d), self.unit.shape[0])
+
+    def terms(self):
+        return _terms(self.rows, self.active, self.slip)
+
+    def row_forces(self, d: float) -> np.ndarray:
+        """Row forces s = coef e[partner] at d (fn = s, fs = -s, M = -s by row kind)."""
+        coef, partner = self.terms()
+        return coef * self.strains(d)[partner]
 
     def reactions(self, d: float) -> np.ndarray:
         """Force on every node (N + B, 3) at d, from two cached evaluations (affine in d)."""
@@ -380,10 +411,12 @@ def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None) ->
     normal = rows.kind == ROW_UNILATERAL_N
     closed = np.where(normal, rows.g >= 0.0, True)
     active = np.where(rows.owner >= 0, closed[np.maximum(rows.owner, 0)], True)
+    slip = np.zeros(rows.k.size)
+    shear = rows.kind == ROW_UNILATERAL_S
     seen = set()
     single = False  # after a cycle: change one contact per iteration (the worst violation)
     for it in range(1, MAX_ACTIVE_SET_ITERATIONS + 1):
-        sol = _solve_active(sim, rows, geo, active, pu, prescribed, n, nnodes, ndof, it)
+        sol = _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof, it)
         d = target(sol)
         if not math.isfinite(d):
             d = 0.0
@@ -394,6 +427,17 @@ def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None) ->
         tol = ACTIVE_SET_TOLERANCE * max(abs(d) * float(np.abs(pu).max()), 1e-300)
         on = active & normal
         violation = np.where(normal & ~active, e - tol, np.where(on, -e - tol, -np.inf))
+        # sticking shear rows beyond friction start to slide (and keep sliding: the load
+        # grows monotonically, so a sliding contact does not stick again)
+        own = np.maximum(rows.owner, 0)
+        fs = -rows.k * e
+        fn = rows.k[own] * e[own]
+        slides = shear & active & (slip == 0) & (np.abs(fs) > rows.mu * np.maximum(fn, 0.0)
+                                                 + tol * rows.k)
+        if np.any(slides):
+            slip = slip.copy()
+            slip[slides] = np.sign(fs[slides])
+            continue
         if not np.any(violation > 0):
             sol.solve_s = time.perf_counter() - t0
             return sol
@@ -422,8 +466,9 @@ def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None) ->
                            f"{MAX_ACTIVE_SET_ITERATIONS} iterations")
 
 
-def _solve_active(sim, rows, geo, active, pu, prescribed, n, nnodes, ndof, iteration):
-    kmat = _stiffness(rows, active, ndof)
+def _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof, iteration):
+    coef, partner = _terms(rows, active, slip)
+    kmat = _stiffness(rows, coef, partner, ndof)
     grounded = np.flatnonzero(prescribed)
     pinned = _components_pinned(rows, active, nnodes, n, grounded)
     fixed_dof = np.repeat(prescribed | pinned, 3)
@@ -434,8 +479,8 @@ def _solve_active(sim, rows, geo, active, pu, prescribed, n, nnodes, ndof, itera
     fixd = np.flatnonzero(fixed_dof)
     q_pres = pu.ravel().copy()
     q_pres[~np.repeat(prescribed, 3)] = 0.0
-    # offsets: sum b k g over active rows, on the free dofs
-    s0 = np.where(active, rows.k * rows.g, 0.0)
+    # offsets: sum b coef g_partner over the rows, on the free dofs
+    s0 = coef * rows.g[partner]
     gvec = sum(np.bincount(3 * rows.node_i + d, rows.b[:, d] * s0, ndof)
                + np.bincount(3 * rows.node_j + d, rows.b[:, 3 + d] * s0, ndof)
                for d in range(3))
@@ -446,14 +491,26 @@ def _solve_active(sim, rows, geo, active, pu, prescribed, n, nnodes, ndof, itera
     offset = np.zeros(ndof)
     nnz = 0
     if free.size:
-        try:
-            lu = splu(kff, permc_spec="MMD_AT_PLUS_A")
-        except RuntimeError as exc:  # exactly singular
-            raise StaticSolveError(_mechanism_message(sim, kff, free, None, str(exc))) from None
-        x = lu.solve(rhs)
-        nnz = int(lu.L.nnz + lu.U.nnz)
-        resid = np.abs(kff @ x - rhs).max(axis=0)
         scale = np.maximum(np.abs(rhs).max(axis=0), 1e-300)
+        x = None
+        # the stiffness is symmetric positive definite (up to the few sliding contacts):
+        # a symmetric ordering with diagonal pivots keeps the fill ~10x below COLAMD's;
+        # general pivoting is the fallback
+        for kw in ({"permc_spec": "MMD_AT_PLUS_A", "diag_pivot_thresh": 0.0,
+                    "options": {"SymmetricMode": True}}, {"permc_spec": "COLAMD"}):
+            try:
+                lu = splu(kff, **kw)
+            except RuntimeError as exc:  # exactly singular
+                error = str(exc)
+                continue
+            x = lu.solve(rhs)
+            nnz = int(lu.L.nnz + lu.U.nnz)
+            resid = np.abs(kff @ x - rhs).max(axis=0)
+            if np.all(np.isfinite(x)) and np.all(resid <= 1e-6 * scale):
+                break
+            error = "ill-conditioned"
+        if x is None:
+            raise StaticSolveError(_mechanism_message(sim, kff, free, None, error))
         if not np.all(np.isfinite(x)) or np.any(resid > 1e-6 * scale):
             raise StaticSolveError(_mechanism_message(sim, kff, free, x, "ill-conditioned"))
         unit[free] = x[:, 0]
@@ -465,10 +522,10 @@ def _solve_active(sim, rows, geo, active, pu, prescribed, n, nnodes, ndof, itera
     if np.abs(unit[:n, :2]).max() > 1e4 * ref:
         raise StaticSolveError(_mechanism_message(sim, kff, free, unit.ravel()[free][:, None],
                                                   "displacements 1e4 x the prescribed motion"))
-    sol = StaticSolution(sim, rows, geo, active, unit, offset, pu, prescribed, pinned[:n],
-                         iteration, nnz, int(free.size), 0.0)
-    fu = _node_forces(rows, active, _row_strain(rows, unit, False), nnodes)
-    fo = _node_forces(rows, active, _row_strain(rows, offset, True), nnodes)
+    sol = StaticSolution(sim, rows, geo, active, slip, unit, offset, pu, prescribed,
+                         pinned[:n], iteration, nnz, int(free.size), 0.0)
+    fu = _node_forces(rows, coef, partner, _row_strain(rows, unit, False), nnodes)
+    fo = _node_forces(rows, coef, partner, _row_strain(rows, offset, True), nnodes)
     # P = -sum over prescribed nodes of Q . U (the force the specimen exerts against the motion)
     sol.load_unit = float(-np.sum(fu[prescribed] * pu[prescribed]))
     sol.load_offset = float(-np.sum(fo[prescribed] * pu[prescribed]))
@@ -526,12 +583,12 @@ def hand_off(sim, sol: StaticSolution, d: float, *, rate: float) -> dict:
     carry over), and the next explicit step takes no increment from the set velocities
     (``fresh``), so it starts from exactly these forces. Returns the state's diagnostics.
     """
-    rows, geo = sol.rows, sol.geo
+    geo = sol.geo
     n = sim.n
     nc = geo["n_contacts"]
     q = d * sol.unit + sol.offset
     e = sol.strains(d)
-    act = sol.active
+    force = sol.row_forces(d)
     contact, role = geo["contact"], geo["role"]
     kh = np.zeros((nc, K.N_KH))
     kh[:sim.n_persistent] = sim.kh_p
@@ -541,8 +598,7 @@ def hand_off(sim, sol: StaticSolution, d: float, *, rate: float) -> dict:
     sign = {0: 1.0, 1: -1.0, 2: -1.0, 3: 1.0, 4: -1.0, 5: 1.0, 6: -1.0}
     for r, c in col.items():
         sel = (role == r) & (contact < nc)
-        val = np.where(act[sel], sign[r] * rows.k[sel] * e[sel], 0.0)
-        kh[contact[sel], c] = val
+        kh[contact[sel], c] = sign[r] * force[sel]
         if r == 3:  # the joint's normal overlap u_n
             kh[contact[sel], K.KH_SUN] = e[sel]
     nbc = sim.bc_p.size
@@ -550,7 +606,7 @@ def hand_off(sim, sol: StaticSolution, d: float, *, rate: float) -> dict:
     bc_fs = np.zeros(nbc)
     for r, arr, s in ((7, bc_fn, 1.0), (8, bc_fs, -1.0)):
         sel = role == r
-        arr[contact[sel] - nc] = np.where(act[sel], s * rows.k[sel] * e[sel], 0.0)
+        arr[contact[sel] - nc] = s * force[sel]
     # friction: the sticking shear force may exceed mu fn; the first step slides it
     lin_fs = np.abs(kh[:, K.KH_FS])
     mu_fn = sim.kp[:, K.K_MU] * kh[:, K.KH_FNL]
@@ -643,7 +699,8 @@ def static_start(sim, experiment, fraction: float, *, record_every: int) -> tupl
     step_start = max(1, int(round(d_start / (rate * sim.dt))))
     e_u = _row_strain(sol.rows, sol.unit, False)
     e_o = _row_strain(sol.rows, sol.offset, True)
-    k = np.where(sol.active, sol.rows.k, 0.0)
+    coef, partner = sol.terms()
+    k = np.where(partner == np.arange(partner.size), coef, 0.0)  # springs, not sliders
     # strain energy 0.5 sum k e^2 with e = d e_u + e_o: a quadratic in d
     quad = (0.5 * float(np.sum(k * e_u * e_u)), float(np.sum(k * e_u * e_o)),
             0.5 * float(np.sum(k * e_o * e_o)))

@@ -279,7 +279,9 @@ def run_settings_from_config(cfg: dict) -> dict:
             "damping_memory_transits": float(dem.get("damping_memory_transits", 0.0)),
             "mass_scaling_quantile": (None if dem.get("mass_scaling_quantile") is None
                                       else float(dem["mass_scaling_quantile"])),
-            "record_every": int(ld.get("record_every_steps", 200))}
+            "record_every": int(ld.get("record_every_steps", 200)),
+            "static_start_fraction": (None if not ld.get("static_start_fraction")
+                                      else float(ld["static_start_fraction"]))}
 
 
 def calibrate_from_config(cfg: dict, *, model, out, ucs_model=None, max_runs=None,
@@ -335,8 +337,10 @@ def calibrate_from_config(cfg: dict, *, model, out, ucs_model=None, max_runs=Non
                              ramp_transits=float(ld.get("ramp_transits", 2.0)),
                              max_disp=float(ld.get("max_displacement_mm", 1.0)) * 1e-3,
                              min_cracks=int(ld.get("min_cracks", 10)))
+        # the static start is an SCB protocol (UCS runs explicitly from zero)
+        ucs_kw = {**run_kw, "static_start_fraction": None}
         res = run_simulation(scale_model(ucs_base, strength_factor=s, modulus_factor=m), exp,
-                             circles=False, **run_kw)
+                             circles=False, **ucs_kw)
         runs.append((f"ucs-{len(runs)}", res))
         u = res.summary["ucs"]
         return {"youngs_modulus_Pa": u["youngs_modulus_Pa"], "ucs_Pa": u["ucs_Pa"]}

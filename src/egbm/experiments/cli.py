@@ -41,6 +41,10 @@ def _register_simulate(subparsers) -> None:
     p.add_argument("--cap-half-width-mm", type=float, default=0.0,
                    help="SCB: rigid loading cap of this half width under the roller [mm] "
                         "(0: bare roller)")
+    p.add_argument("--static-start-fraction", type=float, default=None,
+                   help="SCB: solve the elastic phase statically and start the explicit run at "
+                        "this fraction of the predicted first-break load (default: explicit "
+                        "from zero)")
     p.add_argument("--damping", type=float, default=0.7, help="local damping alpha")
     p.add_argument("--damping-memory-transits", type=float, default=0.0,
                    help="relative local damping: memory of the running-mean velocity in wave "
@@ -96,7 +100,8 @@ def simulate_main(args: argparse.Namespace) -> int:
                             mass_scaling_quantile=args.mass_scaling_quantile, max_steps=args.max_steps,
                             record_every=args.record_every, circles=not args.no_circles,
                             checkpoint_dir=ck, checkpoint_every=args.checkpoint_every,
-                            out_dir=args.out, quasi_static_tolerance=args.quasi_static_tolerance)
+                            out_dir=args.out, quasi_static_tolerance=args.quasi_static_tolerance,
+                            static_start_fraction=args.static_start_fraction or None)
     s = result.summary
     qs = s.get("quasi_static") or {}
     logger.info("%s: peak %.4g N at %.4g mm, %d steps, %.1f s, stop %s, quasi-static diff %s, "

@@ -39,7 +39,9 @@ logger = logging.getLogger(__name__)
 #: memory in wave transits; 0 = classic local damping), mass_quantile (per-particle density
 #: scaling quantile; 0 = off), fast_rate (fast elastic phase until the first break [m/s];
 #: 0 = none), coarse_factor (graded packing: particle scale away from the ligament, 1 =
-#: uniform; model knob). The workflow takes it from the config (:func:`base_from_config`).
+#: uniform; model knob), static_start (static solve of the elastic phase, explicit run from
+#: this fraction of the predicted first-break load; 0 = explicit from zero). The workflow
+#: takes it from the config (:func:`base_from_config`).
 BASE: dict = {
     "r_min": 0.18e-3,
     "coarse_factor": 1.0,
@@ -51,6 +53,7 @@ BASE: dict = {
     "damping_memory": 3.0,
     "mass_quantile": 0.5,
     "fast_rate": 0.0,
+    "static_start": 0.9,
 }
 
 #: Settings held fixed in every run (the config's loading protocol, SI).
@@ -81,6 +84,7 @@ KNOB_UNITS = {
     "damping_memory": ("transits", 1.0),
     "mass_quantile": ("-", 1.0),
     "fast_rate": ("m/s", 1.0),
+    "static_start": ("P1", 1.0),
 }
 
 
@@ -108,7 +112,8 @@ class Knob:
 
 #: The converged loading: slow enough that halving the rate from 0.005 m/s changes P_max by
 #: 0.3 % or less with relative damping (docs/fidelity.md), real masses, no fast phase.
-SLOW_EXACT: tuple = (("rate", 0.0025), ("mass_quantile", 0.0), ("fast_rate", 0.0))
+SLOW_EXACT: tuple = (("rate", 0.0025), ("mass_quantile", 0.0), ("fast_rate", 0.0),
+                     ("static_start", 0.0))
 
 #: The study's knobs, cheapest first (stop rule, safety and damping reuse one model).
 DEFAULT_KNOBS: tuple[Knob, ...] = (
@@ -122,6 +127,8 @@ DEFAULT_KNOBS: tuple[Knob, ...] = (
     Knob("damping_memory", (0.0, 1.0, 3.0, 10.0), 3.0, SLOW_EXACT),
     Knob("mass_quantile", (0.0, 0.2, 0.5, 0.8), 0.0, SLOW_EXACT),
     Knob("fast_rate", (0.0, 0.05), 0.0, SLOW_EXACT),
+    # the static elastic phase against the explicit run from zero (same numerics otherwise)
+    Knob("static_start", (0.5, 0.8, 0.9, 0.95), 0.0),
     # the paper resolution (R_min 0.09 mm, 13,585 particles) is the finest affordable reference
     Knob("r_min", (0.36e-3, 0.27e-3, 0.18e-3, 0.135e-3), 0.09e-3),
     # coarser particles away from the ligament against a uniform packing
@@ -154,6 +161,7 @@ def base_from_config(cfg: Mapping, *, r_min: float | None = None) -> dict:
         "damping_memory": float(dem.get("damping_memory_transits", 0.0)),
         "mass_quantile": 0.0 if quantile is None else float(quantile),
         "fast_rate": 0.0 if fast is None else float(fast),
+        "static_start": float(ld.get("static_start_fraction") or 0.0),
     }
 
 
@@ -223,7 +231,8 @@ def expand_grid(base: Mapping, knobs: Iterable[Knob]) -> list[dict]:
 def run_id(settings: Mapping) -> str:
     """A directory-safe label of a setting, equal for equal settings (values in display units)."""
     short = {"r_min": "r", "coarse_factor": "g", "rate": "v", "dt_safety": "s",
-             "stop_fraction": "f", "damping": "d", "cap_half_width": "c", "damping_memory": "m", "mass_quantile": "q", "fast_rate": "p"}
+             "stop_fraction": "f", "damping": "d", "cap_half_width": "c", "damping_memory": "m", "mass_quantile": "q", "fast_rate": "p",
+             "static_start": "a"}
     parts = []
     for key in BASE:
         factor = KNOB_UNITS[key][1]
@@ -479,6 +488,7 @@ def run_setting(*, model: str | Path, settings: Mapping, run_dir: str | Path,
                        damping_memory_transits=settings["damping_memory"],
                        mass_scaling_quantile=settings["mass_quantile"] or None,
                        record_every=int(fixed["record_every"]),
+                       static_start_fraction=settings.get("static_start") or None,
                        circles=False, out_dir=run_dir, checkpoint_dir=None)
         logger.info("%s: %.1f s", run_dir, time.perf_counter() - t0)
         kwargs = {} if lab_k_ic is None else {"lab_k_ic": lab_k_ic}
