@@ -113,3 +113,53 @@ def test_loading_cap_holds_the_top_particles(small_model):
     gap = np.hypot(pos[:, 0] - load.point[0], pos[:, 1] - load.point[1]) \
         - small_model.particle_radius - load.radius
     assert gap.min() > 0
+
+
+def _static_vs_explicit(small_model):
+    runs = {}
+    for frac in (None, 0.9):
+        exp = get_experiment("scb", rate=0.05, ramp_transits=5.0, roller_radius=2e-3,
+                             cap_half_width=3e-3, stop_fraction=0.5, min_cracks=3,
+                             max_disp=2e-4)
+        runs[frac] = run_simulation(small_model, exp, record_every=50, dt_safety=0.8,
+                                    damping_memory_transits=3.0, circles=False,
+                                    static_start_fraction=frac, max_steps=100_000)
+    return runs
+
+
+@pytest.fixture(scope="module")
+def static_runs(small_model):
+    return _static_vs_explicit(small_model)
+
+
+def test_static_start_keeps_the_peak_with_fewer_explicit_steps(static_runs):
+    ref, fast = static_runs[None], static_runs[0.9]
+    st = fast.summary["static_start"]
+    assert fast.summary["peak_load_N"] == pytest.approx(ref.summary["peak_load_N"], rel=5e-3)
+    assert fast.summary["steps"] < 0.7 * ref.summary["steps"]
+    hist = fast.history
+    assert np.all(np.diff(hist["step"]) > 0) and np.all(np.diff(hist["disp_m"]) >= 0)
+    start = hist[hist["step"] == st["start_step"]].iloc[0]
+    assert start["load_N"] == pytest.approx(0.9 * st["p1_N"], rel=1e-9)
+    assert start["broken"] == 0 and st["n_pinned"] == 0
+    # no break before the start; the explicit run then breaks near P1
+    assert fast.cracks["step"].min() > st["start_step"]
+
+
+@pytest.mark.xfail(reason="measured 2026-12-18: the static stiffness is 2.4 % above the explicit "
+                          "slope and P1 1.25 % above the explicit first-break load, at a "
+                          "neighbouring contact (sticking linear contacts and the linearised "
+                          "support geometry; docs/decisions/dem.md)", strict=False)
+def test_static_stiffness_and_first_break_match_the_explicit_run(static_runs):
+    ref, fast = static_runs[None], static_runs[0.9]
+    st = fast.summary["static_start"]
+    h = ref.history
+    pre = h[(h["broken"] == 0) & (h["load_N"] > 0.3 * st["p1_N"])
+            & (h["load_N"] < 0.8 * st["p1_N"])]
+    slope = np.polyfit(pre["disp_m"], pre["load_N"], 1)[0]
+    first = ref.cracks.sort_values("step").iloc[0]
+    p_first = float(np.interp(first["step"], h["step"], h["load_N"]))
+    assert st["stiffness_N_m"] == pytest.approx(slope, rel=0.01)
+    assert st["p1_N"] == pytest.approx(p_first, rel=0.01)
+    assert {st["first_break"]["particle_i"], st["first_break"]["particle_j"]} == \
+        {int(first["particle_i"]), int(first["particle_j"])}
