@@ -270,6 +270,8 @@ class StaticSolution:
     solve_s: float
     load_unit: float = 0.0
     load_offset: float = 0.0
+    lu: object = None
+    free: np.ndarray = None
 
     def strains(self, d: float) -> np.ndarray:
         """Row strains e(d) (active or not)."""
@@ -303,14 +305,19 @@ class StaticSolution:
     def displacement_at_load(self, load: float) -> float:
         return (load - self.load_offset) / self.load_unit
 
-    def first_break(self) -> dict:
+    def first_break(self, corrected=None) -> dict:
         """The smallest load factor d at which an intact bond or joint reaches its strength,
-        on this active set: ``d_m``, ``load_N``, ``contact`` (internal kernel index),
-        ``law`` ("pbond"/"sjoint"), ``mode`` (laws.BROKEN_*)."""
+        on this active set: ``d_m``, ``load_N`` (of the linear solution), ``contact``
+        (internal kernel index), ``law`` ("pbond"/"sjoint"), ``mode`` (laws.BROKEN_*).
+
+        ``corrected``: a :class:`CorrectedState` at some d_c; the bond forces are then taken
+        as its forces plus (d - d_c) x the unit solution's (one fixed-point step of the
+        geometrically corrected first break)."""
         sim = self.sim
         rows, geo = self.rows, self.geo
         e_u = _row_strain(rows, self.unit, False)
-        e_o = _row_strain(rows, self.offset, True)
+        e_o = (_row_strain(rows, self.offset, True) if corrected is None
+               else corrected.e - corrected.d * e_u)
         nc = geo["n_contacts"]
         f_u = np.zeros((nc, 5))  # pbond fn, fs, M; sjoint fn, fs
         f_o = np.zeros((nc, 5))
@@ -524,6 +531,8 @@ def _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof,
                                                   "displacements 1e4 x the prescribed motion"))
     sol = StaticSolution(sim, rows, geo, active, slip, unit, offset, pu, prescribed,
                          pinned[:n], iteration, nnz, int(free.size), 0.0)
+    sol.lu = lu if free.size else None
+    sol.free = free
     fu = _node_forces(rows, coef, partner, _row_strain(rows, unit, False), nnodes)
     fo = _node_forces(rows, coef, partner, _row_strain(rows, offset, True), nnodes)
     # P = -sum over prescribed nodes of Q . U (the force the specimen exerts against the motion)
@@ -573,22 +582,10 @@ def unbalanced_force_ratio(sim) -> dict:
             "ratio": worst / mean_bond if mean_bond > 0 else math.nan}
 
 
-def hand_off(sim, sol: StaticSolution, d: float, *, rate: float) -> dict:
-    """Write the static state at prescribed displacement ``d`` [m] into ``sim`` and give it
-    the quasi-static velocity field ``rate`` x unit solution [m/s].
-
-    Positions and rotations; parallel-bond forces and moments, smooth-joint forces and normal
-    displacement, linear-contact and boundary-contact shear forces (the histories the laws
-    carry); boundary positions. The neighbour list is rebuilt at the new positions (histories
-    carry over), and the next explicit step takes no increment from the set velocities
-    (``fresh``), so it starts from exactly these forces. Returns the state's diagnostics.
-    """
+def _histories(sim, sol, e, force):
+    """Law histories (kernel ``kh`` rows, boundary fn and fs) of row strains and forces."""
     geo = sol.geo
-    n = sim.n
     nc = geo["n_contacts"]
-    q = d * sol.unit + sol.offset
-    e = sol.strains(d)
-    force = sol.row_forces(d)
     contact, role = geo["contact"], geo["role"]
     kh = np.zeros((nc, K.N_KH))
     kh[:sim.n_persistent] = sim.kh_p
@@ -607,6 +604,112 @@ def hand_off(sim, sol: StaticSolution, d: float, *, rate: float) -> dict:
     for r, arr, s in ((7, bc_fn, 1.0), (8, bc_fs, -1.0)):
         sel = role == r
         arr[contact[sel] - nc] = s * force[sel]
+    return kh, bc_fn, bc_fs
+
+
+def _law_forces(sim, q, kh, bc_fn, bc_fs):
+    """Force (N, 2) and moment (N,) on every particle from the time loop's own laws at the
+    start arrays displaced by q (zero increment, on copies), and each boundary's reaction on
+    the specimen (B, 2)."""
+    n = sim.n
+    pos = sim._pos + q[:n, :2]
+    bpar = sim.bpar.copy()
+    bpar[:, K.BP_X] += q[n:, 0]
+    bpar[:, K.BP_Y] += q[n:, 1]
+    cout = np.zeros((sim._ci.size, K.N_COUT))
+    K.contact_pass(sim.step, 0.0, sim.thickness, pos, sim._vel, sim._omg, sim._radius,
+                   sim._ci, sim._cj, sim.cstate.copy(), sim.kp, kh.copy(),
+                   sim.brk_step.copy(), sim.brk.copy(), sim.pb_end, sim.sj_end,
+                   sim.overlap_limit, cout, False)
+    force = np.zeros((n, 2))
+    moment = np.zeros(n)
+    K.scatter_ser(sim._ci, sim._cj, cout, force, moment)
+    nb = len(sim.boundaries)
+    react = np.zeros((nb, 2))
+    K.boundary_pass(0.0, pos, sim._vel, sim._omg, sim._radius, bpar, sim.bc_p, sim.bc_b,
+                    bc_fs.copy(), bc_fn.copy(), force, moment, react, np.zeros(nb))
+    return force, moment, react
+
+
+@dataclass
+class CorrectedState:
+    """The static state at d after Newton corrections of the linear solution: displacements
+    ``q`` (N + B, 3), row strains ``e`` and forces ``force``, law histories (``kh``,
+    ``bc_fn``, ``bc_fs``), the load ``load`` [N] from the laws' own forces, and the largest
+    free-dof residual [N] before each correction (``residuals``)."""
+
+    d: float
+    q: np.ndarray
+    e: np.ndarray
+    force: np.ndarray
+    kh: np.ndarray
+    bc_fn: np.ndarray
+    bc_fs: np.ndarray
+    load: float
+    residuals: list
+
+
+def corrected_state(sim, sol: StaticSolution, d: float, *, newton_steps: int = 3
+                    ) -> CorrectedState:
+    """The static state at prescribed displacement d [m], corrected by ``newton_steps``
+    modified Newton steps with the solution's factorisation: the linearisation about the start
+    geometry misses second-order changes of the overlaps (a support particle sliding along its
+    roller: 8 % of that contact's force on the tests' small model), and the laws' own forces
+    at the solved state give the residual to remove. A step that does not lower the largest
+    residual is undone and the corrections stop there."""
+    n = sim.n
+    nb = len(sim.boundaries)
+    q = d * sol.unit + sol.offset
+    e = sol.strains(d)
+    force = sol.row_forces(d)
+    kh, bc_fn, bc_fs = _histories(sim, sol, e, force)
+    residuals = []
+    coef, partner = sol.terms()
+    best = None
+    for step in range(newton_steps + 1):
+        f, m, react = _law_forces(sim, q, kh, bc_fn, bc_fs)
+        res = np.zeros((n + nb, 3))
+        res[:n, :2] = f
+        res[:n, 2] = m
+        res[n:, :2] = -react  # the force on each boundary node
+        if sol.lu is None:
+            break
+        r_free = res.ravel()[sol.free]
+        residuals.append(float(np.abs(r_free).max()) if r_free.size else 0.0)
+        if best is not None and residuals[-1] >= residuals[-2]:
+            # the correction made it worse (contacts sliding or opening that the factorised
+            # active set holds): keep the previous state
+            q, e, force, kh, bc_fn, bc_fs, res = best
+            break
+        best = (q, e, force, kh, bc_fn, bc_fs, res)
+        if step == newton_steps:
+            break
+        dq = np.zeros(res.size)
+        dq[sol.free] = sol.lu.solve(r_free)
+        dq = dq.reshape(res.shape)
+        de = _row_strain(sol.rows, dq, False)
+        e = e + de
+        force = force + coef * de[partner]
+        q = q + dq
+        kh, bc_fn, bc_fs = _histories(sim, sol, e, force)
+    pres = sol.prescribed
+    load = float(-np.sum(res[pres] * sol.prescribed_unit[pres]))
+    return CorrectedState(float(d), q, e, force, kh, bc_fn, bc_fs, load, residuals)
+
+
+def hand_off(sim, sol: StaticSolution, d: float, *, rate: float, newton_steps: int = 3) -> dict:
+    """Write the static state at prescribed displacement ``d`` [m] into ``sim`` and give it
+    the quasi-static velocity field ``rate`` x unit solution [m/s].
+
+    Positions and rotations; parallel-bond forces and moments, smooth-joint forces and normal
+    displacement, linear-contact and boundary-contact shear forces (the histories the laws
+    carry); boundary positions. The neighbour list is rebuilt at the new positions (histories
+    carry over), and the next explicit step takes no increment from the set velocities
+    (``fresh``), so it starts from exactly these forces. Returns the state's diagnostics.
+    """
+    st = corrected_state(sim, sol, d, newton_steps=newton_steps)
+    q, kh, bc_fn, bc_fs = st.q, st.kh, st.bc_fn, st.bc_fs
+    n = sim.n
     # friction: the sticking shear force may exceed mu fn; the first step slides it
     lin_fs = np.abs(kh[:, K.KH_FS])
     mu_fn = sim.kp[:, K.K_MU] * kh[:, K.KH_FNL]
@@ -643,7 +746,8 @@ def hand_off(sim, sol: StaticSolution, d: float, *, rate: float) -> dict:
     # the kernels read kh/cstate from the assembled arrays: rebuild at the new positions
     sim.rebuild()
     forces = unbalanced_force_ratio(sim)
-    return {"over_friction_contacts": over_mu, **forces}
+    return {"over_friction_contacts": over_mu, "newton_residuals_N": st.residuals,
+            "corrected_load_N": st.load, **forces}
 
 
 # ------------------------------------------------------------------------------ static start
@@ -683,12 +787,28 @@ def static_start(sim, experiment, fraction: float, *, record_every: int) -> tupl
     if not math.isfinite(brk["d_m"]) or brk["load_N"] <= 0:
         raise StaticSolveError(f"static solve: no bond or joint reaches its strength under "
                                f"the prescribed loading (first-break load {brk['load_N']})")
-    p1 = brk["load_N"]
+    # geometrically corrected first break: fixed-point steps on the corrected bond forces
+    d1 = brk["d_m"]
+    for _ in range(3):
+        st1 = corrected_state(sim, first_sol, d1)
+        brk = first_sol.first_break(corrected=st1)
+        if abs(brk["d_m"] - d1) <= 1e-6 * d1:
+            break
+        d1 = brk["d_m"]
+    st1 = corrected_state(sim, first_sol, brk["d_m"])
+    p1 = st1.load
+    linear_p1 = first_sol.load(brk["d_m"])
     target = fraction * p1
     sol = solve_static(sim, particle_unit=pu, boundary_unit=bu,
                        target=lambda s: s.displacement_at_load(target))
+    # the start displacement at which the corrected load is the target (secant steps)
     d_start = sol.displacement_at_load(target)
-    early = sol.first_break()
+    for _ in range(3):
+        load = corrected_state(sim, sol, d_start).load
+        if abs(load - target) <= 1e-6 * target:
+            break
+        d_start += (target - load) / sol.load_unit
+    early = sol.first_break(corrected=corrected_state(sim, sol, d_start))
     if not early["d_m"] > d_start:
         raise StaticSolveError(f"static solve: a bond breaks at {early['load_N']:.4g} N, before "
                                f"the start load {target:.4g} N (start fraction {fraction})")
@@ -704,11 +824,15 @@ def static_start(sim, experiment, fraction: float, *, record_every: int) -> tupl
     # strain energy 0.5 sum k e^2 with e = d e_u + e_o: a quadratic in d
     quad = (0.5 * float(np.sum(k * e_u * e_u)), float(np.sum(k * e_u * e_o)),
             0.5 * float(np.sum(k * e_o * e_o)))
+    scale = target / sol.load(d_start)
     rows = []
     for step in list(range(0, step_start, record_every)) + [step_start]:
         d = d_start if step == step_start else step * rate * sim.dt
         row = {"step": step, "time_s": step * sim.dt}
         row.update(experiment.static_rows(sol, d))
+        for key in ("load_N", "support_left_N", "support_right_N"):
+            if key in row:  # the linear branch, scaled to the corrected start load
+                row[key] *= scale
         work = 0.5 * (sol.load(0.0) + sol.load(d)) * d
         row.update(broken=0, kinetic_J=0.0, strain_J=quad[0] * d * d + quad[1] * d + quad[2],
                    friction_J=0.0, damping_J=0.0, boundary_work_J=work, bond_break_J=0.0)
@@ -723,6 +847,7 @@ def static_start(sim, experiment, fraction: float, *, record_every: int) -> tupl
              **_model_contact(sim, brk["contact"])}
     info = {
         "fraction": float(fraction), "p1_N": float(p1), "d1_m": float(brk["d_m"]),
+        "p1_linear_N": float(linear_p1),
         "first_break": first, "start_load_N": float(target), "start_disp_m": float(d_start),
         "start_step": int(step_start), "stiffness_N_m": float(sol.load_unit),
         "offset_load_N": float(sol.load_offset),
@@ -736,6 +861,7 @@ def static_start(sim, experiment, fraction: float, *, record_every: int) -> tupl
         "unbalanced_force_ratio": diag["ratio"], "max_unbalanced_N": diag["max_unbalanced_N"],
         "mean_bond_force_N": diag["mean_bond_force_N"],
         "over_friction_contacts": diag["over_friction_contacts"],
+        "newton_residuals_N": diag["newton_residuals_N"],
     }
     if info["n_pinned"]:
         logger.warning("static start: %d particle(s) in free-floating clusters pinned at zero "
