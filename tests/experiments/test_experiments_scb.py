@@ -147,9 +147,9 @@ def test_static_start_keeps_the_peak_with_fewer_explicit_steps(static_runs):
 
 
 @pytest.mark.xfail(reason="measured 2026-12-18: the static stiffness is 2.4 % above the explicit "
-                          "slope and P1 1.25 % above the explicit first-break load, at a "
-                          "neighbouring contact (sticking linear contacts and the linearised "
-                          "support geometry; docs/decisions/dem.md)", strict=False)
+                          "slope and P1 1.2 % above the explicit first-break load, at a "
+                          "neighbouring joint (friction sticks in the static solution until the "
+                          "final shear passes mu f_n; docs/decisions/dem.md)", strict=False)
 def test_static_stiffness_and_first_break_match_the_explicit_run(static_runs):
     ref, fast = static_runs[None], static_runs[0.9]
     st = fast.summary["static_start"]

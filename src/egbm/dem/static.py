@@ -565,7 +565,7 @@ def unbalanced_force_ratio(sim) -> dict:
     cout = np.zeros((sim._ci.size, K.N_COUT))
     K.contact_pass(sim.step, 0.0, sim.thickness, sim._pos, sim._vel, sim._omg, sim._radius,
                    sim._ci, sim._cj, sim.cstate.copy(), sim.kp, kh, sim.brk_step.copy(),
-                   sim.brk.copy(), sim.pb_end, sim.sj_end, sim.overlap_limit, cout, False)
+                   sim.brk.copy(), sim.pb_end, sim.sj_end, sim.overlap_limit, cout, _prange(sim))
     force = np.zeros((sim.n, 2))
     moment = np.zeros(sim.n)
     K.scatter_ser(sim._ci, sim._cj, cout, force, moment)
@@ -607,6 +607,13 @@ def _histories(sim, sol, e, force):
     return kh, bc_fn, bc_fs
 
 
+def _prange(sim) -> bool:
+    """Use the contact loops the explicit run compiles anyway (same bits either way)."""
+    from egbm.dem.engine import PRANGE_MIN_CONTACTS
+
+    return bool(sim._ci.size >= PRANGE_MIN_CONTACTS)
+
+
 def _law_forces(sim, q, kh, bc_fn, bc_fs):
     """Force (N, 2) and moment (N,) on every particle from the time loop's own laws at the
     start arrays displaced by q (zero increment, on copies), and each boundary's reaction on
@@ -620,7 +627,7 @@ def _law_forces(sim, q, kh, bc_fn, bc_fs):
     K.contact_pass(sim.step, 0.0, sim.thickness, pos, sim._vel, sim._omg, sim._radius,
                    sim._ci, sim._cj, sim.cstate.copy(), sim.kp, kh.copy(),
                    sim.brk_step.copy(), sim.brk.copy(), sim.pb_end, sim.sj_end,
-                   sim.overlap_limit, cout, False)
+                   sim.overlap_limit, cout, _prange(sim))
     force = np.zeros((n, 2))
     moment = np.zeros(n)
     K.scatter_ser(sim._ci, sim._cj, cout, force, moment)
