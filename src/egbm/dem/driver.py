@@ -196,7 +196,6 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
         if not hasattr(experiment, "static_loading"):
             raise ValueError(f"experiment {experiment.name!r} has no static_loading(); a static "
                              "start (static_start_fraction) is available for SCB only")
-        experiment.start_static()
     t_start = time.perf_counter()
     boundaries = experiment.boundaries(model)
     fixed = experiment.fixed_particles(model) if hasattr(experiment, "fixed_particles") else None
@@ -235,19 +234,30 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
             tables = json.loads(str(state["tables_json"]))
             history, cracks, circle_rows = tables["history"], tables["cracks"], tables["circles"]
             static_info = tables.get("static_start")
+            if static_info and "error" not in static_info:
+                experiment.start_static()
             logger.info("resumed from %s at step %d", used, sim.step)
     if static_start_fraction and not history:
-        from egbm.dem.static import static_start
+        from egbm.dem.static import StaticSolveError, static_start
 
-        static_info, history = static_start(sim, experiment, float(static_start_fraction),
-                                            record_every=record_every)
-        timing["static_s"] = static_info["solve_s"] + static_info["hand_off_s"]
+        t_static = time.perf_counter()
+        try:
+            static_info, history = static_start(sim, experiment, float(static_start_fraction),
+                                                record_every=record_every)
+        except StaticSolveError as exc:
+            # the model has no unique static solution (e.g. loose clusters held only by
+            # sliding contacts): run the explicit protocol from zero, and say so
+            logger.warning("static start not possible, running explicitly from zero: %s", exc)
+            static_info = {"fraction": float(static_start_fraction), "error": str(exc)}
+        else:
+            experiment.start_static()
+        timing["static_s"] = time.perf_counter() - t_static
     step_load_of = getattr(experiment, "step_load", None) or _default_step_load
     stop_reason = None if not history else experiment.stop(history)
     last_progress = time.perf_counter()
     steps_at_start = sim.step
     # the explicit steps are counted from the (static or zero) start
-    step_origin = static_info["start_step"] if static_info else 0
+    step_origin = static_info.get("start_step", 0) if static_info else 0
     step_limit = step_origin + max_steps
     t_explicit = time.perf_counter()
     row_wall = []  # wall clock at every explicit record (per-phase timing)
