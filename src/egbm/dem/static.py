@@ -794,24 +794,10 @@ def static_start(sim, experiment, fraction: float, *, record_every: int) -> tupl
     if not math.isfinite(brk["d_m"]) or brk["load_N"] <= 0:
         raise StaticSolveError(f"static solve: no bond or joint reaches its strength under "
                                f"the prescribed loading (first-break load {brk['load_N']})")
-    # geometrically corrected first break: fixed-point steps on the corrected bond forces
-    linear_brk = brk
-    d1 = brk["d_m"]
-    p1_from = "corrected"
-    for _ in range(3):
-        st1 = corrected_state(sim, first_sol, d1)
-        brk = first_sol.first_break(corrected=st1)
-        if not 0.9 * linear_brk["d_m"] < brk["d_m"] < 1.1 * linear_brk["d_m"]:
-            # the correction moved a bond far (a poorly converged corrected state near
-            # sliding or opening contacts): keep the linear prediction
-            brk, p1_from = linear_brk, "linear"
-            break
-        if abs(brk["d_m"] - d1) <= 1e-6 * d1:
-            break
-        d1 = brk["d_m"]
-    st1 = corrected_state(sim, first_sol, brk["d_m"])
-    p1 = st1.load
-    linear_p1 = first_sol.load(linear_brk["d_m"])
+    # P1 is the linear prediction: geometric corrections at the first break (fixed-point
+    # steps on the corrected bond forces) were measured less reliable (9 % off on the quick
+    # EGBM-1, where the linear P1 is 0.8 % from the explicit first break)
+    p1 = brk["load_N"]
     target = fraction * p1
     sol = solve_static(sim, particle_unit=pu, boundary_unit=bu,
                        target=lambda s: s.displacement_at_load(target))
@@ -861,7 +847,6 @@ def static_start(sim, experiment, fraction: float, *, record_every: int) -> tupl
              **_model_contact(sim, brk["contact"])}
     info = {
         "fraction": float(fraction), "p1_N": float(p1), "d1_m": float(brk["d_m"]),
-        "p1_linear_N": float(linear_p1), "p1_from": p1_from,
         "first_break": first, "start_load_N": float(target), "start_disp_m": float(d_start),
         "start_step": int(step_start), "stiffness_N_m": float(sol.load_unit),
         "offset_load_N": float(sol.load_offset),
