@@ -367,7 +367,8 @@ def _components_pinned(rows, active, nnodes, n, grounded_nodes):
     return floating
 
 
-def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None) -> StaticSolution:
+def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None,
+                 warm=None) -> StaticSolution:
     """Solve the simulation's bonded model statically for a unit prescribed displacement.
 
     Parameters
@@ -382,6 +383,9 @@ def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None) ->
     target : callable, optional
         ``target(solution) -> d``: the displacement at which the active set must hold (e.g.
         the first break, or a fraction of it); default: the first break.
+    warm : StaticSolution, optional
+        A solution of the same simulation state whose active set (and assembled rows) start
+        the iteration.
 
     Returns
     -------
@@ -401,7 +405,7 @@ def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None) ->
     nb = len(sim.boundaries)
     nnodes = n + nb
     ndof = 3 * nnodes
-    rows, geo = _assemble_rows(sim)
+    rows, geo = (warm.rows, warm.geo) if warm is not None else _assemble_rows(sim)
     pu = np.zeros((nnodes, 3))
     if particle_unit is not None:
         pu[:n] = np.asarray(particle_unit, float)[sim._perm]
@@ -419,6 +423,8 @@ def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None) ->
     closed = np.where(normal, rows.g >= 0.0, True)
     active = np.where(rows.owner >= 0, closed[np.maximum(rows.owner, 0)], True)
     slip = np.zeros(rows.k.size)
+    if warm is not None:  # its open/closed contacts; sliding is found again (it only grows)
+        active = warm.active.copy()
     shear = rows.kind == ROW_UNILATERAL_S
     seen = set()
     single = False  # after a cycle: change one contact per iteration (the worst violation)
@@ -444,8 +450,9 @@ def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None) ->
         if np.any(slides):
             slip = slip.copy()
             slip[slides] = np.sign(fs[slides])
-            continue
         if not np.any(violation > 0):
+            if np.any(slides):
+                continue
             sol.solve_s = time.perf_counter() - t0
             return sol
         seen.add(np.packbits(active).tobytes())
@@ -799,7 +806,7 @@ def static_start(sim, experiment, fraction: float, *, record_every: int) -> tupl
     # EGBM-1, where the linear P1 is 0.8 % from the explicit first break)
     p1 = brk["load_N"]
     target = fraction * p1
-    sol = solve_static(sim, particle_unit=pu, boundary_unit=bu,
+    sol = solve_static(sim, particle_unit=pu, boundary_unit=bu, warm=first_sol,
                        target=lambda s: s.displacement_at_load(target))
     # the start displacement at which the corrected load is the target (secant steps)
     d_start = sol.displacement_at_load(target)
