@@ -141,7 +141,7 @@ def register(subparsers) -> None:
     p.add_argument("--knob", required=True, help=f"one of {', '.join(BASE)}")
     p.add_argument("--value", required=True, type=float,
                    help="knob value (r_min, cap_half_width in mm; rate, fast_rate in m/s; "
-                        "damping_memory in wave transits)")
+                        "damping_memory in wave transits; static_start as a fraction of P1, 0: off)")
     p.add_argument("--out", required=True, help="run directory")
     p.add_argument("--ramp-transits", type=float, default=None,
                    help=f"default: the config's, else {FIXED['ramp_transits']:g}")
