@@ -56,6 +56,8 @@ logger = logging.getLogger(__name__)
 
 #: active-set iterations before the solver gives up (each is one factorisation)
 MAX_ACTIVE_SET_ITERATIONS = 60
+#: relative diagonal stiffness added when the stiffness is singular (see _solve_active)
+REGULARISATION = 1e-9
 #: a unilateral contact opens or closes only when its strain passes this fraction of the
 #: prescribed displacement (1e-4 of d: a contact force of about 1e-4 of a bond's)
 ACTIVE_SET_TOLERANCE = 1e-4
@@ -510,10 +512,18 @@ def _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof,
         # the stiffness is symmetric positive definite (up to the few sliding contacts):
         # a symmetric ordering with diagonal pivots keeps the fill ~10x below COLAMD's;
         # general pivoting is the fallback
-        for kw in ({"permc_spec": "MMD_AT_PLUS_A", "diag_pivot_thresh": 0.0,
-                    "options": {"SymmetricMode": True}}, {"permc_spec": "COLAMD"}):
+        # last resort for a mechanism the load does not excite (a particle that can roll on
+        # its only contact): a stiffness of REGULARISATION x its diagonal on every dof; the
+        # residual is still checked against the unregularised matrix, and a mechanism the load
+        # does excite shows as a displacement far beyond the prescribed one (an error below)
+        regular = (kff + sp.diags(REGULARISATION * kff.diagonal())).tocsc()
+        for mat, kw in ((kff, {"permc_spec": "MMD_AT_PLUS_A", "diag_pivot_thresh": 0.0,
+                               "options": {"SymmetricMode": True}}),
+                        (kff, {"permc_spec": "COLAMD"}),
+                        (regular, {"permc_spec": "MMD_AT_PLUS_A", "diag_pivot_thresh": 0.0,
+                                   "options": {"SymmetricMode": True}})):
             try:
-                lu = splu(kff, **kw)
+                lu = splu(mat, **kw)
             except RuntimeError as exc:  # exactly singular
                 error = str(exc)
                 continue
