@@ -362,8 +362,9 @@ def calibrate_from_config(cfg: dict, *, model, out, experiment, run_kwargs: dict
                              ramp_transits=float(ld.get("ramp_transits", 2.0)),
                              max_disp=float(ld.get("max_displacement_mm", 1.0)) * 1e-3,
                              min_cracks=int(ld.get("min_cracks", 10)))
+        # the static start is an SCB protocol (UCS runs explicitly from zero)
         res = run_simulation(scale_model(ucs_base, strength_factor=s, modulus_factor=m), exp,
-                             circles=False, **run_kwargs)
+                             circles=False, **{**run_kwargs, "static_start_fraction": None})
         runs.append((f"ucs-{len(runs)}", res))
         u = res.summary["ucs"]
         return {"youngs_modulus_Pa": u["youngs_modulus_Pa"], "ucs_Pa": u["ucs_Pa"]}

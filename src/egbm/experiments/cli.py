@@ -57,6 +57,10 @@ def add_run_arguments(p) -> None:
     p.add_argument("--cap-half-width-mm", type=float, default=0.0,
                    help="SCB: rigid loading cap of this half width under the roller [mm] "
                         "(0: bare roller)")
+    p.add_argument("--static-start-fraction", type=float, default=None,
+                   help="SCB: solve the elastic phase statically and start the explicit run at "
+                        "this fraction of the predicted first-break load (default: explicit "
+                        "from zero)")
     p.add_argument("--damping", type=float, default=0.7, help="local damping alpha")
     p.add_argument("--damping-memory-transits", type=float, default=0.0,
                    help="relative local damping: memory of the running-mean velocity in wave "
@@ -118,7 +122,8 @@ def run_kwargs_from_args(args) -> dict:
                 damping_memory_transits=args.damping_memory_transits,
                 mass_scaling_quantile=args.mass_scaling_quantile, max_steps=args.max_steps,
                 record_every=args.record_every,
-                quasi_static_tolerance=args.quasi_static_tolerance)
+                quasi_static_tolerance=args.quasi_static_tolerance,
+                static_start_fraction=args.static_start_fraction or None)
 
 
 def simulate_main(args: argparse.Namespace) -> int:
