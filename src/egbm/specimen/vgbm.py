@@ -4,48 +4,96 @@ Grains are cells of a power diagram (Laguerre tessellation) of seeds s_k with we
 point x belongs to argmin_k |x - s_k|^2 - w_k. The boundary between two cells is a straight
 line perpendicular to s_l - s_k, which gives every smooth joint its normal exactly.
 
-1. Per mineral, equivalent diameters are drawn from its lognormal law until their disc areas
-   reach the mineral's share of the specimen's bounding box; seeds are uniform, w_k = (D_k/2)^2.
-2. A few Lloyd-type passes move each seed to the centroid of its particles and update w_k so
-   that each cell's particle area approaches pi D_k^2 / 4 (capacity-constrained diagram).
-3. Composition repair: the weights of every cell of a mineral are shifted together until the
-   particle-area composition is within the tolerance of the target; if the continuous shift
-   stalls, whole cells change mineral greedily.
+1. Per mineral, equivalent diameters D_k whose ln has exactly the input mean and SD are drawn
+   until their disc areas fill the mineral's share of the specimen's box grown by a margin.
+2. A capacity-constrained diagram (:func:`egbm.grainmap.tessellate.capacity_diagram`) on a
+   fine pixel raster of that box gives each cell the area pi D_k^2 / 4: the cells, not the
+   particles, carry the size law, so it holds at any particle resolution.
+3. Composition repair on the particles' areas: cells that the specimen outline cuts change
+   mineral greedily (they are left out of the size check, so the size law stays as drawn); if
+   that does not reach the tolerance, any cell may change.
+4. Size check: the cells inside the specimen outline are measured as the thin sections are
+   (:func:`egbm.grainmap.analysis.analyse_grain_map`, same edge rule) and compared with the input:
+   ln-mean and ln-sigma within ``size_tolerance`` (0.05) per mineral.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from egbm.grainmap.tessellate import (
+    border_mask,
+    capacity_diagram,
+    draw_diameters,
+    power_assign,
+    raster_points,
+)
 from egbm.minerals import NAMES, code_of
 
-
-def power_assign(points: np.ndarray, seeds: np.ndarray, weights: np.ndarray, *, chunk: int = 4096) -> np.ndarray:
-    """Index of the power cell containing each point (brute force in chunks)."""
-    out = np.empty(points.shape[0], np.int64)
-    s2 = np.einsum("ij,ij->i", seeds, seeds) - weights
-    for a in range(0, points.shape[0], chunk):
-        p = points[a:a + chunk]
-        d = s2[None, :] - 2 * p @ seeds.T
-        out[a:a + chunk] = np.argmin(d, axis=1)
-    return out
+__all__ = ["power_assign", "voronoi_grains", "power_normals", "grain_size_stats_from_summary", "cell_size_check"]
 
 
-def _composition(cell_of, cell_mineral, area):
-    comp = np.bincount(cell_mineral[cell_of], weights=area, minlength=5)[1:5]
-    return 100 * comp / comp.sum()
+def _specimen_window(points, geometry):
+    from egbm.specimen.genesis import inside_scb
+
+    return inside_scb(points, radius=geometry["radius_m"], notch_length=geometry.get("notch_length_m", 0.0),
+                      notch_width=geometry.get("notch_width_m", 0.0),
+                      notch_tip_radius=geometry.get("notch_tip_radius_m"))
+
+
+def cell_size_check(labels: np.ndarray, cell_mineral: np.ndarray, pixel: float, grain_size_stats: dict, *,
+                    edge_rule: str = "miles_lantuejoul", size_tolerance: float = 0.05) -> dict:
+    """Per mineral ln-mean and ln-sigma of the cells inside a window against the input law.
+
+    ``labels``: (H, W) cell index + 1 inside the window, 0 outside; ``cell_mineral[k]``: the
+    mineral of cell k; ``pixel`` [m]. Cells are measured as thin-section crystals (same edge rule).
+    """
+    from egbm.grainmap.analysis import analyse_grain_map
+    from egbm.grainmap.io import GrainMap
+
+    used = np.unique(labels[labels > 0])
+    lookup = np.zeros(int(labels.max()) + 1, np.int32)
+    lookup[used] = np.arange(1, used.size + 1)
+    compact = lookup[labels]
+    area = np.bincount(compact.ravel(), minlength=used.size + 1)[1:] * pixel * pixel
+    gm = GrainMap(compact, pixel, cell_mineral[used - 1].astype(np.int8), area.astype(float), "VGBM cells")
+    summary, _ = analyse_grain_map(gm, edge_rule=edge_rule, bootstrap=0)
+    out, ok = {}, True
+    for name, entry in summary["minerals"].items():
+        if name not in grain_size_stats or entry["n_grains"] == 0:
+            continue
+        fit = entry.get("lognormal")
+        row = {"n_cells": entry["n_grains"], "n_counted": entry["n_counted"],
+               "target_mu": float(grain_size_stats[name]["mu"]),
+               "target_sigma": float(grain_size_stats[name]["sigma"])}
+        if fit is None:
+            row.update({"passed": False, "reason": "fewer than 3 counted cells"})
+        else:
+            row.update({"achieved_mu": fit["mu"], "achieved_sigma": fit["sigma"],
+                        "mu_difference": fit["mu"] - row["target_mu"],
+                        "sigma_difference": fit["sigma"] - row["target_sigma"]})
+            row["passed"] = bool(abs(row["mu_difference"]) <= size_tolerance
+                                 and abs(row["sigma_difference"]) <= size_tolerance)
+        ok &= row["passed"]
+        out[name] = row
+    return {"edge_rule": edge_rule, "tolerance": float(size_tolerance), "pixel_size_m": float(pixel),
+            "minerals": out, "passed": bool(ok)}
 
 
 def voronoi_grains(*, pos: np.ndarray, radius: np.ndarray, geometry: dict, composition: dict,
                    grain_size_stats: dict, seed: int, tolerance_pct: float = 0.5,
-                   lloyd_passes: int = 8, max_repair: int = 200) -> dict:
-    """Grain and mineral of every particle from a power diagram matching a composition.
+                   cell_pixel_m: float | None = None, margin_m: float | None = None, passes: int = 30,
+                   retarget_rounds: int = 3, refit_passes: int = 8, edge_rule: str = "miles_lantuejoul",
+                   size_tolerance: float = 0.05) -> dict:
+    """Grain and mineral of every particle from a power diagram matching a composition and sizes.
 
     Parameters
     ----------
     pos : (N, 2) ndarray [m];  radius : (N,) ndarray [m]
     geometry : dict
-        SCB geometry (``radius_m``).
+        SCB geometry (``radius_m``, ``notch_length_m``, ``notch_width_m``).
     composition : dict
         Target percent per mineral name (Table A2), summing to about 100.
     grain_size_stats : dict
@@ -53,12 +101,26 @@ def voronoi_grains(*, pos: np.ndarray, radius: np.ndarray, geometry: dict, compo
     seed : int
     tolerance_pct : float
         Accepted deviation of each mineral's particle-area percentage (percentage points).
+    cell_pixel_m : float, optional
+        Pixel of the raster the cells are fitted and measured on [m]; default 1/10 of the
+        smallest median diameter, at least R / 600.
+    margin_m : float, optional
+        Margin of the generation box around the specimen [m]; default 3 largest medians.
+    passes : int
+        Capacity passes.
+    retarget_rounds, refit_passes : int
+        Rounds that re-aim the counted cells at the input law, and weight passes after each.
+    edge_rule, size_tolerance
+        Of the size check (see :func:`cell_size_check`).
 
     Returns
     -------
     dict with ``mineral`` (N,) int8, ``grain`` (N,) int32, ``seeds`` (K, 2), ``weights`` (K,),
-    ``cell_mineral`` (K,), ``report`` (target vs achieved composition and grain sizes).
+    ``cell_mineral`` (K,), ``report`` (target vs achieved composition and the cell size check).
     """
+    from egbm.grainmap.analysis import edge_rule_terms, weighted_lognormal
+    from egbm.synth.grainmap import repair_composition
+
     rng = np.random.default_rng(seed)
     target = np.zeros(4)
     for name, pct in composition.items():
@@ -66,104 +128,78 @@ def voronoi_grains(*, pos: np.ndarray, radius: np.ndarray, geometry: dict, compo
     if abs(target.sum() - 100) > 1.0:
         raise ValueError(f"composition {composition}: percentages sum to {target.sum():.2f}; expected 100")
     target = 100 * target / target.sum()
-    r = geometry["radius_m"]
-    box_area = 2 * r * r
-    diam, cell_min = [], []
+    laws = {}
     for code in range(1, 5):
         if target[code - 1] <= 0:
             continue
         name = NAMES[code]
         if name not in grain_size_stats:
             raise ValueError(f"grain_size_stats: no entry for {name!r} (needed by composition {composition})")
-        st = grain_size_stats[name]
-        want = target[code - 1] / 100 * box_area
-        got = []
-        acc = 0.0
-        while acc < want:
-            d = float(np.exp(rng.normal(float(st["mu"]), float(st["sigma"]))))
-            d = min(d, r)
-            got.append(d)
-            acc += np.pi * d * d / 4
-        diam.extend(got)
-        cell_min.extend([code] * len(got))
-    diam = np.asarray(diam)
-    cell_mineral = np.asarray(cell_min, np.int8)
-    order = rng.permutation(diam.size)
-    diam, cell_mineral = diam[order], cell_mineral[order]
+        laws[code] = (float(grain_size_stats[name]["mu"]), float(grain_size_stats[name]["sigma"]))
+    r = geometry["radius_m"]
+    medians = np.exp([mu for mu, _ in laws.values()])
+    pixel = float(cell_pixel_m) if cell_pixel_m else max(float(medians.min()) / 10, r / 600)
+    margin = float(margin_m) if margin_m is not None else 3 * float(medians.max())
+    points, shape = raster_points(-r - margin, r + margin, -margin, r + margin, pixel)
+    box_area = (2 * r + 2 * margin) * (r + 2 * margin)
+    diam, cell_mineral = draw_diameters(rng, laws, {c: target[c - 1] / 100 for c in laws}, box_area,
+                                        max_diameter=r)
     k = diam.size
-    seeds = np.column_stack([rng.uniform(-r, r, k), rng.uniform(0, r, k)])
-    weights = (diam / 2) ** 2
+    seeds0 = np.column_stack([rng.uniform(-r - margin, r + margin, k), rng.uniform(-margin, r + margin, k)])
+    seeds, weights, pixel_cell = capacity_diagram(points, pixel * pixel, math.pi * diam**2 / 4, seeds0,
+                                                  border=border_mask(shape), passes=passes,
+                                                  lloyd_passes=passes // 2)
+    inside = _specimen_window(points, geometry)
     area = np.pi * radius**2
-    solid = area.sum() / (np.pi * r * r / 2)
-    target_cell = np.pi * diam**2 / 4 * solid  # particle area a cell of diameter D should hold
-    for _ in range(lloyd_passes):
+    repair = "cut cells"
+    for round_ in range(retarget_rounds + 1):
+        cut = np.zeros(k, bool)  # cells the outline cuts: pixels both inside and outside the specimen
+        cut[np.intersect1d(np.unique(pixel_cell[inside]), np.unique(pixel_cell[~inside]))] = True
         cell_of = power_assign(pos, seeds, weights)
-        a = np.bincount(cell_of, weights=area, minlength=k)
-        has = a > 0
-        cx = np.bincount(cell_of, weights=area * pos[:, 0], minlength=k)
-        cy = np.bincount(cell_of, weights=area * pos[:, 1], minlength=k)
-        seeds[has] = np.column_stack([cx[has] / a[has], cy[has] / a[has]])
-        # cells inside the specimen approach their capacity; cells cut by the outline keep theirs
-        weights[has] += 0.5 * (target_cell[has] - a[has]) / (np.pi * solid)
-    cell_of = power_assign(pos, seeds, weights)
-    comp = _composition(cell_of, cell_mineral, area)
-    scale = np.mean(weights)
-    repairs = 0
-    for repairs in range(1, max_repair + 1):
-        err = target - comp
-        if np.all(np.abs(err) <= 0.5 * tolerance_pct):
+        cell_mineral, comp = repair_composition(cell_of, area, cell_mineral, target, cut,
+                                                tolerance_pct=0.5 * tolerance_pct)
+        if round_ == retarget_rounds:
             break
-        if repairs % 4 == 0:
-            _greedy_flip(cell_of, cell_mineral, area, target)
-        else:
-            for code in range(1, 5):
-                weights[cell_mineral == code] += 0.5 * scale * err[code - 1] / 100.0 * 4
-        cell_of = power_assign(pos, seeds, weights)
-        comp = _composition(cell_of, cell_mineral, area)
+        # the specimen holds a sample of the drawn cells, and the capacity fit pulls sizes toward
+        # the mean: move each counted cell's target so that the counted cells' (edge-rule
+        # weighted) ln-mean and ln-SD become the input law's, then refit the weights
+        labels = np.where(inside, pixel_cell + 1, 0).reshape(shape)
+        counted, positions = edge_rule_terms(labels, k)
+        counted &= positions > 0
+        realised = np.log(np.sqrt(4 * np.bincount(pixel_cell, minlength=k) * pixel * pixel / math.pi) + 1e-30)
+        for code, (mu, sigma) in laws.items():
+            sel = counted & (cell_mineral == code)
+            if sel.sum() < 3:
+                continue
+            m_w, s_w = weighted_lognormal(np.exp(realised[sel]), 1.0 / positions[sel])
+            wanted = mu + sigma * (realised[sel] - m_w) / max(s_w, 1e-9)
+            diam[sel] *= np.exp(wanted - realised[sel])
+        seeds, weights, pixel_cell = capacity_diagram(points, pixel * pixel, math.pi * diam**2 / 4, seeds,
+                                                      border=border_mask(shape), passes=refit_passes,
+                                                      lloyd_passes=0, start_weights=weights)
+    if not np.all(np.abs(target - comp) <= tolerance_pct):
+        cell_mineral, comp = repair_composition(cell_of, area, cell_mineral, target, np.ones(k, bool),
+                                                tolerance_pct=0.5 * tolerance_pct)
+        repair = "any cells"
     if not np.all(np.abs(target - comp) <= tolerance_pct):
         raise ValueError(f"voronoi_grains: composition {np.round(comp, 2).tolist()} % not within "
-                         f"{tolerance_pct} points of {np.round(target, 2).tolist()} % after {max_repair} "
-                         "repairs; use smaller grains or more particles")
+                         f"{tolerance_pct} points of {np.round(target, 2).tolist()} % after repair; "
+                         "use smaller grains or more particles")
+    labels = np.where(inside, pixel_cell + 1, 0).reshape(shape)
+    sizes = cell_size_check(labels, cell_mineral, pixel, grain_size_stats, edge_rule=edge_rule,
+                            size_tolerance=size_tolerance)
     # relabel grains 0..G-1 over occupied cells
     used, grain = np.unique(cell_of, return_inverse=True)
     mineral = cell_mineral[cell_of]
-    cell_area = np.bincount(grain, weights=area) / solid
-    de = np.sqrt(4 * cell_area / np.pi)
-    sizes = {}
-    for code in range(1, 5):
-        sel = cell_mineral[used] == code
-        if np.any(sel):
-            ln = np.log(de[sel])
-            name = NAMES[code]
-            sizes[name] = {"n_grains": int(sel.sum()), "achieved_mu": float(ln.mean()),
-                           "achieved_sigma": float(ln.std(ddof=1)) if sel.sum() > 1 else 0.0,
-                           "target_mu": float(grain_size_stats[name]["mu"]),
-                           "target_sigma": float(grain_size_stats[name]["sigma"])}
     report = {"target_pct": {NAMES[c]: float(target[c - 1]) for c in range(1, 5)},
               "achieved_pct": {NAMES[c]: float(comp[c - 1]) for c in range(1, 5)},
-              "tolerance_pct": float(tolerance_pct), "n_grains": int(used.size),
-              "repair_iterations": int(repairs), "grain_sizes": sizes,
-              "note": "equivalent diameters measured on particle areas / solid fraction; cells cut "
-                      "by the specimen outline are smaller than drawn"}
+              "tolerance_pct": float(tolerance_pct), "n_grains": int(used.size), "n_cells_drawn": int(k),
+              "composition_repair": repair, "cell_size_check": sizes,
+              "note": "cell sizes measured on the power cells inside the specimen outline (pixel raster), "
+                      "with the thin sections' edge rule"}
     return {"mineral": mineral.astype(np.int8), "grain": grain.astype(np.int32),
             "seeds": seeds[used], "weights": weights[used], "cell_mineral": cell_mineral[used],
             "report": report}
-
-
-def _greedy_flip(cell_of, cell_mineral, area, target):
-    """Give one cell of the most over-represented mineral to the most under-represented one."""
-    a_cell = np.bincount(cell_of, weights=area, minlength=cell_mineral.size)
-    total = area.sum()
-    comp = 100 * np.bincount(cell_mineral, weights=a_cell, minlength=5)[1:5] / total
-    err = comp - target
-    over, under = int(np.argmax(err)) + 1, int(np.argmin(err)) + 1
-    need = min(err[over - 1], -err[under - 1]) / 100 * total
-    cand = np.flatnonzero((cell_mineral == over) & (a_cell > 0))
-    if cand.size == 0:
-        return
-    best = cand[np.argmin(np.abs(a_cell[cand] - need))]
-    if a_cell[best] < 2 * need:
-        cell_mineral[best] = under
 
 
 def power_normals(seeds: np.ndarray, cell_i: np.ndarray, cell_j: np.ndarray, xi: np.ndarray,
