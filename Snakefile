@@ -15,6 +15,7 @@ include: "workflow/rules/common.smk"
 # Stages in data-flow order.
 include: "workflow/rules/inputs.smk"
 include: "workflow/rules/thinsection.smk"
+include: "workflow/rules/grainmap.smk"
 include: "workflow/rules/imaging.smk"
 include: "workflow/rules/specimen.smk"
 include: "workflow/rules/simulate.smk"

@@ -135,6 +135,19 @@ voronoi:
     VGBM-2: {quartz: 37.38, kfeldspar: 26.03, plagioclase: 20.65, biotite: 15.94}
     VGBM-3: {quartz: 59.02, kfeldspar: 27.91, plagioclase: 6.12, biotite: 6.95}
   composition_tolerance_pct: 0.5
+  # Where each VGBM's per-mineral grain-size law (and composition) comes from:
+  #   thinsections: the Appendix A3 analysis of grain_maps.<VGBM> (crystals, as under crossed polars)
+  #   photos: the photographs' colour regions (results/imaging/grain_sizes.json) with compositions above
+  grain_sizes_from: thinsections
+  edge_rule: miles_lantuejoul     # crystals cut by the section edge: miles_lantuejoul | excluded | all
+  bootstrap_samples: 500          # resamples for the lognormal CIs
+  # One labelled grain map per VGBM (label PNG/TIFF + <stem>.minerals.csv, GeoJSON or .shp polygons;
+  # docs/grain-maps.md). `synthetic` generates a stand-in with the Table A2 row above; for your own
+  # thin sections set `file` (and pixel_size_mm or unit_mm) and drop `synthetic`.
+  grain_maps:
+    VGBM-1: {file: resources/grainmaps/VGBM-1.png, pixel_size_mm: 0.05, synthetic: {seed: 201}}
+    VGBM-2: {file: resources/grainmaps/VGBM-2.png, pixel_size_mm: 0.05, synthetic: {seed: 202}}
+    VGBM-3: {file: resources/grainmaps/VGBM-3.png, pixel_size_mm: 0.05, synthetic: {seed: 203}}
 
 # DFN ablation and weakening-factor sweep (sections 5.3 and beyond).
 ablation:

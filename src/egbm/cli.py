@@ -20,6 +20,7 @@ STAGE_COMMANDS = [
     "egbm.config_cli",
     "egbm.synth.cli",
     "egbm.thinsection.cli",
+    "egbm.grainmap.cli",
     "egbm.imaging.cli",
     "egbm.specimen.cli",
     "egbm.dem.cli",

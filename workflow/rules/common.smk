@@ -74,6 +74,7 @@ def get_final_outputs():
     outs += expand("results/imaging/{photo}/summary.json", photo=PHOTOS)
     outs += [f"results/runs/{s}/{v}/analysis.json" for s, v in all_runs()]
     outs += FIGURES_AND_TABLES
+    outs += GRAINMAP_OUTPUTS
     return outs
 
 

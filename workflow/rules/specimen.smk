@@ -65,11 +65,19 @@ rule build_egbm:
         " --out {output.model} --report {output.meta} --figure {output.figure} > {log} 2>&1"
 
 
-# A Voronoi GBM with a Table A2 composition and the photographs' grain-size statistics.
+def vgbm_grain_sizes(w):
+    """Thin-section mode: the grain-map analysis of the same VGBM; photos mode: the pooled photo regions."""
+    if GRAIN_SIZES_FROM == "thinsections":
+        return f"results/grainmaps/{w.specimen}/grain_sizes.json"
+    return "results/imaging/grain_sizes.json"
+
+
+# A Voronoi GBM: composition and per-mineral De law of its thin-section grain map (Appendix A3),
+# or (voronoi.grain_sizes_from: photos) a Table A2 composition and the photographs' region sizes.
 rule build_vgbm:
     input:
         packing=lambda w: f"results/specimen/packing/{packing_tag()}.npz",
-        grain_sizes="results/imaging/grain_sizes.json",
+        grain_sizes=vgbm_grain_sizes,
         stats="results/thinsection/stats.json",
     output:
         model="results/models/{specimen}/dfn-on.npz",
@@ -85,6 +93,7 @@ rule build_vgbm:
         cfg=RESOLVED_CONFIG,
         trigger=lambda w: config_slice(*SPECIMEN_KEYS),
         composition=lambda w: SPECIMENS.loc[w.specimen, "voronoi"],
+        from_map="--composition-from-grain-map" if GRAIN_SIZES_FROM == "thinsections" else "",
         seed=lambda w: config["seeds"]["voronoi"] + ALL_IDS.index(w.specimen),
     threads: 1
     resources:
@@ -95,7 +104,7 @@ rule build_vgbm:
     shell:
         "egbm build vgbm --packing {input.packing} --grain-sizes {input.grain_sizes}"
         " --stats {input.stats} --config {params.cfg} --specimen {wildcards.specimen}"
-        " --composition {params.composition} --seed {params.seed}"
+        " --composition {params.composition} {params.from_map} --seed {params.seed}"
         " --out {output.model} --report {output.meta} --figure {output.figure} > {log} 2>&1"
 
 

@@ -209,6 +209,45 @@ properties:
     properties:
       compositions: {type: object, additionalProperties: {$ref: "#/$defs/composition"}}
       composition_tolerance_pct: {$ref: "#/$defs/positive"}
+      grain_sizes_from:
+        description: >-
+          source of each VGBM's per-mineral equivalent-diameter law: thinsections (the Appendix A3
+          analysis of voronoi.grain_maps.<VGBM>, which also gives the composition) or photos (the
+          photographs' colour regions, results/imaging/grain_sizes.json, with voronoi.compositions)
+        enum: [thinsections, photos]
+        default: thinsections
+      edge_rule:
+        description: >-
+          crystals cut by the section edge: miles_lantuejoul (left out, the others weighted by
+          1 / area of positions that keep them inside), excluded (left out, unweighted), all (kept)
+        enum: [miles_lantuejoul, excluded, all]
+        default: miles_lantuejoul
+      bootstrap_samples: {description: bootstrap resamples of the lognormal CIs, type: integer, minimum: 0, default: 500}
+      grain_maps:
+        description: one labelled thin-section grain map per VGBM id (one label per crystal, a mineral per label)
+        type: object
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          required: [file]
+          properties:
+            file:
+              description: >-
+                .png/.tif/.tiff label raster (0 outside the section) with a label,mineral CSV;
+                .geojson/.json FeatureCollection or .shp polygons with a mineral/phase/name attribute
+              type: string
+              minLength: 1
+            pixel_size_mm: {description: "raster maps: mm per pixel (required); polygon maps: edge-rule raster pixel", $ref: "#/$defs/positive"}
+            minerals_csv: {description: "raster maps: label -> mineral CSV (default <stem>.minerals.csv beside the raster)", type: string}
+            unit_mm: {description: "polygon maps: mm per file unit (default 1)", $ref: "#/$defs/positive"}
+            mineral_field: {description: "polygon maps: attribute holding the mineral (default mineral, phase or name)", type: string}
+            synthetic:
+              description: generate a stand-in at resources/grainmaps/<VGBM>.png with the voronoi.compositions row
+              type: object
+              additionalProperties: false
+              required: [seed]
+              properties:
+                seed: {$ref: "#/$defs/seed"}
   ablation:
     type: object
     additionalProperties: false

@@ -65,6 +65,9 @@ def register(sub) -> None:
     vg.add_argument("--grain-sizes", required=True,
                     help="JSON with per-mineral lognormal equivalent diameters (imaging summary.json, or "
                          "{mineral: {mu, sigma}} in ln m)")
+    vg.add_argument("--composition-from-grain-map", action="store_true",
+                    help="take the composition from --grain-sizes (an `egbm grains analyse` grain_sizes.json, "
+                         "composition_pct) instead of --composition; --composition then only names the row")
     vg.set_defaults(func=_vgbm)
 
     va = b.add_parser("variant", help="DFN-off or alpha_m variant of a model file")
@@ -245,8 +248,13 @@ def _vgbm(args) -> int:
                              f"({sorted(comps)}) or 'quartz=..,kfeldspar=..,plagioclase=..,biotite=..'") from None
     from egbm.specimen.vgbm import grain_size_stats_from_summary
 
-    sizes = grain_size_stats_from_summary(_read_json(args.grain_sizes, "grain-size statistics"),
-                                          where=str(args.grain_sizes))
+    size_data = _read_json(args.grain_sizes, "grain-size statistics")
+    sizes = grain_size_stats_from_summary(size_data, where=str(args.grain_sizes))
+    if args.composition_from_grain_map:
+        comp = size_data.get("composition_pct") if isinstance(size_data, dict) else None
+        if not isinstance(comp, dict):
+            raise ValueError(f"{args.grain_sizes}: no composition_pct; expected the grain_sizes.json of "
+                             "`egbm grains analyse` with --composition-from-grain-map")
     seed = args.seed if args.seed is not None else cfg["seeds"]["voronoi"]
     tol = float(cfg.get("voronoi", {}).get("composition_tolerance_pct", 0.5))
     meta = build_vgbm(args.out, packing=args.packing, composition=comp, grain_size_stats=sizes, params=params,

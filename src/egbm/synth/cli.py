@@ -40,6 +40,17 @@ def register(sub) -> None:
     ts.add_argument("--out-dir", required=True)
     ts.set_defaults(func=_thinsections)
 
+    gm = ssub.add_parser("grainmap", help="one stand-in thin-section grain map (label PNG + CSV, GeoJSON, truth)")
+    gm.add_argument("--seed", type=int, required=True)
+    gm.add_argument("--name", required=True, help="file stem, e.g. VGBM-1")
+    gm.add_argument("--out-dir", required=True)
+    gm.add_argument("--composition", required=True,
+                    help="percent quartz,kfeldspar,plagioclase,biotite (a Table A2 row)")
+    gm.add_argument("--pixel-size-mm", type=float, default=0.05)
+    gm.add_argument("--size-mm", type=float, nargs=2, default=(45.0, 25.0), metavar=("W", "H"),
+                    help="section size (mm)")
+    gm.set_defaults(func=_grainmap)
+
     fg = ssub.add_parser("figure", help="the photos beside their truth maps")
     fg.add_argument("--photos", nargs="+", required=True, help="photo PNGs written by synth photo")
     fg.add_argument("--out", required=True, help="figure file (.png, .svg, .pdf)")
@@ -72,6 +83,21 @@ def _thinsections(args) -> int:
     files = generate_thinsections(out_dir=args.out_dir, seed=args.seed)
     logger.info("wrote %d files under %s in %.1f s", len(files), args.out_dir,
                 time.perf_counter() - t0)
+    return 0
+
+
+def _grainmap(args) -> int:
+    from egbm.synth.grainmap import generate_grain_map
+
+    q, k, pl, b = _floats(args.composition, 4, "composition")
+    if args.pixel_size_mm <= 0:
+        raise ValueError(f"--pixel-size-mm must be positive, got {args.pixel_size_mm}")
+    t0 = time.perf_counter()
+    paths = generate_grain_map(out_dir=args.out_dir, name=args.name, seed=args.seed,
+                               composition_pct={"quartz": q, "kfeldspar": k, "plagioclase": pl, "biotite": b},
+                               pixel_size_mm=args.pixel_size_mm, width_mm=args.size_mm[0],
+                               height_mm=args.size_mm[1])
+    logger.info("wrote %s (+ CSV, GeoJSON, truth) in %.1f s", paths["png"], time.perf_counter() - t0)
     return 0
 
 

@@ -1,0 +1,112 @@
+"""``egbm grains ...``: the Appendix A3 analysis of thin-section grain maps, Figure A2, Table A2 check.
+
+Units at this edge are the config's (mm, percent); the package works in metres.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+def register(sub) -> None:
+    p = sub.add_parser("grains", help="thin-section grain maps: composition (A2), equivalent diameters (A1), Figure A2")
+    g = p.add_subparsers(dest="grains_command", metavar="WHAT", required=True)
+
+    an = g.add_parser("analyse", help="one grain map -> grain_sizes.json, crystals.csv, table.csv")
+    an.add_argument("--map", required=True, help="label PNG/TIFF (+ <stem>.minerals.csv), GeoJSON or .shp polygons")
+    an.add_argument("--pixel-size-mm", type=float, default=None,
+                    help="raster maps: mm per pixel; polygon maps: pixel of the edge-rule raster (optional)")
+    an.add_argument("--minerals-csv", default=None, help="label -> mineral table (default beside the raster)")
+    an.add_argument("--unit-mm", type=float, default=1.0, help="polygon maps: mm per file unit")
+    an.add_argument("--mineral-field", default=None, help="polygon maps: attribute holding the mineral")
+    an.add_argument("--edge-rule", default="miles_lantuejoul", help="miles_lantuejoul | excluded | all")
+    an.add_argument("--bootstrap", type=int, default=500, help="bootstrap resamples for the CIs")
+    an.add_argument("--seed", type=int, required=True, help="seed of the bootstrap")
+    an.add_argument("--reference", default=None,
+                    help="Table A2 row to check: 'quartz=64.75,kfeldspar=...' (percent)")
+    an.add_argument("--tolerance-pct", type=float, default=0.5, help="Table A2 check tolerance (points)")
+    an.add_argument("--truth", default=None, help="stand-in truth JSON: also compare the edge rules with it")
+    an.add_argument("--name", default=None, help="section name in the tables (default the map's stem)")
+    an.add_argument("--out-dir", required=True)
+    an.set_defaults(func=_analyse)
+
+    fg = g.add_parser("figure", help="Figure A2: De histograms with the fitted lognormal, per section and mineral")
+    fg.add_argument("--dirs", nargs="+", required=True, help="output folders of `egbm grains analyse`")
+    fg.add_argument("--out", required=True)
+    fg.set_defaults(func=_figure)
+
+    tb = g.add_parser("table", help="the per-section tables of several analyses in one CSV")
+    tb.add_argument("--dirs", nargs="+", required=True)
+    tb.add_argument("--out", required=True)
+    tb.set_defaults(func=_table)
+
+
+def _percent_pairs(text: str, what: str) -> dict:
+    try:
+        return {k.strip(): float(v) for k, v in (item.split("=") for item in text.split(","))}
+    except ValueError:
+        raise ValueError(f"{what} {text!r}: expected 'quartz=..,kfeldspar=..,plagioclase=..,biotite=..'") from None
+
+
+def _analyse(args) -> int:
+    import pandas as pd
+
+    from egbm.grainmap.analysis import analyse_grain_map, summary_rows
+    from egbm.grainmap.io import read_grain_map
+    from egbm.io import write_csv, write_json
+    from egbm.minerals import NAMES
+
+    gm = read_grain_map(args.map, pixel_size_mm=args.pixel_size_mm, minerals_csv=args.minerals_csv,
+                        unit_mm=args.unit_mm, mineral_field=args.mineral_field)
+    reference = _percent_pairs(args.reference, "--reference") if args.reference else None
+    truth = json.loads(Path(args.truth).read_text()) if args.truth else None
+    summary, crystals = analyse_grain_map(gm, edge_rule=args.edge_rule, bootstrap=args.bootstrap, seed=args.seed,
+                                          reference_pct=reference, tolerance_pct=args.tolerance_pct, truth=truth)
+    name = args.name or Path(args.map).stem
+    summary["name"] = name
+    out = Path(args.out_dir)
+    write_json(out / "grain_sizes.json", summary)
+    frame = pd.DataFrame({"label": crystals["label"],
+                          "mineral": [NAMES[int(c)] for c in crystals["mineral"]],
+                          "area_mm2": crystals["area_m2"] * 1e6,
+                          "equivalent_diameter_mm": crystals["equivalent_diameter_m"] * 1e3,
+                          "counted": crystals["counted"], "weight_per_mm2": crystals["weight"] * 1e-6})
+    write_csv(out / "crystals.csv", frame)
+    write_csv(out / "table.csv", pd.DataFrame(summary_rows(name, summary)))
+    check = summary.get("table_a2_check")
+    line = f"{name}: {summary['n_grains']} crystals ({summary['n_counted']} counted by the edge rule)"
+    if check:
+        line += f"; Table A2 max |difference| {check['max_abs_difference_pct']:.2f} points " \
+                f"({'passed' if check['passed'] else 'FAILED'})"
+    print(line)
+    for mineral, e in summary["minerals"].items():
+        fit = e.get("lognormal")
+        if fit:
+            print(f"  {mineral}: {e['n_grains']} grains, {e['composition_pct']:.2f} %, median De "
+                  f"{fit['median_mm']:.3f} mm, ln sigma {fit['sigma']:.3f}")
+    return 0
+
+
+def _figure(args) -> int:
+    from egbm.grainmap.figures import figure_a2
+
+    figure_a2([Path(d) for d in args.dirs], args.out)
+    print(args.out)
+    return 0
+
+
+def _table(args) -> int:
+    import pandas as pd
+
+    from egbm.io import write_csv
+
+    frames = []
+    for d in args.dirs:
+        path = Path(d) / "table.csv"
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no such file (run `egbm grains analyse` first)")
+        frames.append(pd.read_csv(path))
+    write_csv(args.out, pd.concat(frames, ignore_index=True))
+    print(args.out)
+    return 0
