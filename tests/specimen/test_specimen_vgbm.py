@@ -33,13 +33,46 @@ def test_composition_within_half_a_point(packing, name):
     assert np.all(m[ci[arrays["dfn_weakened"]]] == 1)
 
 
-def test_grain_sizes_follow_the_input_roughly(packing):
+def test_grain_sizes_follow_the_input(packing):
     _, meta = build_vgbm_arrays(packing=packing, composition=TABLE_A2["VGBM-1"], grain_size_stats=SIZES,
                                 params=table_a1(), dfn_stats=None, dfn={"enabled": False}, seed=6)
-    q = meta["voronoi"]["grain_sizes"]["quartz"]
-    # cells cut by the outline are smaller than drawn, so the achieved median may sit a little low
-    assert q["n_grains"] > 20
-    assert abs(q["achieved_mu"] - q["target_mu"]) < 0.35
+    check = meta["voronoi"]["cell_size_check"]
+    q = check["minerals"]["quartz"]
+    assert q["n_counted"] > 20
+    assert abs(q["mu_difference"]) <= 0.05 and abs(q["sigma_difference"]) <= 0.05, q
+
+
+# The thin-section laws of the stand-in grain maps (docs/grain-maps.md): finer cells than SIZES.
+THIN_SECTION_LAWS_MM = {"quartz": (1.2, 0.45), "kfeldspar": (1.8, 0.50), "plagioclase": (1.4, 0.45),
+                        "biotite": (0.8, 0.40)}
+
+
+@pytest.mark.parametrize("name", sorted(TABLE_A2))
+def test_cells_match_the_thin_section_law(packing, name):
+    """Every VGBM's cells inside the specimen, measured with the thin sections' edge rule, have each
+    mineral's ln-mean and ln-sigma within 0.05 of the input law.
+
+    The criterion is about the power cells (measured on the tessellation's pixel raster, not on
+    particles), so the session packing (R_min 0.4 mm, coarser than the paper's) serves; the
+    specimen outline is the paper's (R 25 mm, notch 12.5 mm).
+    """
+    from egbm.specimen.vgbm import voronoi_grains
+
+    laws = {m: {"mu": float(np.log(d * 1e-3)), "sigma": s} for m, (d, s) in THIN_SECTION_LAWS_MM.items()}
+    tess = voronoi_grains(pos=packing.pos, radius=packing.radius, geometry=packing.geometry,
+                          composition=TABLE_A2[name], grain_size_stats=laws, seed=31 + int(name[-1]))
+    check = tess["report"]["cell_size_check"]
+    for mineral, row in check["minerals"].items():
+        print(name, mineral, row["n_counted"], round(row["mu_difference"], 4), round(row["sigma_difference"], 4))
+    assert set(check["minerals"]) == set(laws)
+    for mineral, row in check["minerals"].items():
+        assert row["n_counted"] >= 10, (mineral, row)
+        assert abs(row["mu_difference"]) <= 0.05, (mineral, row)
+        assert abs(row["sigma_difference"]) <= 0.05, (mineral, row)
+    assert check["passed"]
+    comp = tess["report"]["achieved_pct"]
+    for mineral, pct in TABLE_A2[name].items():
+        assert abs(comp[mineral] - pct) <= 0.5
 
 
 def test_joint_normals_are_the_power_diagram_normals(packing):

@@ -51,7 +51,7 @@ def fidelity_model_inputs(w):
         inputs["grains"] = f"results/imaging/{photo}/grains.npz"
         inputs["boundaries"] = f"results/imaging/{photo}/boundaries.csv"
     else:
-        inputs["grain_sizes"] = "results/imaging/grain_sizes.json"
+        inputs["grain_sizes"] = vgbm_grain_sizes(w)
     return inputs
 
 
@@ -63,7 +63,8 @@ def fidelity_model_args(w, input):
                 f" --centre-mm {row['centre_x_mm']} {row['centre_y_mm']}"
                 f" --rotation-deg {row['rotation_deg']} --seed {seed}")
     return (f"vgbm --grain-sizes {input.grain_sizes}"
-            f" --composition {SPECIMENS.loc[w.specimen, 'voronoi']} --seed {seed}")
+            f" --composition {SPECIMENS.loc[w.specimen, 'voronoi']} --seed {seed}"
+            + (" --composition-from-grain-map" if GRAIN_SIZES_FROM == "thinsections" else ""))
 
 
 # One specimen's model at one particle size (same build as specimen.smk, other packing).

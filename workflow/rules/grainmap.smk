@@ -4,8 +4,9 @@
 
 GRAIN_MAPS = config["voronoi"].get("grain_maps", {})
 GRAIN_SIZES_FROM = config["voronoi"].get("grain_sizes_from", "thinsections")
-GRAINMAP_OUTPUTS = (["results/figures/figureA2_grain_sizes.png", "results/tables/tableA2_grain_maps.csv"]
-                    if GRAIN_MAPS else [])
+GRAINMAP_OUTPUTS = ((["results/figures/figureA2_grain_sizes.png", "results/tables/tableA2_grain_maps.csv"]
+                     if GRAIN_MAPS else [])
+                    + ([f"results/tables/vgbm_{GRAIN_SIZES_FROM}.csv"] if VORONOI_IDS else []))
 
 
 def synthetic_grain_maps():
@@ -122,3 +123,21 @@ rule table_a2_check:
         dirs=expand("results/grainmaps/{section}", section=list(GRAIN_MAPS)),
     shell:
         "egbm grains table --dirs {params.dirs} --out {output} > {log} 2>&1"
+
+
+# Per VGBM: K_IC and intergranular share beside the EGBMs' mean, named by the grain-size source
+# (run once more with voronoi.grain_sizes_from: photos for the photo-sized VGBMs).
+rule table_vgbm:
+    input:
+        runs="results/tables/scb_runs.csv",
+        builds=expand("results/models/{specimen}/build.json", specimen=VORONOI_IDS),
+    output:
+        report(f"results/tables/vgbm_{GRAIN_SIZES_FROM}.csv", caption="../report/vgbm_table.rst",
+               category="Tables"),
+    log:
+        "logs/grainmap/table_vgbm.log",
+    params:
+        source=GRAIN_SIZES_FROM,
+    shell:
+        "egbm grains vgbm-table --runs-table {input.runs} --builds {input.builds}"
+        " --grain-sizes-from {params.source} --out {output} > {log} 2>&1"

@@ -41,6 +41,23 @@ def register(sub) -> None:
     tb.add_argument("--out", required=True)
     tb.set_defaults(func=_table)
 
+    vt = g.add_parser("vgbm-table", help="per VGBM: K_IC, intergranular share, cell sizes (and the EGBM mean)")
+    vt.add_argument("--runs-table", required=True, help="results/tables/scb_runs.csv")
+    vt.add_argument("--builds", nargs="+", required=True, help="build.json of each VGBM")
+    vt.add_argument("--grain-sizes-from", required=True, help="thinsections | photos (written into the table)")
+    vt.add_argument("--out", required=True)
+    vt.set_defaults(func=_vgbm_table)
+
+
+def _vgbm_table(args) -> int:
+    from egbm.grainmap.comparison import vgbm_comparison
+    from egbm.io import write_csv
+
+    frame = vgbm_comparison(args.runs_table, args.builds, grain_sizes_from=args.grain_sizes_from)
+    write_csv(args.out, frame)
+    print(frame.to_string(index=False))
+    return 0
+
 
 def _percent_pairs(text: str, what: str) -> dict:
     try:

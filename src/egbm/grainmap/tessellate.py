@@ -84,7 +84,7 @@ def capacity_diagram(points: np.ndarray, point_area: float, target_area: np.ndar
 
     Each pass assigns the points, moves every seed to the centroid of its points (first
     ``lloyd_passes`` passes, for round cells) and raises or lowers its weight by the area it
-    lacks or has in excess, divided by pi/2 (the area an equiaxed cell gains per unit weight).
+    lacks or has in excess, divided by the area it gains per unit weight (pi/2 among equal cells).
     Cells holding a ``border`` point (the edge of the raster) keep their weight: the raster cuts
     them, so their measured area is not their own.
 
@@ -107,6 +107,11 @@ def capacity_diagram(points: np.ndarray, point_area: float, target_area: np.ndar
     seeds = np.array(seeds, dtype=float, copy=True)
     k = seeds.shape[0]
     weights = np.zeros(k) if start_weights is None else np.array(start_weights, dtype=float)
+    # dA_k/dw_k = sum over edges of length / (2 seed distance) ~ pi r_k / (r_k + r_neighbour): pi / 2
+    # among equal cells, less for a small cell among large ones (which would otherwise lag)
+    r_cell = np.sqrt(np.maximum(target_area, 0) / np.pi)
+    slope = np.pi * r_cell / (r_cell + r_cell.mean())
+    slope = np.maximum(slope, 0.05 * np.pi)
     for it in range(passes):
         cell_of = power_assign(points, seeds, weights)
         count = np.bincount(cell_of, minlength=k).astype(float)
@@ -119,7 +124,7 @@ def capacity_diagram(points: np.ndarray, point_area: float, target_area: np.ndar
         free = np.ones(k, bool)
         if border is not None:
             free[np.unique(cell_of[border])] = False
-        weights[free] += step * (target_area[free] - area[free]) / (np.pi / 2)
+        weights[free] += step * (target_area[free] - area[free]) / slope[free]
         # an empty cell would regain area only slowly: restart it inside the cell with the most
         # excess area, with that cell's weight, so that it takes its share at the next pass
         excess = area - target_area

@@ -85,7 +85,7 @@ def cell_size_check(labels: np.ndarray, cell_mineral: np.ndarray, pixel: float, 
 def voronoi_grains(*, pos: np.ndarray, radius: np.ndarray, geometry: dict, composition: dict,
                    grain_size_stats: dict, seed: int, tolerance_pct: float = 0.5,
                    cell_pixel_m: float | None = None, margin_m: float | None = None, passes: int = 30,
-                   retarget_rounds: int = 3, refit_passes: int = 8, edge_rule: str = "miles_lantuejoul",
+                   retarget_rounds: int = 4, refit_passes: int = 10, edge_rule: str = "miles_lantuejoul",
                    size_tolerance: float = 0.05) -> dict:
     """Grain and mineral of every particle from a power diagram matching a composition and sizes.
 
