@@ -78,7 +78,8 @@ def draw_diameters(rng: np.random.Generator, laws: dict[int, tuple[float, float]
 
 def capacity_diagram(points: np.ndarray, point_area: float, target_area: np.ndarray, seeds: np.ndarray, *,
                      border: np.ndarray | None = None, passes: int = 40, lloyd_passes: int = 25,
-                     step: float = 0.5, start_weights: np.ndarray | None = None
+                     step: float = 0.5, start_weights: np.ndarray | None = None,
+                     absorb: np.ndarray | None = None, restart_empty: bool = True
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Power diagram whose cells approach given areas (measured on a point raster).
 
@@ -99,6 +100,9 @@ def capacity_diagram(points: np.ndarray, point_area: float, target_area: np.ndar
         Start positions (changed copy returned).
     border : (N,) bool ndarray, optional
         Points on the domain's edge.
+    absorb : (K,) bool ndarray, optional
+        Cells whose targets are scaled together, each pass, so that all non-empty cells' targets
+        sum to the domain's area (the others keep theirs exactly).
 
     Returns
     -------
@@ -106,12 +110,14 @@ def capacity_diagram(points: np.ndarray, point_area: float, target_area: np.ndar
     """
     seeds = np.array(seeds, dtype=float, copy=True)
     k = seeds.shape[0]
+    domain_area = points.shape[0] * point_area
+    target_area = np.asarray(target_area, dtype=float)
     weights = np.zeros(k) if start_weights is None else np.array(start_weights, dtype=float)
     # dA_k/dw_k = sum over edges of length / (2 seed distance) ~ pi r_k / (r_k + r_neighbour): pi / 2
     # among equal cells, less for a small cell among large ones (which would otherwise lag)
     r_cell = np.sqrt(np.maximum(target_area, 0) / np.pi)
-    slope = np.pi * r_cell / (r_cell + r_cell.mean())
-    slope = np.maximum(slope, 0.05 * np.pi)
+    # (clipped at half of pi/2: larger steps for the smallest cells made them oscillate and vanish)
+    slope = np.clip(np.pi * r_cell / (r_cell + r_cell.mean()), np.pi / 4, np.pi / 2)
     for it in range(passes):
         cell_of = power_assign(points, seeds, weights)
         count = np.bincount(cell_of, minlength=k).astype(float)
@@ -124,16 +130,30 @@ def capacity_diagram(points: np.ndarray, point_area: float, target_area: np.ndar
         free = np.ones(k, bool)
         if border is not None:
             free[np.unique(cell_of[border])] = False
+        if absorb is not None:
+            # the absorbing cells take whatever area the others leave, so the fixed targets stay
+            # consistent with the domain (else every cell grows or shrinks by the same factor)
+            target_area = target_area.copy()
+            fixed = has & ~absorb
+            spare = domain_area - target_area[fixed].sum()
+            flexible = has & absorb
+            if spare > 0 and target_area[flexible].sum() > 0:
+                target_area[flexible] *= spare / target_area[flexible].sum()
         weights[free] += step * (target_area[free] - area[free]) / slope[free]
-        # an empty cell would regain area only slowly: restart it inside the cell with the most
-        # excess area, with that cell's weight, so that it takes its share at the next pass
-        excess = area - target_area
-        for empty in np.flatnonzero(~has):
-            donor = int(np.argmax(excess))
-            mine = np.flatnonzero(cell_of == donor)
-            seeds[empty] = points[mine[len(mine) // 3]]
-            weights[empty] = weights[donor]
-            excess[donor] -= target_area[empty]
+        if restart_empty:
+            # an empty cell would regain area only slowly: restart it inside the cell with the most
+            # excess area, with that cell's weight, so that it takes its share at the next pass
+            excess = area - target_area
+            given: dict[int, int] = {}
+            for empty in np.flatnonzero(~has):
+                donor = int(np.argmax(excess))
+                mine = np.flatnonzero(cell_of == donor)
+                # several restarts in one donor go to different pixels
+                turn = given.get(donor, 0)
+                given[donor] = turn + 1
+                seeds[empty] = points[mine[(len(mine) // 3 + turn * (len(mine) // 7)) % len(mine)]]
+                weights[empty] = weights[donor]
+                excess[donor] -= target_area[empty]
     cell_of = power_assign(points, seeds, weights)
     return seeds, weights, cell_of
 

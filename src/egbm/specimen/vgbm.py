@@ -19,6 +19,7 @@ line perpendicular to s_l - s_k, which gives every smooth joint its normal exact
 
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
@@ -32,6 +33,8 @@ from egbm.grainmap.tessellate import (
 )
 from egbm.minerals import NAMES, code_of
 
+logger = logging.getLogger(__name__)
+
 __all__ = ["power_assign", "voronoi_grains", "power_normals", "grain_size_stats_from_summary", "cell_size_check"]
 
 
@@ -41,6 +44,11 @@ def _specimen_window(points, geometry):
     return inside_scb(points, radius=geometry["radius_m"], notch_length=geometry.get("notch_length_m", 0.0),
                       notch_width=geometry.get("notch_width_m", 0.0),
                       notch_tip_radius=geometry.get("notch_tip_radius_m"))
+
+
+def _inside_cells(seeds, geometry):
+    """Cells whose seed lies inside the specimen (the others absorb the area left over)."""
+    return _specimen_window(seeds, geometry)
 
 
 def cell_size_check(labels: np.ndarray, cell_mineral: np.ndarray, pixel: float, grain_size_stats: dict, *,
@@ -148,7 +156,8 @@ def voronoi_grains(*, pos: np.ndarray, radius: np.ndarray, geometry: dict, compo
     seeds0 = np.column_stack([rng.uniform(-r - margin, r + margin, k), rng.uniform(-margin, r + margin, k)])
     seeds, weights, pixel_cell = capacity_diagram(points, pixel * pixel, math.pi * diam**2 / 4, seeds0,
                                                   border=border_mask(shape), passes=passes,
-                                                  lloyd_passes=passes // 2)
+                                                  lloyd_passes=passes // 2, absorb=~_inside_cells(seeds0, geometry),
+                                                  restart_empty=False)
     inside = _specimen_window(points, geometry)
     area = np.pi * radius**2
     repair = "cut cells"
@@ -172,11 +181,16 @@ def voronoi_grains(*, pos: np.ndarray, radius: np.ndarray, geometry: dict, compo
             if sel.sum() < 3:
                 continue
             m_w, s_w = weighted_lognormal(np.exp(realised[sel]), 1.0 / positions[sel])
+            logger.debug("round %d %s: %d counted, ln-mean %+.3f, ln-sigma %+.3f against the law; %d empty "
+                         "cells, drawn area / box %.3f", round_, NAMES[code], sel.sum(), m_w - mu, s_w - sigma,
+                         int(np.sum(np.bincount(pixel_cell, minlength=k) == 0)),
+                         float(np.sum(math.pi * diam**2 / 4) / box_area))
             wanted = mu + sigma * (realised[sel] - m_w) / max(s_w, 1e-9)
             diam[sel] *= np.exp(wanted - realised[sel])
         seeds, weights, pixel_cell = capacity_diagram(points, pixel * pixel, math.pi * diam**2 / 4, seeds,
                                                       border=border_mask(shape), passes=refit_passes,
-                                                      lloyd_passes=0, start_weights=weights)
+                                                      lloyd_passes=0, start_weights=weights, absorb=~counted,
+                                                      restart_empty=False)
     if not np.all(np.abs(target - comp) <= tolerance_pct):
         cell_mineral, comp = repair_composition(cell_of, area, cell_mineral, target, np.ones(k, bool),
                                                 tolerance_pct=0.5 * tolerance_pct)
