@@ -79,7 +79,7 @@ def draw_diameters(rng: np.random.Generator, laws: dict[int, tuple[float, float]
 def capacity_diagram(points: np.ndarray, point_area: float, target_area: np.ndarray, seeds: np.ndarray, *,
                      border: np.ndarray | None = None, passes: int = 40, lloyd_passes: int = 25,
                      step: float = 0.5, start_weights: np.ndarray | None = None,
-                     absorb: np.ndarray | None = None, restart_empty: bool = True
+                     absorb: np.ndarray | None = None
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Power diagram whose cells approach given areas (measured on a point raster).
 
@@ -87,7 +87,9 @@ def capacity_diagram(points: np.ndarray, point_area: float, target_area: np.ndar
     ``lloyd_passes`` passes, for round cells) and raises or lowers its weight by the area it
     lacks or has in excess, divided by the area it gains per unit weight (pi/2 among equal cells).
     Cells holding a ``border`` point (the edge of the raster) keep their weight: the raster cuts
-    them, so their measured area is not their own.
+    them, so their measured area is not their own. A cell that its neighbours empty stays empty
+    (restarting it inside a large neighbour, tried first, emptied others in cascades); with
+    ``absorb`` its area goes to the absorbing cells.
 
     Parameters
     ----------
@@ -140,20 +142,6 @@ def capacity_diagram(points: np.ndarray, point_area: float, target_area: np.ndar
             if spare > 0 and target_area[flexible].sum() > 0:
                 target_area[flexible] *= spare / target_area[flexible].sum()
         weights[free] += step * (target_area[free] - area[free]) / slope[free]
-        if restart_empty:
-            # an empty cell would regain area only slowly: restart it inside the cell with the most
-            # excess area, with that cell's weight, so that it takes its share at the next pass
-            excess = area - target_area
-            given: dict[int, int] = {}
-            for empty in np.flatnonzero(~has):
-                donor = int(np.argmax(excess))
-                mine = np.flatnonzero(cell_of == donor)
-                # several restarts in one donor go to different pixels
-                turn = given.get(donor, 0)
-                given[donor] = turn + 1
-                seeds[empty] = points[mine[(len(mine) // 3 + turn * (len(mine) // 7)) % len(mine)]]
-                weights[empty] = weights[donor]
-                excess[donor] -= target_area[empty]
     cell_of = power_assign(points, seeds, weights)
     return seeds, weights, cell_of
 

@@ -156,8 +156,7 @@ def voronoi_grains(*, pos: np.ndarray, radius: np.ndarray, geometry: dict, compo
     seeds0 = np.column_stack([rng.uniform(-r - margin, r + margin, k), rng.uniform(-margin, r + margin, k)])
     seeds, weights, pixel_cell = capacity_diagram(points, pixel * pixel, math.pi * diam**2 / 4, seeds0,
                                                   border=border_mask(shape), passes=passes,
-                                                  lloyd_passes=passes // 2, absorb=~_inside_cells(seeds0, geometry),
-                                                  restart_empty=False)
+                                                  lloyd_passes=passes // 2, absorb=~_inside_cells(seeds0, geometry))
     inside = _specimen_window(points, geometry)
     area = np.pi * radius**2
     repair = "cut cells"
@@ -189,8 +188,7 @@ def voronoi_grains(*, pos: np.ndarray, radius: np.ndarray, geometry: dict, compo
             diam[sel] *= np.exp(wanted - realised[sel])
         seeds, weights, pixel_cell = capacity_diagram(points, pixel * pixel, math.pi * diam**2 / 4, seeds,
                                                       border=border_mask(shape), passes=refit_passes,
-                                                      lloyd_passes=0, start_weights=weights, absorb=~counted,
-                                                      restart_empty=False)
+                                                      lloyd_passes=0, start_weights=weights, absorb=~counted)
     if not np.all(np.abs(target - comp) <= tolerance_pct):
         cell_mineral, comp = repair_composition(cell_of, area, cell_mineral, target, np.ones(k, bool),
                                                 tolerance_pct=0.5 * tolerance_pct)

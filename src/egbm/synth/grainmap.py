@@ -127,9 +127,11 @@ def generate_grain_map(*, out_dir, name: str, composition_pct: dict, seed: int,
     diam, cell_mineral = T.draw_diameters(rng, laws, {c: target[c - 1] / 100 for c in range(1, 5)},
                                           domain_area, max_diameter=min(w, h) / 2)
     seeds0 = np.column_stack([rng.uniform(-m, w + m, diam.size), rng.uniform(-m, h + m, diam.size)])
+    # cells seeded in the margin take the area the section's cells leave
+    seeded_inside = (seeds0[:, 0] > 0) & (seeds0[:, 0] < w) & (seeds0[:, 1] > 0) & (seeds0[:, 1] < h)
     seeds, weights, cell_of = T.capacity_diagram(points, px * px, math.pi * diam**2 / 4, seeds0,
                                                  border=T.border_mask(shape), passes=passes,
-                                                 lloyd_passes=passes // 2)
+                                                 lloyd_passes=passes // 2, absorb=~seeded_inside)
     k = diam.size
     grid = cell_of.reshape(shape)
     in_section = ((points[:, 0] > 0) & (points[:, 0] < w) & (points[:, 1] > 0) & (points[:, 1] < h)).reshape(shape)
