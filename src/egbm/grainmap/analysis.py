@@ -42,9 +42,14 @@ def edge_rule_terms(labels: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]
     """Which crystals count, and the area of positions A_i [pixels] for each counted one.
 
     A crystal counts when the (h + 2) x (w + 2) box around it (its bounding box grown by one
-    pixel) holds no pixel outside the section; pixels beyond the raster are outside.
+    pixel) holds no pixel outside the section; pixels beyond the raster are outside, unlabelled
+    pixels enclosed by the section are inside.
     """
-    outside = np.pad(labels <= 0, 1, constant_values=True).astype(np.int64)
+    from scipy import ndimage
+
+    # gaps enclosed by crystals (digitising slivers) belong to the section, not to its outside
+    inside = ndimage.binary_fill_holes(labels > 0)
+    outside = np.pad(~inside, 1, constant_values=True).astype(np.int64)
     integral = np.zeros((outside.shape[0] + 1, outside.shape[1] + 1), np.int64)
     integral[1:, 1:] = outside.cumsum(0).cumsum(1)
     boxes = crystal_boxes(labels, n)

@@ -200,7 +200,7 @@ def polygons_to_map(polygons: list, records: list[dict], *, unit_m: float, sourc
         cols = np.arange(c0, min(c1, nx))
         rows = np.arange(r0, min(r1, ny))
         cx, cy = np.meshgrid(x0 + (cols + 0.5) * pixel_size_m, y1 - (rows + 0.5) * pixel_size_m)
-        inside = shapely.contains_xy(geom, cx, cy)
+        inside = shapely.intersects_xy(geom, cx, cy)  # centres on a shared edge go to one side, not none
         block = labels[r0:r0 + rows.size, c0:c0 + cols.size]
         block[inside] = index
     return GrainMap(labels, float(pixel_size_m), np.array(mineral, np.int8), area, source)
