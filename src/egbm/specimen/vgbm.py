@@ -46,6 +46,11 @@ def _specimen_window(points, geometry):
                       notch_tip_radius=geometry.get("notch_tip_radius_m"))
 
 
+def _particle_composition(cell_of, cell_mineral, area):
+    comp = np.bincount(cell_mineral[cell_of], weights=area, minlength=5)[1:5]
+    return 100 * comp / comp.sum()
+
+
 def _inside_cells(seeds, geometry):
     """Cells whose seed lies inside the specimen (the others absorb the area left over)."""
     return _specimen_window(seeds, geometry)
@@ -93,7 +98,7 @@ def cell_size_check(labels: np.ndarray, cell_mineral: np.ndarray, pixel: float, 
 def voronoi_grains(*, pos: np.ndarray, radius: np.ndarray, geometry: dict, composition: dict,
                    grain_size_stats: dict, seed: int, tolerance_pct: float = 0.5,
                    cell_pixel_m: float | None = None, margin_m: float | None = None, passes: int = 30,
-                   retarget_rounds: int = 4, refit_passes: int = 10, edge_rule: str = "miles_lantuejoul",
+                   retarget_rounds: int = 4, refit_passes: int = 10, max_repair: int = 200, edge_rule: str = "miles_lantuejoul",
                    size_tolerance: float = 0.05) -> dict:
     """Grain and mineral of every particle from a power diagram matching a composition and sizes.
 
@@ -118,6 +123,8 @@ def voronoi_grains(*, pos: np.ndarray, radius: np.ndarray, geometry: dict, compo
         Capacity passes.
     retarget_rounds, refit_passes : int
         Rounds that re-aim the counted cells at the input law, and weight passes after each.
+    max_repair : int
+        Weight-shift attempts of the last composition repair (models with few particles per cell).
     edge_rule, size_tolerance
         Of the size check (see :func:`cell_size_check`).
 
@@ -193,6 +200,24 @@ def voronoi_grains(*, pos: np.ndarray, radius: np.ndarray, geometry: dict, compo
         cell_mineral, comp = repair_composition(cell_of, area, cell_mineral, target, np.ones(k, bool),
                                                 tolerance_pct=0.5 * tolerance_pct)
         repair = "any cells"
+    if not np.all(np.abs(target - comp) <= tolerance_pct):
+        # few particles per cell: whole cells are too coarse a step; shift the weights of every
+        # cell of a mineral together (moves its boundaries by particles), with a flip every 4th try
+        repair = "weight shifts"
+        scale = float(np.mean(weights))
+        for attempt in range(1, max_repair + 1):
+            err = target - comp
+            if np.all(np.abs(err) <= 0.5 * tolerance_pct):
+                break
+            if attempt % 4 == 0:
+                cell_mineral, _ = repair_composition(cell_of, area, cell_mineral, target, np.ones(k, bool),
+                                                     tolerance_pct=0.5 * tolerance_pct, max_flips=1)
+            else:
+                for code in laws:
+                    weights[cell_mineral == code] += 2.0 * scale * err[code - 1] / 100.0
+            cell_of = power_assign(pos, seeds, weights)
+            comp = _particle_composition(cell_of, cell_mineral, area)
+        pixel_cell = power_assign(points, seeds, weights)
     if not np.all(np.abs(target - comp) <= tolerance_pct):
         raise ValueError(f"voronoi_grains: composition {np.round(comp, 2).tolist()} % not within "
                          f"{tolerance_pct} points of {np.round(target, 2).tolist()} % after repair; "
