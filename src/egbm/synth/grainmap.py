@@ -82,6 +82,32 @@ def repair_composition(cell_of: np.ndarray, point_weight: np.ndarray | float, ce
     return cell_mineral, c
 
 
+def _merge_minor_pieces(cells: np.ndarray) -> np.ndarray:
+    """Give every edge-connected piece of a cell other than its largest to the nearest other cell."""
+    from scipy import ndimage
+    from skimage.measure import label as connected
+
+    cells = cells.copy()
+    for _ in range(3):
+        pieces = connected(cells + 1, connectivity=1, background=0)
+        n = int(pieces.max())
+        size = np.bincount(pieces.ravel(), minlength=n + 1)
+        owner = np.zeros(n + 1, np.int64)
+        owner[pieces.ravel()] = cells.ravel()
+        largest = np.zeros(int(cells.max()) + 1, np.int64)
+        order = np.argsort(size[1:], kind="stable") + 1  # ascending: the largest piece is written last
+        largest[owner[order]] = order
+        minor = np.ones(n + 1, bool)
+        minor[largest[owner[1:]]] = False
+        minor[0] = False
+        drop = minor[pieces]
+        if not drop.any():
+            break
+        _, (rows, cols) = ndimage.distance_transform_edt(drop, return_indices=True)
+        cells = cells[rows, cols]
+    return cells
+
+
 def generate_grain_map(*, out_dir, name: str, composition_pct: dict, seed: int,
                        laws_mm: dict | None = None, width_mm: float = 45.0, height_mm: float = 25.0,
                        pixel_size_mm: float = 0.05, margin_mm: float = 4.0, passes: int = 30,
@@ -146,7 +172,10 @@ def generate_grain_map(*, out_dir, name: str, composition_pct: dict, seed: int,
                                                 tolerance_pct=tolerance_pct)
     # rows of the image run downwards: flip so that y grows up in the GeoJSON and truth
     section = section[::-1]
-    # a power cell is convex, but its pixels may touch only at a corner: one crystal per piece
+    # a power cell is convex, but on pixels a thin end may touch the rest only at a corner: such
+    # minor pieces (a few pixels) go to the neighbouring cell nearest to each of their pixels, so
+    # that every crystal is one edge-connected cell
+    section = _merge_minor_pieces(section)
     pieces = connected(section + 1, connectivity=1, background=0).astype(np.int32)
     piece_cell = np.zeros(int(pieces.max()) + 1, np.int64)
     piece_cell[pieces.ravel()] = section.ravel()
