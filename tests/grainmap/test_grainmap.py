@@ -41,6 +41,8 @@ def test_table_a2_check_and_truth(small_map):
     summary, crystals = analyse_grain_map(gm, bootstrap=200, seed=3, reference_pct=VGBM_1, truth=truth)
     check = summary["table_a2_check"]
     assert check["passed"], check
+    # one crystal per power cell: no pixel fragments of a cell counted as crystals
+    assert truth["n_crystals"] == truth["n_cells_in_section"]
     # composition (A2) is the truth's, measured on the same pixels
     for m, pct in truth["composition_pct"].items():
         assert summary["composition_pct"][m] == pytest.approx(pct, abs=1e-6)
