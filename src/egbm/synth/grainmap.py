@@ -170,6 +170,14 @@ def generate_grain_map(*, out_dir, name: str, composition_pct: dict, seed: int,
     measuring = np.where(in_section.ravel(), cell_of, -1)
     cell_mineral, achieved = repair_composition(measuring, px * px, cell_mineral, target, cut,
                                                 tolerance_pct=tolerance_pct)
+    if not np.all(np.abs(achieved - target) <= tolerance_pct):
+        # the cut cells ran out (a minor mineral far from its share): any cell in the section may change
+        cell_mineral, achieved = repair_composition(measuring, px * px, cell_mineral, target,
+                                                    np.isin(np.arange(k), section_cells),
+                                                    tolerance_pct=tolerance_pct)
+    if not np.all(np.abs(achieved - target) <= 0.5):
+        raise ValueError(f"stand-in grain map {name}: composition {np.round(achieved, 2).tolist()} % not within "
+                         f"0.5 points of {np.round(target, 2).tolist()} %; use another seed or a larger section")
     # rows of the image run downwards: flip so that y grows up in the GeoJSON and truth
     section = section[::-1]
     # a power cell is convex, but on pixels a thin end may touch the rest only at a corner: such
