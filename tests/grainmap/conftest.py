@@ -3,10 +3,9 @@ from __future__ import annotations
 import json
 
 import pytest
+from grainmap_helpers import VGBM_1
 
 from egbm.synth.grainmap import generate_grain_map
-
-VGBM_1 = {"quartz": 64.75, "kfeldspar": 18.17, "plagioclase": 11.54, "biotite": 5.54}
 
 
 @pytest.fixture(scope="session")

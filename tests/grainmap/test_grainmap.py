@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import VGBM_1
+from grainmap_helpers import VGBM_1
 
 from egbm.grainmap.analysis import analyse_grain_map, edge_rule_terms
 from egbm.grainmap.io import GrainMap, read_grain_map

@@ -189,6 +189,9 @@ def generate_grain_map(*, out_dir, name: str, composition_pct: dict, seed: int,
     piece_cell[pieces.ravel()] = section.ravel()
     piece_cell = piece_cell[1:]
     crystal_mineral = cell_mineral[piece_cell]
+    # the composition as written (after the merge of minor pieces), for the truth
+    pixel_mineral = crystal_mineral[pieces - 1]
+    achieved = 100 * np.bincount(pixel_mineral.ravel(), minlength=5)[1:5] / pixel_mineral.size
     out_dir = Path(out_dir)
     png = out_dir / f"{name}.png"
     csv = write_label_raster(png, pieces, crystal_mineral)
