@@ -16,6 +16,8 @@ rule analyse_run:
         "results/runs/{specimen}/{variant}/analysis.json",
     log:
         "logs/analysis/analyse_run/{specimen}-{variant}.log",
+    benchmark:
+        "results/benchmarks/analysis/analyse_run/{specimen}-{variant}.tsv"
     params:
         run_dir=lambda w, input: os.path.dirname(input.summary),
         lab=config["classification"]["k_ic_lab_mpa_sqrt_m"],
@@ -47,6 +49,10 @@ def sweep_analyses():
 
 # All per-run results of the main study (16 EGBMs, 3 VGBMs) as one table.
 rule table_runs:
+    benchmark:
+        "results/benchmarks/analysis/table_runs.tsv"
+    message:
+        "Table of every SCB run (K_IC, CIT, crack counts)"
     conda:
         "../envs/egbm.yaml"
     input:
@@ -61,6 +67,10 @@ rule table_runs:
 
 # DFN on vs off (section 5.3): peak-load change and crack-count changes; quartz share in weakened bonds.
 rule table_ablation:
+    benchmark:
+        "results/benchmarks/analysis/table_ablation.tsv"
+    message:
+        "DFN on/off ablation table"
     conda:
         "../envs/egbm.yaml"
     input:
@@ -79,6 +89,10 @@ rule table_ablation:
 
 # K_IC and crack counts against the weakening factor alpha_m (beyond the paper).
 rule table_alpha_sweep:
+    benchmark:
+        "results/benchmarks/analysis/table_alpha_sweep.tsv"
+    message:
+        "Weakening-factor sweep table"
     conda:
         "../envs/egbm.yaml"
     input:
@@ -100,6 +114,8 @@ def classify_cut_args():
 
 # Cracking-pattern types (section 5.4) and their sensitivity to the cut-offs.
 rule table_classification:
+    message:
+        "Cracking-pattern classification (Figure 20 types)"
     conda:
         "../envs/egbm.yaml"
     input:
@@ -111,6 +127,8 @@ rule table_classification:
         cuts="results/tables/classification_cuts.json",
     log:
         "logs/analysis/table_classification.log",
+    benchmark:
+        "results/benchmarks/analysis/table_classification.tsv"
     params:
         cuts=classify_cut_args(),
         lab=config["classification"]["k_ic_lab_mpa_sqrt_m"],
@@ -125,6 +143,8 @@ rule table_classification:
 
 # EGBM against VGBM as statistics: bootstrap CIs of group means and a rank test.
 rule table_groups:
+    message:
+        "EGBM against VGBM statistics"
     conda:
         "../envs/egbm.yaml"
     input:
@@ -133,6 +153,8 @@ rule table_groups:
         report("results/tables/egbm_vs_vgbm.csv", caption="../report/egbm_vs_vgbm.rst", category="Tables"),
     log:
         "logs/analysis/table_groups.log",
+    benchmark:
+        "results/benchmarks/analysis/table_groups.tsv"
     params:
         seed=config["seeds"]["bootstrap"],
     shell:
@@ -158,12 +180,16 @@ rule table_claims:
         report("results/tables/claims.csv", caption="../report/claims.rst", category="Tables"),
     log:
         "logs/analysis/table_claims.log",
+    benchmark:
+        "results/benchmarks/analysis/table_claims.tsv"
     params:
         ablation=lambda w, input: f"--ablation {input.ablation}" if input.ablation else "",
         share=lambda w, input: f"--quartz-share {input.share}" if input.share else "",
         models=lambda w, input: f"--models {' '.join(input.models)}" if input.models else "",
         zone=config.get("claims", {}).get("fracture_zone_half_width_mm", 5.0),
         seed=config["seeds"]["bootstrap"],
+    message:
+        "The paper's claims as tested statements (claims.csv)"
     conda:
         "../envs/egbm.yaml"
     shell:
@@ -184,11 +210,15 @@ rule table_paper_comparison:
                category="Tables"),
     log:
         "logs/analysis/table_paper_comparison.log",
+    benchmark:
+        "results/benchmarks/analysis/table_paper_comparison.tsv"
     params:
         ablation=lambda w, input: f"--ablation {input.ablation}" if input.ablation else "",
         share=lambda w, input: f"--quartz-share {input.share}" if input.share else "",
         calibration=lambda w, input: f"--calibration {input.calibration[0]}" if input.calibration else "",
         specimen=config["calibration"]["specimen"],
+    message:
+        "Measured numbers next to the paper's (paper_comparison.csv)"
     conda:
         "../envs/egbm.yaml"
     shell:

@@ -35,6 +35,8 @@ rule ucs_model:
         meta="results/ucs/build.json",
     log:
         "logs/calibration/ucs_model.log",
+    benchmark:
+        "results/benchmarks/calibration/ucs_model.tsv"
     params:
         cfg=RESOLVED_CONFIG,
         trigger=lambda w: config_slice("ucs", "microparameters", "particles", "seeds"),
@@ -55,6 +57,8 @@ rule simulate_ucs:
         history="results/ucs/run/history.csv",
     log:
         "logs/calibration/simulate_ucs.log",
+    benchmark:
+        "results/benchmarks/calibration/simulate_ucs.tsv"
     params:
         out=lambda w, output: os.path.dirname(output.summary),
         checkpoints="results/checkpoints/ucs",
@@ -95,6 +99,8 @@ rule calibrate:
         record="results/calibration/calibration.json",
     log:
         "logs/calibration/calibrate.log",
+    benchmark:
+        "results/benchmarks/calibration/calibrate.tsv"
     params:
         cfg=RESOLVED_CONFIG,
         out=lambda w, output: os.path.dirname(output.parameters),

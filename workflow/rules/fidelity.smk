@@ -30,6 +30,8 @@ def fidelity_runs():
 
 # A packing at one particle size (the particle-size knob); seed and geometry from the config.
 rule fidelity_packing:
+    message:
+        "Fidelity study: packing {wildcards}"
     conda:
         "../envs/egbm.yaml"
     output:
@@ -38,6 +40,8 @@ rule fidelity_packing:
         "logs/fidelity/packing-{tag}.log",
     wildcard_constraints:
         tag=r"r[0-9.]+(-g[0-9.]+)?",
+    benchmark:
+        "results/benchmarks/fidelity/packing-{tag}.tsv"
     params:
         cfg=RESOLVED_CONFIG,
         flags=fidelity_packing_flags,
@@ -53,7 +57,7 @@ def fidelity_model_inputs(w):
         inputs["grains"] = f"results/imaging/{photo}/grains.npz"
         inputs["boundaries"] = f"results/imaging/{photo}/boundaries.csv"
     else:
-        inputs["grain_sizes"] = "results/imaging/grain_sizes.json"
+        inputs["grain_sizes"] = vgbm_grain_sizes(w)
     return inputs
 
 
@@ -65,11 +69,14 @@ def fidelity_model_args(w, input):
                 f" --centre-mm {row['centre_x_mm']} {row['centre_y_mm']}"
                 f" --rotation-deg {row['rotation_deg']} --seed {seed}")
     return (f"vgbm --grain-sizes {input.grain_sizes}"
-            f" --composition {SPECIMENS.loc[w.specimen, 'voronoi']} --seed {seed}")
+            f" --composition {SPECIMENS.loc[w.specimen, 'voronoi']} --seed {seed}"
+            + (" --composition-from-grain-map" if GRAIN_SIZES_FROM == "thinsections" else ""))
 
 
 # One specimen's model at one particle size (same build as specimen.smk, other packing).
 rule fidelity_model:
+    message:
+        "Fidelity study: model {wildcards}"
     conda:
         "../envs/egbm.yaml"
     input:
@@ -80,6 +87,8 @@ rule fidelity_model:
         "logs/fidelity/model-{specimen}-{tag}.log",
     wildcard_constraints:
         tag=r"r[0-9.]+(-g[0-9.]+)?",
+    benchmark:
+        "results/benchmarks/fidelity/model-{specimen}-{tag}.tsv"
     params:
         cfg=RESOLVED_CONFIG,
         args=fidelity_model_args,
@@ -90,6 +99,8 @@ rule fidelity_model:
 
 # One setting of the grid: the base with one knob changed, run and analysed.
 rule fidelity_run:
+    message:
+        "Fidelity study: run {wildcards}"
     conda:
         "../envs/egbm.yaml"
     input:
@@ -98,6 +109,8 @@ rule fidelity_run:
         "results/fidelity/runs/{specimen}/{run_id}/analysis.json",
     log:
         "logs/fidelity/run-{specimen}-{run_id}.log",
+    benchmark:
+        "results/benchmarks/fidelity/run-{specimen}-{run_id}.tsv"
     params:
         out="results/fidelity/runs/{specimen}/{run_id}",
         cfg=RESOLVED_CONFIG,
@@ -111,6 +124,8 @@ rule fidelity_run:
 
 # Errors against each knob's reference, the table and the speed-against-error figure.
 rule fidelity_table:
+    message:
+        "Fidelity study: error and cost table"
     conda:
         "../envs/egbm.yaml"
     input:
@@ -120,6 +135,8 @@ rule fidelity_table:
         figure="results/figures/fidelity_pareto.png",
     log:
         "logs/fidelity/table.log",
+    benchmark:
+        "results/benchmarks/fidelity/table.tsv"
     params:
         cfg=RESOLVED_CONFIG,
     shell:

@@ -16,6 +16,8 @@ def dirs(paths):
 
 # Paper Figure 12: load-displacement curve and crack pattern of the calibration specimen.
 rule figure12:
+    message:
+        "Figure 12 (calibration load-displacement curve)"
     conda:
         "../envs/egbm.yaml"
     input:
@@ -25,6 +27,8 @@ rule figure12:
         report("results/figures/figure12_calibration.png", caption="../report/figure12.rst", category="Figures"),
     log:
         "logs/figures/figure12.log",
+    benchmark:
+        "results/benchmarks/figures/figure12.tsv"
     params:
         run=lambda w, input: os.path.dirname(input.summary),
         label=CALIBRATION_ID,
@@ -34,6 +38,8 @@ rule figure12:
 
 # Paper Figure 14: crack maps of all models, four colours for the four crack types.
 rule figure14:
+    message:
+        "Figure 14 (crack maps)"
     conda:
         "../envs/egbm.yaml"
     input:
@@ -42,6 +48,8 @@ rule figure14:
         report("results/figures/figure14_crack_maps.png", caption="../report/figure14.rst", category="Figures"),
     log:
         "logs/figures/figure14.log",
+    benchmark:
+        "results/benchmarks/figures/figure14.tsv"
     params:
         runs=lambda w, input: dirs(input.runs),
         labels=" ".join(ALL_IDS),
@@ -52,6 +60,10 @@ rule figure14:
 
 # Paper Figure 15: percentages of the four crack types per model.
 rule figure15:
+    benchmark:
+        "results/benchmarks/figures/figure15.tsv"
+    message:
+        "Figure 15 (load and cracks against displacement)"
     conda:
         "../envs/egbm.yaml"
     input:
@@ -66,6 +78,8 @@ rule figure15:
 
 # Paper Figure 16: y-stress along the measurement columns of the calibration specimen.
 rule figure16:
+    message:
+        "Figure 16 (measurement-circle stresses)"
     conda:
         "../envs/egbm.yaml"
     input:
@@ -75,6 +89,8 @@ rule figure16:
         report("results/figures/figure16_circle_stress.png", caption="../report/figure16.rst", category="Figures"),
     log:
         "logs/figures/figure16.log",
+    benchmark:
+        "results/benchmarks/figures/figure16.tsv"
     params:
         run=lambda w, input: os.path.dirname(input.summary),
         label=CALIBRATION_ID,
@@ -84,6 +100,10 @@ rule figure16:
 
 # Paper Figure 17: K_IC of the EGBMs and VGBMs.
 rule figure17:
+    benchmark:
+        "results/benchmarks/figures/figure17.tsv"
+    message:
+        "Figure 17 (K_IC per specimen)"
     conda:
         "../envs/egbm.yaml"
     input:
@@ -98,6 +118,8 @@ rule figure17:
 
 # Paper Figure 18: cracks coinciding with DFN-weakened bonds in a second colour.
 rule figure18:
+    message:
+        "Figure 18 (crack types per specimen)"
     conda:
         "../envs/egbm.yaml"
     input:
@@ -106,6 +128,8 @@ rule figure18:
         report("results/figures/figure18_dfn_cracks.png", caption="../report/figure18.rst", category="Figures"),
     log:
         "logs/figures/figure18.log",
+    benchmark:
+        "results/benchmarks/figures/figure18.tsv"
     params:
         runs=lambda w, input: dirs(input.runs),
         labels=" ".join(IMAGE_IDS),
@@ -116,6 +140,8 @@ rule figure18:
 
 # Paper Figure 19: with and without DFN side by side.
 rule figure19:
+    message:
+        "Figure 19 (DFN on against off)"
     conda:
         "../envs/egbm.yaml"
     input:
@@ -127,6 +153,8 @@ rule figure19:
         report("results/figures/figure19_dfn_on_off.png", caption="../report/figure19.rst", category="Figures"),
     log:
         "logs/figures/figure19.log",
+    benchmark:
+        "results/benchmarks/figures/figure19.tsv"
     params:
         with_dirs=lambda w, input: dirs(input.with_runs),
         without_dirs=lambda w, input: dirs(input.without_runs),
@@ -139,6 +167,10 @@ rule figure19:
 
 # Paper Figure 20: normalised K_IC against crack initiation threshold, four types.
 rule figure20:
+    benchmark:
+        "results/benchmarks/figures/figure20.tsv"
+    message:
+        "Figure 20 (classification of cracking patterns)"
     conda:
         "../envs/egbm.yaml"
     input:
@@ -154,6 +186,10 @@ rule figure20:
 
 # K_IC and crack counts against alpha_m (beyond the paper).
 rule figure_alpha_sweep:
+    benchmark:
+        "results/benchmarks/figures/figure_alpha_sweep.tsv"
+    message:
+        "Figure: weakening-factor sweep"
     conda:
         "../envs/egbm.yaml"
     input:
@@ -168,6 +204,10 @@ rule figure_alpha_sweep:
 
 # EGBM against VGBM with bootstrap intervals.
 rule figure_groups:
+    benchmark:
+        "results/benchmarks/figures/figure_groups.tsv"
+    message:
+        "Figure: EGBM against VGBM"
     conda:
         "../envs/egbm.yaml"
     input:
@@ -222,6 +262,8 @@ rule models:
 # Crack-growth movie of any run, on demand: `snakemake results/movies/<specimen>/<variant>.gif`.
 # The Figure 14 runs (dfn-on of every specimen) are part of the study, so the report carries them.
 rule crack_movie:
+    message:
+        "Crack-growth movie of {wildcards.specimen} ({wildcards.variant})"
     conda:
         "../envs/egbm.yaml"
     input:

@@ -38,6 +38,8 @@ rule segment_photo:
 
 # Per-mineral grain-size distributions pooled over the photographs (input of the Voronoi GBMs).
 rule pool_grain_sizes:
+    benchmark:
+        "results/benchmarks/imaging/pool_grain_sizes.tsv"
     conda:
         "../envs/egbm.yaml"
     input:

@@ -70,6 +70,8 @@ if config["thinsection"]["synthetic"]:
 
 # The stand-in photographs beside their truth maps (a look at the inputs).
 rule figure_inputs:
+    benchmark:
+        "results/benchmarks/inputs/figure_inputs.tsv"
     conda:
         "../envs/egbm.yaml"
     input:

@@ -69,13 +69,21 @@ rule build_egbm:
         " --out {output.model} --report {output.meta} --figure {output.figure} > {log} 2>&1"
 
 
-# A Voronoi GBM with a Table A2 composition and the photographs' grain-size statistics.
+def vgbm_grain_sizes(w):
+    """Thin-section mode: the grain-map analysis of the same VGBM; photos mode: the pooled photo regions."""
+    if GRAIN_SIZES_FROM == "thinsections":
+        return f"results/grainmaps/{w.specimen}/grain_sizes.json"
+    return "results/imaging/grain_sizes.json"
+
+
+# A Voronoi GBM: composition and per-mineral De law of its thin-section grain map (Appendix A3),
+# or (voronoi.grain_sizes_from: photos) a Table A2 composition and the photographs' region sizes.
 rule build_vgbm:
     conda:
         "../envs/egbm.yaml"
     input:
         packing=lambda w: f"results/specimen/packing/{packing_tag()}.npz",
-        grain_sizes="results/imaging/grain_sizes.json",
+        grain_sizes=vgbm_grain_sizes,
         stats="results/thinsection/stats.json",
     output:
         model="results/models/{specimen}/built.npz",
@@ -91,6 +99,7 @@ rule build_vgbm:
         cfg=RESOLVED_CONFIG,
         trigger=lambda w: config_slice(*SPECIMEN_KEYS),
         composition=lambda w: SPECIMENS.loc[w.specimen, "voronoi"],
+        from_map="--composition-from-grain-map" if GRAIN_SIZES_FROM == "thinsections" else "",
         seed=lambda w: specimen_seed("voronoi", w.specimen),
     threads: 1
     resources:
@@ -101,7 +110,7 @@ rule build_vgbm:
     shell:
         "egbm build vgbm --packing {input.packing} --grain-sizes {input.grain_sizes}"
         " --stats {input.stats} --config {params.cfg} --specimen {wildcards.specimen}"
-        " --composition {params.composition} --seed {params.seed}"
+        " --composition {params.composition} {params.from_map} --seed {params.seed}"
         " --out {output.model} --report {output.meta} --figure {output.figure} > {log} 2>&1"
 
 
@@ -116,6 +125,8 @@ rule calibrated_model:
         "results/models/{specimen}/dfn-on.npz",
     log:
         "logs/specimen/calibrated_model/{specimen}.log",
+    benchmark:
+        "results/benchmarks/specimen/calibrated_model/{specimen}.tsv"
     params:
         calibration=lambda w, input: f"--calibration {input.calibration[0]}" if input.calibration else "",
     threads: 1
@@ -139,6 +150,8 @@ rule model_variant:
         "logs/specimen/model_variant/{specimen}-{variant}.log",
     wildcard_constraints:
         variant=r"dfn-off|alpha-[0-9.]+",
+    benchmark:
+        "results/benchmarks/specimen/model_variant/{specimen}-{variant}.tsv"
     params:
         flag=lambda w: "--dfn-off" if w.variant == "dfn-off" else f"--alpha-m {w.variant.split('-', 1)[1]}",
     threads: 1
@@ -150,6 +163,10 @@ rule model_variant:
 
 # Paper Figure 13: an EGBM beside a VGBM.
 rule figure13:
+    benchmark:
+        "results/benchmarks/specimen/figure13.tsv"
+    message:
+        "Figure 13 (EGBM and VGBM model maps)"
     conda:
         "../envs/egbm.yaml"
     input:

@@ -34,6 +34,10 @@ rule thinsection_stats:
 
 # Table 2 as a study table.
 rule table2:
+    benchmark:
+        "results/benchmarks/thinsection/table2.tsv"
+    message:
+        "Table 2 (microcrack statistics)"
     conda:
         "../envs/egbm.yaml"
     input:
