@@ -180,6 +180,8 @@ calibration:
   k_ic_target_mpa_sqrt_m: 1.279
   tolerance: 0.01                # |K_IC - target| <= 1 % of the target
   max_runs: 6                    # SCB trials at most before the search gives up
+  trial_stop_fraction: 0.7       # trials stop at 0.7 P_max after the peak: K_IC needs only P_max, and P_max does not
+                                 # depend on the stop rule (docs/fidelity.md); the study's runs go on to 0.2
 
 # Fidelity study (a separate target: snakemake -c2 fidelity; docs/fidelity.md).
 fidelity:

@@ -20,22 +20,40 @@ from egbm.diagnostics import UserError, one_line, set_command
 
 __all__ = ["UserError", "build_parser", "main", "set_threads"]
 
-STAGE_COMMANDS = [
-    "egbm.config_cli",
-    "egbm.synth.cli",
-    "egbm.thinsection.cli",
-    "egbm.grainmap.cli",
-    "egbm.imaging.cli",
-    "egbm.specimen.cli",
-    "egbm.dem.cli",
-    "egbm.experiments.cli",
-    "egbm.experiments.fidelity_cli",
-    "egbm.analysis.cli",
-    "egbm.plots.cli",
-]
+#: subcommand -> the stage module that registers it, in the order of ``egbm --help``. A run of
+#: one subcommand imports only its own stage (a workflow job then starts in a fraction of the
+#: time an import of every stage takes); tests/test_cli_commands.py keeps the table true.
+COMMAND_MODULES = {
+    "config": "egbm.config_cli",
+    "synth": "egbm.synth.cli",
+    "stats": "egbm.thinsection.cli",
+    "grains": "egbm.grainmap.cli",
+    "segment": "egbm.imaging.cli",
+    "grain-sizes": "egbm.imaging.cli",
+    "build": "egbm.specimen.cli",
+    "export-vtk": "egbm.dem.cli",
+    "simulate": "egbm.experiments.cli",
+    "ucs-model": "egbm.experiments.cli",
+    "calibrate": "egbm.experiments.cli",
+    "fidelity": "egbm.experiments.fidelity_cli",
+    "analyse": "egbm.analysis.cli",
+    "plot": "egbm.plots.cli",
+}
+STAGE_COMMANDS = list(dict.fromkeys(COMMAND_MODULES.values()))
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _modules_for(argv: list[str] | None) -> list[str]:
+    """The stage modules a command line needs: the one of its subcommand, else every one."""
+    for token in argv or ():
+        if token in COMMAND_MODULES:
+            return [COMMAND_MODULES[token]]
+        if not token.startswith("-") and not token.isdigit():
+            break  # an unknown command: argparse names the choices
+    return STAGE_COMMANDS
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The ``egbm`` parser; with ``argv``, only the subcommand it names is registered."""
     parser = argparse.ArgumentParser(prog="egbm", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"egbm {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
@@ -44,7 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--threads", type=int, default=None,
                         help="numba threads for the hot kernels (default: NUMBA_NUM_THREADS or 1)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for mod_name in STAGE_COMMANDS:
+    for mod_name in _modules_for(argv):
         try:
             module = importlib.import_module(mod_name)
         except ModuleNotFoundError as exc:
@@ -68,7 +86,8 @@ def set_threads(threads: int | None) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")

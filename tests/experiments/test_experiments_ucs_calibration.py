@@ -169,7 +169,7 @@ def test_calibrate_from_config_writes_a_usable_parameter_set(small_model_path, t
         assert "not bracketed after 3 trials" in str(exc)
         pytest.skip(f"tiny model not bracketed: {exc}")
     evals = res["k_ic_search"]["evaluations"]
-    assert evals[0]["x"] == 1.0 and 2 <= len(evals) <= 3
+    assert evals[0]["x"] == 1.0 and 1 <= len(evals) <= 3  # 1: factor 1 already within 1 %
     best = min(evals, key=lambda e: abs(e["value"] - 1.2e6))
     assert res["strength_factor"] == best["x"]
     assert res["before"]["k_ic_Pa_sqrt_m"] == evals[0]["value"]

@@ -108,7 +108,8 @@ rule calibrate:
         ucs=lambda w, input: f"--ucs-model {input.ucs[0]}" if input.ucs else "",
         specimen=config["calibration"]["specimen"],
         run=scb_run_flags(),
-    threads: 1
+    # every study job waits for the calibration: it takes all the cores it is given
+    threads: workflow.cores
     message:
         "Calibration search on {config[calibration][specimen]}"
     shell:

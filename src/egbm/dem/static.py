@@ -274,6 +274,7 @@ class StaticSolution:
     load_offset: float = 0.0
     lu: object = None
     free: np.ndarray = None
+    lu_option: int = 0  # the factorisation that worked (index into _LU_OPTIONS)
 
     def strains(self, d: float) -> np.ndarray:
         """Row strains e(d) (active or not)."""
@@ -430,8 +431,14 @@ def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None,
     shear = rows.kind == ROW_UNILATERAL_S
     seen = set()
     single = False  # after a cycle: change one contact per iteration (the worst violation)
+    # the factorisation that worked last is tried first: a mechanism that needs the
+    # regularised matrix stays from one active set to the next, and each failed LU of a
+    # paper-resolution model costs about 0.5 s
+    lu_option = warm.lu_option if warm is not None else 0
     for it in range(1, MAX_ACTIVE_SET_ITERATIONS + 1):
-        sol = _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof, it)
+        sol = _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof, it,
+                            lu_option)
+        lu_option = sol.lu_option
         d = target(sol)
         if not math.isfinite(d):
             d = 0.0
@@ -482,7 +489,14 @@ def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None,
                            f"{MAX_ACTIVE_SET_ITERATIONS} iterations")
 
 
-def _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof, iteration):
+_SYMMETRIC = {"permc_spec": "MMD_AT_PLUS_A", "diag_pivot_thresh": 0.0,
+              "options": {"SymmetricMode": True}}
+#: (regularised, splu options), tried in turn
+_LU_OPTIONS = ((False, _SYMMETRIC), (False, {"permc_spec": "COLAMD"}), (True, _SYMMETRIC))
+
+
+def _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof, iteration,
+                  lu_option=0):
     coef, partner = _terms(rows, active, slip)
     kmat = _stiffness(rows, coef, partner, ndof)
     grounded = np.flatnonzero(prescribed)
@@ -517,11 +531,11 @@ def _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof,
         # residual is still checked against the unregularised matrix, and a mechanism the load
         # does excite shows as a displacement far beyond the prescribed one (an error below)
         regular = (kff + sp.diags(REGULARISATION * kff.diagonal())).tocsc()
-        for mat, kw in ((kff, {"permc_spec": "MMD_AT_PLUS_A", "diag_pivot_thresh": 0.0,
-                               "options": {"SymmetricMode": True}}),
-                        (kff, {"permc_spec": "COLAMD"}),
-                        (regular, {"permc_spec": "MMD_AT_PLUS_A", "diag_pivot_thresh": 0.0,
-                                   "options": {"SymmetricMode": True}})):
+        order = [lu_option] + [k for k in range(len(_LU_OPTIONS)) if k != lu_option]
+        for option in order:
+            regularised, kw = _LU_OPTIONS[option]
+            mat = regular if regularised else kff
+            lu_option = option
             try:
                 lu = splu(mat, **kw)
             except RuntimeError as exc:  # exactly singular
@@ -550,6 +564,7 @@ def _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof,
                          pinned[:n], iteration, nnz, int(free.size), 0.0)
     sol.lu = lu if free.size else None
     sol.free = free
+    sol.lu_option = lu_option
     fu = _node_forces(rows, coef, partner, _row_strain(rows, unit, False), nnodes)
     fo = _node_forces(rows, coef, partner, _row_strain(rows, offset, True), nnodes)
     # P = -sum over prescribed nodes of Q . U (the force the specimen exerts against the motion)

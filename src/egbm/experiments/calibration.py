@@ -309,6 +309,7 @@ def calibrate_from_config(cfg: dict, *, model, out, experiment, run_kwargs: dict
     so the calibrated K_IC is the K_IC the study measures. Everything is computed before
     anything is written.
     """
+    import dataclasses
     import datetime
 
     from egbm.analysis.toughness import scb_fracture_toughness
@@ -325,6 +326,12 @@ def calibrate_from_config(cfg: dict, *, model, out, experiment, run_kwargs: dict
     u_target = None if u_target is None else float(u_target) * 1e6
     tolerance = float(cal.get("tolerance", 0.01))
     max_runs = int(max_runs if max_runs is not None else cal.get("max_runs", 6))
+    trial_stop = cal.get("trial_stop_fraction")
+    if trial_stop is not None and hasattr(experiment, "stop_fraction") \
+            and trial_stop > experiment.stop_fraction:
+        # a trial needs only P_max: it may stop once the load has fallen past the peak, before
+        # the main crack crosses the ligament (the study's runs go on to the study's fraction)
+        experiment = dataclasses.replace(experiment, stop_fraction=float(trial_stop))
     if (e_target is not None or u_target is not None) and ucs_model is None:
         raise ValueError(f"{where}: calibration has E/UCS targets; pass --ucs-model")
     base = load_model(model)
