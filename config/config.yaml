@@ -178,7 +178,9 @@ calibration:
   enabled: true
   specimen: EGBM-4
   k_ic_target_mpa_sqrt_m: 1.279
-  tolerance: 0.01                # |K_IC - target| <= 1 % of the target
+  tolerance: 0.02                # |K_IC - target| <= 2 % of the target: at paper resolution K_IC scatters by about
+                                 # +-1.5 % under 1 % changes of the factor (2026-12-18: f 1.8841, 1.8917, 1.9035 gave
+                                 # -1.0, -0.6, +1.6 %), so a 1 % tolerance chases that scatter for two more trials
   max_runs: 6                    # SCB trials at most before the search gives up
   trial_stop_fraction: 0.7       # trials stop at 0.7 P_max after the peak: K_IC needs only P_max, and P_max does not
                                  # depend on the stop rule (docs/fidelity.md); the study's runs go on to 0.2
