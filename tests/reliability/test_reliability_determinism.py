@@ -6,7 +6,7 @@ in two folders (the same relative paths, so that paths written into the files ag
 - byte for byte: history.csv, cracks.csv, circles.csv, circles.json, analysis.json;
 - array for array: the packing, the model and final_state.npz;
 - summary.json, the model meta and the packing meta, except what measures the machine:
-  ``wall_s`` and ``particle_steps_per_s`` (summary), ``build_seconds`` (model meta),
+  ``wall_s``, ``particle_steps_per_s`` and ``timing`` (summary), ``build_seconds`` (model meta),
   ``genesis_seconds`` and other ``*_seconds`` timings (packing meta).
 """
 
@@ -22,7 +22,7 @@ from reliability_helpers import CONFIG, GRAIN_SIZES, egbm, stats_dict
 
 BYTE_FILES = ("run/history.csv", "run/cracks.csv", "run/circles.csv", "run/circles.json",
               "analysis.json")
-TIMING_KEYS = {"wall_s", "particle_steps_per_s", "build_seconds"}
+TIMING_KEYS = {"wall_s", "particle_steps_per_s", "build_seconds", "timing", "solve_s", "hand_off_s"}
 
 
 def _without_timings(obj):

@@ -20,7 +20,7 @@ import pytest
 from reliability_helpers import ENV, ROOT, egbm, egbm_command, vgbm_model
 
 #: summary.json entries that measure the machine, not the run (excluded from the comparison)
-WALL_CLOCK_KEYS = ("wall_s", "particle_steps_per_s")
+WALL_CLOCK_KEYS = ("wall_s", "particle_steps_per_s", "timing")  # timing: per-phase wall times
 RUN_FILES = ("history.csv", "cracks.csv", "circles.csv", "circles.json")
 STEPS = 24_000
 CHECKPOINT_EVERY = 2_000

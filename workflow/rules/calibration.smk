@@ -22,6 +22,14 @@ def _ucs_cfg(key, default):
     return config.get("ucs", {}).get(key, default)
 
 
+def calibration_threads():
+    """All the cores of a local run (--cores); 1 where none is set (e.g. --report)."""
+    try:
+        return max(1, int(workflow.cores))
+    except Exception:  # no --cores given: the rule is not going to run
+        return 1
+
+
 def _needs_ucs():
     cal = config.get("calibration", {})
     return cal.get("youngs_modulus_target_gpa") is not None or cal.get("ucs_target_mpa") is not None
@@ -109,7 +117,7 @@ rule calibrate:
         specimen=config["calibration"]["specimen"],
         run=scb_run_flags(),
     # every study job waits for the calibration: it takes all the cores it is given
-    threads: workflow.cores
+    threads: lambda w: calibration_threads()
     message:
         "Calibration search on {config[calibration][specimen]}"
     shell:
