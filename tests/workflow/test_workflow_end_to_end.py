@@ -26,6 +26,9 @@ def finished_study(tmp_path_factory):
     cfg["photos"] = {"granite-1": photo}
     cfg["ablation"] = {"dfn_off": ["EGBM-1"], "alpha_sweep": {"values": [0.0, 0.8], "specimens": ["EGBM-2"]}}
     cfg["calibration"]["specimen"] = "EGBM-1"
+    # the trials run to the study's stop rule here, so that the chosen trial and the study's
+    # EGBM-1 run are the same run bit for bit (test_calibration_runs_first_...)
+    cfg["calibration"]["trial_stop_fraction"] = None
     (work / "config" / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     (work / "config" / "specimens.tsv").write_text(
         "id\tkind\tphoto\tcentre_x_mm\tcentre_y_mm\trotation_deg\tvoronoi\n"
@@ -33,9 +36,11 @@ def finished_study(tmp_path_factory):
         "EGBM-2\timage\tgranite-1\t30\t57\t0\t\n"
         "VGBM-1\tvoronoi\t\t\t\t\tVGBM-1\n")
     load_config(work / "config" / "config.yaml")  # the test's own config is valid
-    run = snakemake(work, "-c2", timeout=900)
+    # about 15-18 min on 2 cores beside the rest of the suite (2026-12-18): grain-map stand-ins,
+    # calibration, 6 runs, movies and the report
+    run = snakemake(work, "-c2", timeout=2400)
     assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-4000:]
-    report = snakemake(work, "--report", "results/report.html", timeout=300)
+    report = snakemake(work, "--report", "results/report.html", timeout=900)
     assert report.returncode == 0, report.stdout[-3000:] + report.stderr[-3000:]
     return work
 
