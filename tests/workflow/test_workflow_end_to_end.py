@@ -97,13 +97,15 @@ def test_inserting_a_sheet_row_reruns_only_that_specimen(finished_study, tmp_pat
     sheet.write_text("\n".join(lines) + "\n")
     dry = snakemake(work, "-n", "-c1", timeout=300)
     assert dry.returncode == 0, dry.stdout[-3000:] + dry.stderr[-3000:]
-    specimens = set(re.findall(r"specimen=([A-Za-z0-9_.-]+)", dry.stdout))
+    # every rule has a message naming its specimen ("Job 16: SCB test of EGBM-1b (dfn-on)")
+    jobs = [line for line in dry.stdout.splitlines() if re.match(r"Job \d+: ", line)]
+    specimens = set(re.findall(r"\b((?:EGBM|VGBM)-\d+b?)\b", "\n".join(jobs)))
     assert specimens == {"EGBM-1b"}, specimens
     counts = job_counts(dry.stdout)
     assert counts.get("build_egbm") == 1 and counts.get("simulate_scb") == 1, counts
     per_specimen = {"build_egbm", "build_vgbm", "model_variant", "simulate_scb", "analyse_run",
                     "crack_movie", "calibrated_model"}
-    aggregate = {rule for rule in counts if rule not in per_specimen}
+    aggregate = {rule for rule in counts if rule not in per_specimen | {"total"}}
     assert all(rule.startswith(("table", "figure", "all", "report", "provenance"))
                for rule in aggregate), aggregate
 
