@@ -151,9 +151,9 @@ def _read_table(path, what, required=("specimen",)) -> pd.DataFrame:
 
 def _cmd_claims(args) -> int:
     from egbm.dem.model_file import load_model
+    from egbm.io import read_json
 
     from .claims import claims_table, pooled_intragranular, quartz_fraction_near_ligament
-    from .comparison import read_json
     from .runio import read_cracks
 
     runs = runs_frame([args.runs])
@@ -187,7 +187,9 @@ def _cmd_claims(args) -> int:
 
 
 def _cmd_paper_comparison(args) -> int:
-    from .comparison import paper_comparison, read_json
+    from egbm.io import read_json
+
+    from .comparison import paper_comparison
 
     table = paper_comparison(
         runs=runs_frame([args.runs]),

@@ -3,7 +3,6 @@ results against another's (a quick-profile preview against the paper-resolution 
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -156,14 +155,6 @@ def _kappa(x, y) -> float:
     return float((po - pe) / (1 - pe)) if pe < 1 else math.nan
 
 
-def read_json(path, what: str) -> dict:
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: {what} not found")
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not valid JSON ({exc})") from None
 
 
-__all__ = ["compare_studies", "paper_comparison", "read_json"]
+__all__ = ["compare_studies", "paper_comparison"]

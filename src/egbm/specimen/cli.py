@@ -6,8 +6,9 @@ converted to SI before the package functions are called.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
+
+from egbm.io import read_json
 
 
 def register(sub) -> None:
@@ -189,14 +190,6 @@ def _dfn_settings(args, cfg):
             "minerals": [m.strip() for m in minerals]}
 
 
-def _read_json(path, what):
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: {what} not found")
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not valid JSON ({exc})") from None
 
 
 def _common(args):
@@ -206,7 +199,7 @@ def _common(args):
     # microparameters.parameter_set names Table A1 (the config's block) or a calibrated set.
     params = params_for_config(cfg, where=str(args.config))
     dfn = _dfn_settings(args, cfg)
-    stats = _read_json(args.stats, "thin-section stats") if args.stats else None
+    stats = read_json(args.stats, "thin-section stats") if args.stats else None
     if dfn["enabled"] and stats is None:
         raise ValueError("build: --stats is required unless --no-dfn")
     span = float(cfg["scb"]["span_mm"]) * 1e-3 if "scb" in cfg else None
@@ -256,7 +249,7 @@ def _vgbm(args) -> int:
                              f"({sorted(comps)}) or 'quartz=..,kfeldspar=..,plagioclase=..,biotite=..'") from None
     from egbm.specimen.vgbm import grain_size_stats_from_summary
 
-    size_data = _read_json(args.grain_sizes, "grain-size statistics")
+    size_data = read_json(args.grain_sizes, "grain-size statistics")
     sizes = grain_size_stats_from_summary(size_data, where=str(args.grain_sizes))
     if args.composition_from_grain_map:
         comp = size_data.get("composition_pct") if isinstance(size_data, dict) else None
