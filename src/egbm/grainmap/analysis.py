@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from egbm.grainmap.io import GrainMap
 from egbm.minerals import NAMES
@@ -62,13 +63,30 @@ def edge_rule_terms(labels: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]
     h, w = r1 - r0, c1 - c0
     sizes = np.unique(np.column_stack([h[counted], w[counted]]), axis=0)
     big_h, big_w = integral.shape[0] - 1, integral.shape[1] - 1
-    for bh, bw in sizes:
+    fits = _empty_box_counts(integral, sizes.astype(np.int64), big_h, big_w)
+    for (bh, bw), count in zip(sizes, fits):
+        if count >= 0:
+            positions[counted & (h == bh) & (w == bw)] = count
+    return counted, positions
+
+
+@njit(cache=True)
+def _empty_box_counts(integral, sizes, big_h, big_w):
+    """Per (h, w) in ``sizes``: positions of an h x w box holding no outside pixel, from the
+    summed-area table ``integral``; -1 where the box is larger than the raster."""
+    out = np.full(sizes.shape[0], -1, np.int64)
+    for k in range(sizes.shape[0]):
+        bh = sizes[k, 0]
+        bw = sizes[k, 1]
         if bh > big_h or bw > big_w:
             continue
-        s = (integral[bh:, bw:] - integral[:-bh, bw:] - integral[bh:, :-bw] + integral[:-bh, :-bw])
-        fits = int(np.count_nonzero(s == 0))
-        positions[counted & (h == bh) & (w == bw)] = fits
-    return counted, positions
+        count = 0
+        for i in range(integral.shape[0] - bh):
+            for j in range(integral.shape[1] - bw):
+                if integral[i + bh, j + bw] - integral[i, j + bw] - integral[i + bh, j] + integral[i, j] == 0:
+                    count += 1
+        out[k] = count
+    return out
 
 
 def weighted_lognormal(d: np.ndarray, w: np.ndarray) -> tuple[float, float]:

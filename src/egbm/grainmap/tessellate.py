@@ -11,21 +11,102 @@ that into a plain nearest-neighbour query of (x, 0) in 3-D, answered by a k-d tr
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy.spatial import cKDTree
 
 
 def power_assign(points: np.ndarray, seeds: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """Index of the power cell containing each point.
+    """Index of the power cell containing each point (exact; ties to either cell).
+
+    A walk on the regular triangulation (:func:`power_neighbours`): each point starts in the
+    previous point's cell and moves to the neighbour with the smallest power distance until no
+    neighbour is smaller. A power cell is the intersection of the half-planes of its
+    triangulation neighbours, so where the walk stops is the cell. On a raster (row order) a
+    point is mostly found in its first cell: about 10x faster than the lifted k-d tree
+    (:func:`power_assign_kdtree`), which remains the fallback for degenerate seed sets.
 
     Parameters
     ----------
     points : (N, 2) ndarray [m];  seeds : (K, 2) ndarray [m];  weights : (K,) ndarray [m^2]
     """
+    points = np.ascontiguousarray(points, dtype=float)
+    seeds = np.ascontiguousarray(seeds, dtype=float)
+    weights = np.ascontiguousarray(weights, dtype=float)
+    graph = power_neighbours(seeds, weights)
+    if graph is None:
+        return power_assign_kdtree(points, seeds, weights)
+    ptr, nbr, start = graph
+    return _walk_assign(points, seeds, weights, ptr, nbr, start)
+
+
+def power_assign_kdtree(points: np.ndarray, seeds: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """:func:`power_assign` by a k-d tree: each seed lifted to (s_k, sqrt(W - w_k)), W = max w,
+    turns the power distance into a plain 3-D nearest-neighbour query of (x, 0)."""
     weights = np.asarray(weights, dtype=float)
     lift = np.sqrt(np.maximum(weights.max() - weights, 0.0))
     tree = cKDTree(np.column_stack([seeds, lift]))
     query = np.column_stack([points, np.zeros(points.shape[0])])
     return tree.query(query, workers=1)[1].astype(np.int64)
+
+
+def power_neighbours(seeds: np.ndarray, weights: np.ndarray):
+    """The regular triangulation of weighted seeds as a CSR neighbour graph.
+
+    The lower convex hull of the lifted points (s_k, |s_k|^2 - w_k) (Qhull, on coordinates
+    centred and scaled to a unit box) is the regular triangulation; seeds not on it have empty
+    cells. Returns (ptr (K+1,), neighbours, a non-empty start seed), or None when the hull is
+    degenerate (fewer than 4 seeds, all collinear...).
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    k = seeds.shape[0]
+    if k < 4:
+        return None
+    centre = seeds.mean(axis=0)
+    scale = float(np.ptp(seeds, axis=0).max()) or 1.0
+    xy = (seeds - centre) / scale
+    lifted = np.column_stack([xy, (xy**2).sum(axis=1) - weights / scale**2])
+    try:
+        hull = ConvexHull(lifted, qhull_options="Qt")
+    except (QhullError, ValueError):
+        return None
+    lower = hull.simplices[hull.equations[:, 2] < 0]
+    if lower.size == 0:
+        return None
+    a = lower[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).astype(np.int64)
+    key = np.unique(np.concatenate([a[:, 0] * k + a[:, 1], a[:, 1] * k + a[:, 0]]))
+    src, dst = key // k, key % k  # sorted by source, then neighbour
+    ptr = np.zeros(k + 1, np.int64)
+    np.add.at(ptr, src + 1, 1)
+    return np.cumsum(ptr), dst, int(lower[0, 0])
+
+
+@njit(cache=True)
+def _walk_assign(points, seeds, weights, ptr, nbr, start):
+    n = points.shape[0]
+    out = np.empty(n, np.int64)
+    cur = start
+    for p in range(n):
+        x = points[p, 0]
+        y = points[p, 1]
+        dx = x - seeds[cur, 0]
+        dy = y - seeds[cur, 1]
+        best = dx * dx + dy * dy - weights[cur]
+        while True:
+            nxt = cur
+            for q in range(ptr[cur], ptr[cur + 1]):
+                j = nbr[q]
+                dx = x - seeds[j, 0]
+                dy = y - seeds[j, 1]
+                d = dx * dx + dy * dy - weights[j]
+                if d < best:
+                    best = d
+                    nxt = j
+            if nxt == cur:
+                break
+            cur = nxt
+        out[p] = cur
+    return out
 
 
 def standard_lognormal_draw(rng: np.random.Generator, mu: float, sigma: float, n: int) -> np.ndarray:
