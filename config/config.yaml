@@ -109,8 +109,9 @@ dem:
 # SCB loading (paper Figure 10).
 loading:
   rate_m_s: 0.005                # loading-roller velocity (m/s); within 0.3 % of P_max at 0.0025 m/s at paper resolution (docs/fidelity.md)
-  static_start_fraction: 0.9     # solve the elastic phase statically, start the explicit run at 0.9 x the predicted first-break
-                                 # load P1 (docs/decisions/dem.md); null/false: explicit from zero (the fidelity knob)
+  static_start_fraction: 0.95    # solve the elastic phase statically, start the explicit run at 0.95 x the predicted first-break
+                                 # load P1 (docs/decisions/dem.md); against 0.9: P_max +0.03 to +0.09 %, 6,000-8,000 fewer steps
+                                 # per run at paper resolution (docs/fidelity.md); null/false: explicit from zero (the fidelity knob)
   fast_rate_m_s: null            # optional fast elastic phase at this velocity until the first break (null: none)
   switch_at: crack               # end of the fast phase: first bond break (crack) or a load fraction (load)
   ramp_transits: 5               # velocity ramps up from 0 over this many wave transit times (no start-up shock)

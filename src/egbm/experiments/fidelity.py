@@ -53,7 +53,7 @@ BASE: dict = {
     "damping_memory": 3.0,
     "mass_quantile": 0.5,
     "fast_rate": 0.0,
-    "static_start": 0.9,
+    "static_start": 0.95,
 }
 
 #: Settings held fixed in every run (the config's loading protocol, SI).
@@ -128,7 +128,7 @@ DEFAULT_KNOBS: tuple[Knob, ...] = (
     Knob("mass_quantile", (0.0, 0.2, 0.5, 0.8), 0.0, SLOW_EXACT),
     Knob("fast_rate", (0.0, 0.05), 0.0, SLOW_EXACT),
     # the static elastic phase against the explicit run from zero (same numerics otherwise)
-    Knob("static_start", (0.5, 0.8, 0.9, 0.95), 0.0),
+    Knob("static_start", (0.5, 0.8, 0.9, 0.95, 0.98), 0.0),
     # the paper resolution (R_min 0.09 mm, 13,585 particles) is the finest affordable reference
     Knob("r_min", (0.36e-3, 0.27e-3, 0.18e-3, 0.135e-3), 0.09e-3),
     # coarser particles away from the ligament against a uniform packing
