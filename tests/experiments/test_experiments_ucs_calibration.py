@@ -16,13 +16,9 @@ from egbm.experiments.calibration import (
     scale_params,
     secant_search,
 )
-from egbm.experiments.ucs import (
-    UCSExperiment,
-    random_voronoi_grains,
-    stress_strain,
-    ucs_and_modulus,
-)
+from egbm.experiments.ucs import UCSExperiment, stress_strain, ucs_and_modulus
 from egbm.specimen.params import params_from_config, table_a1
+from egbm.specimen.ucs import random_voronoi_grains
 
 
 def test_stress_strain_conversion():

@@ -9,8 +9,8 @@ import pytest
 from egbm.cli import main
 from egbm.dem.model_file import load_model
 from egbm.experiments import get_experiment
-from egbm.experiments.ucs import build_ucs_model
 from egbm.specimen.params import table_a1
+from egbm.specimen.ucs import build_ucs_model
 
 
 @pytest.fixture(scope="module")

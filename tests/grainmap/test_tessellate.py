@@ -3,7 +3,12 @@
 import numpy as np
 import pytest
 
-from egbm.grainmap.tessellate import power_assign, power_assign_kdtree, power_neighbours, raster_points
+from egbm.grainmap.tessellate import (
+    power_assign,
+    power_assign_kdtree,
+    power_neighbours,
+    raster_points,
+)
 
 
 def power_distance(points, seeds, weights, cell):

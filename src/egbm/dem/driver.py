@@ -1,31 +1,8 @@
 """A generic run driver: records, stop rule, checkpoints and the run files of docs/run-format.md.
 
-An *experiment* (see :mod:`egbm.experiments`) is any object with
+An *experiment* is an :class:`egbm.dem.experiment.Experiment` (SCB, UCS: :mod:`egbm.experiments`):
+its boundaries, its measurements, its stop rule and its loading protocol.
 
-- ``name`` (str) and ``settings`` (dict, JSON-serialisable, SI units),
-- ``boundaries(model) -> list[Boundary]``: walls/rollers with their initial velocities,
-- ``measure(sim, reactions) -> dict``: ``disp_m``, ``load_N`` and any further columns (for SCB
-  ``support_left_N``, ``support_right_N``) from the boundary reactions of every step of the
-  record window, ``reactions`` (n, B, 2) [N]; experiments average over the window, because a
-  single step's reaction carries the contact chatter of the particles touching the boundary,
-- ``stop(history) -> str | None``: a stop reason given the rows recorded so far,
-- ``circles(model) -> list[dict]``: measurement circles ``{id, column, x_m, y_m, radius_m}``,
-
-and optionally
-
-- ``fixed_particles(model) -> (N,) bool | None``: particles whose motion the experiment
-  prescribes (e.g. a loading cap),
-- ``prepare(sim)``: called once the :class:`Simulation` exists (e.g. to estimate time scales),
-- ``transit_time() -> float``: the wave transit time [s] over the specimen (after ``prepare``),
-  needed for relative damping (``damping_memory_transits`` > 0),
-- ``control(sim, history, nsteps)``: called before every record window of ``nsteps`` steps; may
-  change boundary velocities (loading protocols). It must depend only on ``sim`` and ``history`` so that a resumed run
-  continues exactly,
-- ``step_load(reactions) -> (n,) array``: the load at every step of a window, for the crack log
-  (default: minus the y reaction of boundary 0),
-- ``summarise(history, sim) -> dict``: entries added to summary.json.
-
-:func:`run_simulation` drives any such object.
 """
 
 from __future__ import annotations
@@ -154,8 +131,8 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
     Parameters
     ----------
     model : Model
-    experiment : object
-        See the module docstring (e.g. :class:`egbm.experiments.scb.SCBExperiment`).
+    experiment : Experiment
+        :class:`egbm.dem.experiment.Experiment` (e.g. :class:`egbm.experiments.scb.SCBExperiment`).
     dt_safety, damping, density_scale : float
         Time-step safety factor (<= 1), local damping alpha, uniform mass scaling.
     mass_scaling_quantile : float, optional
@@ -197,22 +174,17 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
         if not 0.0 < static_start_fraction < 1.0:
             raise ValueError(f"static_start_fraction must lie in (0, 1) (or be None/0 for the "
                              f"explicit start), got {static_start_fraction}")
-        if not hasattr(experiment, "static_loading"):
-            raise ValueError(f"experiment {experiment.name!r} has no static_loading(); a static "
-                             "start (static_start_fraction) is available for SCB only")
+        if not experiment.supports_static_start:
+            experiment.static_loading(None)  # raises: names the experiment
     t_start = time.perf_counter()
     boundaries = experiment.boundaries(model)
-    fixed = experiment.fixed_particles(model) if hasattr(experiment, "fixed_particles") else None
+    fixed = experiment.fixed_particles(model)
     sim = Simulation(model, boundaries, damping=damping, dt_safety=dt_safety,
                      density_scale=density_scale, fixed=fixed,
                      mass_scaling_quantile=mass_scaling_quantile)
     sim.bdisp_total = np.zeros(len(boundaries))
-    if hasattr(experiment, "prepare"):
-        experiment.prepare(sim)
+    experiment.prepare(sim)
     if damping_memory_transits:  # set_damping_memory refuses negative or non-finite values
-        if not hasattr(experiment, "transit_time"):
-            raise ValueError(f"experiment {experiment.name!r} has no transit_time(); relative "
-                             "damping (damping_memory_transits > 0) needs one")
         sim.set_damping_memory(damping_memory_transits * experiment.transit_time())
     circle_list = experiment.circles(model) if circles else []
     rad = model.particle_radius
@@ -256,7 +228,6 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
         else:
             experiment.start_static()
         timing["static_s"] = time.perf_counter() - t_static
-    step_load_of = getattr(experiment, "step_load", None) or _default_step_load
     stop_reason = None if not history else experiment.stop(history)
     last_progress = time.perf_counter()
     steps_at_start = sim.step
@@ -267,8 +238,7 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
     row_wall = []  # wall clock at every explicit record (per-phase timing)
     while stop_reason is None and sim.step < step_limit:
         n = min(record_every, step_limit - sim.step)
-        if hasattr(experiment, "control"):
-            experiment.control(sim, history, n)
+        experiment.control(sim, history, n)
         step0 = sim.step
         disp_before = sim.bdisp_total.copy()
         react = sim.run(n)
@@ -283,7 +253,7 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
                    friction_J=e["friction"], damping_J=e["damping"],
                    boundary_work_J=e["boundary_work"], bond_break_J=e["bond_break"])
         history.append(row)
-        step_load = step_load_of(react) if react.shape[1] else np.zeros(n)
+        step_load = experiment.step_load(react) if react.shape[1] else np.zeros(n)
         new = sim.breaks_since(step0)
         for crack in sim.crack_rows(new, lambda s, sl=step_load, s0=step0: sl[s - s0]):
             crack["time_s"] = crack["step"] * sim.dt
@@ -347,7 +317,7 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
     }
     if static_info is not None:
         summary["static_start"] = static_info
-    if hasattr(experiment, "summarise") and len(hist):
+    if len(hist):
         summary.update(experiment.summarise(hist, sim))
     result = RunResult(hist, crack_df, circ_df, summary, sim)
     for observer in observers:
@@ -358,10 +328,6 @@ def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, dens
         for done in (ck_path, previous_path(ck_path)):
             done.unlink(missing_ok=True)
     return result
-
-
-def _default_step_load(reactions: np.ndarray) -> np.ndarray:
-    return -reactions[:, 0, 1]
 
 
 def quasi_static_difference(load: float, support_left: float, support_right: float, *,

@@ -327,8 +327,7 @@ def calibrate_from_config(cfg: dict, *, model, out, experiment, run_kwargs: dict
     tolerance = float(cal.get("tolerance", 0.01))
     max_runs = int(max_runs if max_runs is not None else cal.get("max_runs", 6))
     trial_stop = cal.get("trial_stop_fraction")
-    if trial_stop is not None and hasattr(experiment, "stop_fraction") \
-            and trial_stop > experiment.stop_fraction:
+    if trial_stop is not None and trial_stop > experiment.stop_fraction:
         # a trial needs only P_max: it may stop once the load has fallen past the peak, before
         # the main crack crosses the ligament (the study's runs go on to the study's fraction)
         experiment = dataclasses.replace(experiment, stop_fraction=float(trial_stop))

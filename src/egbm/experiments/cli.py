@@ -185,7 +185,7 @@ def _register_ucs_model(subparsers) -> None:
 
 def _ucs_model_main(args) -> int:
     from egbm.config import load_config
-    from egbm.experiments.ucs import build_ucs_model_from_config
+    from egbm.specimen.ucs import build_ucs_model_from_config
 
     cfg = load_config(args.config)
     meta = build_ucs_model_from_config(

@@ -26,6 +26,7 @@ import numpy as np
 
 from egbm.dem import kernels as K
 from egbm.dem.engine import Roller, Simulation
+from egbm.dem.experiment import Experiment
 from egbm.dem.model_file import Model
 
 
@@ -72,7 +73,7 @@ def post_peak_stop(history: list[dict], *, stop_fraction: float, min_cracks: int
 
 
 @dataclass
-class SCBExperiment:
+class SCBExperiment(Experiment):
     """Semi-circular bend test (SI units).
 
     Parameters
@@ -140,6 +141,7 @@ class SCBExperiment:
     circle_columns: tuple = (-1.25e-3, 0.0, 1.25e-3)
     support_columns: bool = True
     name: str = "scb"
+    supports_static_start = True  # class attribute, not a setting
 
     def __post_init__(self):
         if not self.rate > 0:
