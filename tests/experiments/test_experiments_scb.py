@@ -179,3 +179,37 @@ def test_static_stiffness_and_first_break_match_the_explicit_run(static_runs):
     assert st["p1_N"] == pytest.approx(p_first, rel=0.01)
     assert {st["first_break"]["particle_i"], st["first_break"]["particle_j"]} == \
         {int(first["particle_i"]), int(first["particle_j"])}
+
+
+def test_post_peak_rate_switches_once_the_load_has_fallen():
+    exp = SCBExperiment(rate=0.01, post_peak_rate_factor=4.0, post_peak_switch_fraction=0.8)
+    rows = [{"time_s": t, "disp_m": t * 0.01, "load_N": load}
+            for t, load in enumerate([1.0, 5.0, 10.0, 9.0, 8.5, 7.9, 3.0])]
+    assert exp.post_peak_time(rows[:5]) is None  # 8.5 >= 0.8 x 10
+    assert exp.post_peak_time(rows) == 5  # the first row below 8 N
+    assert exp.post_peak_time(rows + [{"time_s": 7, "disp_m": 0.07, "load_N": 0.1}]) == 5
+    assert SCBExperiment(rate=0.01).post_peak_time(rows) is None  # factor 1: never
+    with pytest.raises(ValueError, match="post_peak_rate_factor"):
+        SCBExperiment(post_peak_rate_factor=0.5)
+    with pytest.raises(ValueError, match="post_peak_switch_fraction"):
+        SCBExperiment(post_peak_switch_fraction=1.0)
+
+
+def test_post_peak_rate_leaves_the_run_to_the_switch_unchanged(small_model):
+    def run(factor):
+        exp = get_experiment("scb", rate=0.5, ramp_transits=1.0, roller_radius=2e-3,
+                             max_disp=1e-4, stop_fraction=0.3, min_cracks=1,
+                             post_peak_rate_factor=factor)
+        return run_simulation(small_model, exp, record_every=20, max_steps=30_000,
+                              circles=False).history
+
+    one, four = run(1.0), run(4.0)
+    load = one["load_N"].to_numpy()
+    peak = int(np.argmax(load))
+    below = np.flatnonzero((np.arange(load.size) > peak) & (load < 0.8 * load[peak]))
+    assert below.size, "the tiny model must pass its peak in this test"
+    switch = int(below[0])
+    # identical up to the window in which the switch is seen, then faster
+    np.testing.assert_array_equal(one["load_N"].iloc[:switch + 1], four["load_N"].iloc[:switch + 1])
+    assert four["velocity_m_s"].iloc[switch] == one["velocity_m_s"].iloc[switch]
+    assert four["velocity_m_s"].max() > 3.9 * 0.5 and one["velocity_m_s"].max() <= 0.5

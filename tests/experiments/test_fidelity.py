@@ -131,12 +131,13 @@ def test_reference_overrides_give_the_reference_its_own_run():
 def test_base_follows_the_config():
     cfg = {"dem": {"damping": 0.5, "timestep_safety": 0.6, "damping_memory_transits": 2.0,
                    "mass_scaling_quantile": None},
-           "loading": {"rate_m_s": 0.03, "stop_post_peak_fraction": 0.8, "fast_rate_m_s": 0.1},
+           "loading": {"rate_m_s": 0.03, "stop_post_peak_fraction": 0.8, "fast_rate_m_s": 0.1,
+                       "post_peak_rate_factor": 3.0},
            "scb": {"loading_cap_half_width_mm": 1.5}, "fidelity": {"base_r_min_mm": 0.27}}
     base = base_from_config(cfg)
     assert base == {"r_min": 0.27e-3, "coarse_factor": 1.0, "rate": 0.03, "dt_safety": 0.6, "stop_fraction": 0.8,
                     "damping": 0.5, "cap_half_width": 1.5e-3, "damping_memory": 2.0,
-                    "mass_quantile": 0.0, "fast_rate": 0.1, "static_start": 0.0}
+                    "mass_quantile": 0.0, "fast_rate": 0.1, "static_start": 0.0, "post_peak_rate": 3.0}
     assert set(base) == set(BASE)
     assert base_from_config({"loading": {"static_start_fraction": 0.8}})["static_start"] == 0.8
     with pytest.raises(ValueError, match="switch_at"):

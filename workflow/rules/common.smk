@@ -174,6 +174,7 @@ def scb_run_flags():
     return " ".join([
         f"--rate-m-s {ld['rate_m_s']}", loading_phase_flags(), dem_flags(),
         f"--stop-fraction {ld['stop_post_peak_fraction']}",
+        f"--post-peak-rate-factor {ld.get('post_peak_rate_factor', 1.0)}",
         f"--max-disp-mm {ld['max_displacement_mm']}", f"--record-every {ld['record_every_steps']}",
         f"--roller-radius-mm {scb['roller_radius_mm']}",
         f"--cap-half-width-mm {scb.get('loading_cap_half_width_mm', 0.0)}",

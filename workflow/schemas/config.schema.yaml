@@ -186,6 +186,7 @@ properties:
       min_cracks: {description: "breaks needed before the post-peak stop may fire", type: integer, minimum: 1}
       quasi_static_tolerance: {description: "allowed |P - (S_l + S_r)| / P at the peak", $ref: "#/$defs/positive"}
       rate_m_s: {$ref: "#/$defs/positive"}
+      post_peak_rate_factor: {description: "SCB: after the peak, once the load is below 0.8 P_max, the roller speeds up to this multiple of rate_m_s (1: one rate to the end)", type: number, minimum: 1}
       static_start_fraction: {description: "SCB: solve the elastic phase statically and start the explicit run at this fraction of the predicted first-break load (null/false: explicit from zero)", type: ["number", "null", "boolean"], exclusiveMinimum: 0, exclusiveMaximum: 1, not: {const: true}}
       fast_rate_m_s: {description: "velocity of a fast elastic phase before the first crack (null: none)", type: ["number", "null"], exclusiveMinimum: 0}
       switch_at: {description: "end of the fast phase: first bond break or a load fraction", enum: [crack, load]}

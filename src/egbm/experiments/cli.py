@@ -74,6 +74,11 @@ def add_run_arguments(p) -> None:
                    help="stop when load < this fraction of the peak, after the peak")
     p.add_argument("--min-cracks", type=int, default=1,
                    help="breaks needed before the post-peak stop may fire")
+    p.add_argument("--post-peak-rate-factor", type=float, default=1.0,
+                   help="SCB: after the peak (load below --post-peak-switch-fraction x P_max) "
+                        "the roller speeds up to this multiple of the rate (1: one rate)")
+    p.add_argument("--post-peak-switch-fraction", type=float, default=0.8,
+                   help="SCB: load fraction of P_max below which the post-peak rate applies")
     p.add_argument("--max-disp-mm", type=float, default=0.5, help="hard stop on travel [mm]")
     p.add_argument("--max-steps", type=int, default=10_000_000)
     p.add_argument("--record-every", type=int, default=200, help="history interval [steps]")
@@ -111,7 +116,10 @@ def experiment_from_args(args):
                               circle_diameter=args.circle_diameter_mm * 1e-3,
                               circle_columns=tuple(x * 1e-3 for x in args.circle_columns_mm),
                               support_columns=not args.no_support_columns,
-                              roller_emod=args.boundary_modulus_gpa * 1e9, **common)
+                              roller_emod=args.boundary_modulus_gpa * 1e9,
+                              post_peak_rate_factor=args.post_peak_rate_factor,
+                              post_peak_switch_fraction=args.post_peak_switch_fraction,
+                              **common)
     return get_experiment(args.experiment, platen_emod=args.boundary_modulus_gpa * 1e9, **common)
 
 

@@ -54,6 +54,7 @@ BASE: dict = {
     "mass_quantile": 0.5,
     "fast_rate": 0.0,
     "static_start": 0.95,
+    "post_peak_rate": 1.0,
 }
 
 #: Settings held fixed in every run (the config's loading protocol, SI).
@@ -85,6 +86,7 @@ KNOB_UNITS = {
     "mass_quantile": ("-", 1.0),
     "fast_rate": ("m/s", 1.0),
     "static_start": ("P1", 1.0),
+    "post_peak_rate": ("x rate", 1.0),
 }
 
 
@@ -129,6 +131,8 @@ DEFAULT_KNOBS: tuple[Knob, ...] = (
     Knob("fast_rate", (0.0, 0.05), 0.0, SLOW_EXACT),
     # the static elastic phase against the explicit run from zero (same numerics otherwise)
     Knob("static_start", (0.5, 0.8, 0.9, 0.95, 0.98), 0.0),
+    # a faster roller once the load has fallen below 0.8 P_max, against one rate to the end
+    Knob("post_peak_rate", (2.0, 4.0, 10.0), 1.0),
     # the paper resolution (R_min 0.09 mm, 13,585 particles) is the finest affordable reference
     Knob("r_min", (0.36e-3, 0.27e-3, 0.18e-3, 0.135e-3), 0.09e-3),
     # coarser particles away from the ligament against a uniform packing
@@ -162,6 +166,7 @@ def base_from_config(cfg: Mapping, *, r_min: float | None = None) -> dict:
         "mass_quantile": 0.0 if quantile is None else float(quantile),
         "fast_rate": 0.0 if fast is None else float(fast),
         "static_start": float(ld.get("static_start_fraction") or 0.0),
+        "post_peak_rate": float(ld.get("post_peak_rate_factor", 1.0)),
     }
 
 
@@ -232,9 +237,11 @@ def run_id(settings: Mapping) -> str:
     """A directory-safe label of a setting, equal for equal settings (values in display units)."""
     short = {"r_min": "r", "coarse_factor": "g", "rate": "v", "dt_safety": "s",
              "stop_fraction": "f", "damping": "d", "cap_half_width": "c", "damping_memory": "m", "mass_quantile": "q", "fast_rate": "p",
-             "static_start": "a"}
+             "static_start": "a", "post_peak_rate": "u"}
     parts = []
     for key in BASE:
+        if key == "post_peak_rate" and settings.get(key, 1.0) == 1.0:
+            continue  # the labels of the runs from before this knob stay valid
         factor = KNOB_UNITS[key][1]
         parts.append(f"{short[key]}{settings[key] * factor:g}")
     return "_".join(parts)
@@ -481,7 +488,8 @@ def run_setting(*, model: str | Path, settings: Mapping, run_dir: str | Path,
             fast_rate=settings["fast_rate"] or None,
             cap_half_width=settings["cap_half_width"], stop_fraction=settings["stop_fraction"],
             min_cracks=int(fixed["min_cracks"]), max_disp=fixed["max_disp"],
-            roller_radius=fixed["roller_radius"])
+            roller_radius=fixed["roller_radius"],
+            post_peak_rate_factor=settings.get("post_peak_rate", 1.0))
         t0 = time.perf_counter()
         run_simulation(load_model(model), experiment, dt_safety=settings["dt_safety"],
                        damping=settings["damping"],
@@ -587,6 +595,8 @@ KNOB_LABELS = {
     "damping_memory": "relative damping memory (0: classic)",
     "mass_quantile": "density scaling quantile (0: off)",
     "fast_rate": "fast elastic phase rate (0: none)",
+    "static_start": "static start at this fraction of P1 (0: explicit from zero)",
+    "post_peak_rate": "roller speed-up after 0.8 P_max past the peak (1: none)",
 }
 
 

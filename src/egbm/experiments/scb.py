@@ -107,6 +107,14 @@ class SCBExperiment(Experiment):
         Hard stop on roller travel [m].
     min_cracks : int
         Breaks needed before the post-peak rule may fire.
+    post_peak_rate_factor : float
+        After the peak (once the load has fallen below ``post_peak_switch_fraction`` x P_max
+        at a larger travel than the peak's), the roller speeds up to this multiple of ``rate``
+        over ``ramp_transits``; 1 (default): one rate to the end. P_max, K_IC and CIT are
+        reached before the switch; what it shortens is the crack's run across the ligament
+        where the crack waits for roller travel (docs/fidelity.md).
+    post_peak_switch_fraction : float
+        Load fraction of P_max below which the post-peak rate applies.
     roller_radius, roller_emod, roller_kratio, roller_mu : float
         Rollers: radius [m], contact modulus E* [Pa], k_n/k_s, friction.
     radius, span, notch : float, optional
@@ -130,6 +138,8 @@ class SCBExperiment(Experiment):
     stop_fraction: float = 0.7
     max_disp: float = 0.5e-3
     min_cracks: int = 1
+    post_peak_rate_factor: float = 1.0
+    post_peak_switch_fraction: float = 0.8
     roller_radius: float = 2.5e-3
     roller_emod: float = 64e9
     roller_kratio: float = 1.0
@@ -157,6 +167,12 @@ class SCBExperiment(Experiment):
                              f"{self.switch_fraction})")
         if not 0 < self.stop_fraction < 1:
             raise ValueError(f"scb: stop_fraction must lie in (0, 1), got {self.stop_fraction}")
+        if not (self.post_peak_rate_factor >= 1.0 and math.isfinite(self.post_peak_rate_factor)):
+            raise ValueError("scb: post_peak_rate_factor must be a finite number >= 1, got "
+                             f"{self.post_peak_rate_factor}")
+        if not 0 < self.post_peak_switch_fraction < 1:
+            raise ValueError("scb: post_peak_switch_fraction must lie in (0, 1), got "
+                             f"{self.post_peak_switch_fraction}")
         if self.ramp_transits < 0:
             raise ValueError(f"scb: ramp_transits must be >= 0, got {self.ramp_transits}")
         if self.cap_half_width < 0:
@@ -167,6 +183,11 @@ class SCBExperiment(Experiment):
         self._cap_work = 0.0
         self._cap_velocity = 0.0
         self._static_start = False
+        # post-peak switch, found by scanning the history once (a resumed run rescans it)
+        self._post_peak_time = None
+        self._post_peak_scanned = 0
+        self._peak_seen = -math.inf
+        self._peak_disp = 0.0
 
     # ------------------------------------------------------------------ geometry
     def geometry(self, model: Model) -> tuple[float, float, float]:
@@ -269,11 +290,33 @@ class SCBExperiment(Experiment):
             v = v + (final - v) * smooth_step(u)
         return v
 
+    def post_peak_time(self, history: list[dict]) -> float | None:
+        """Time [s] of the first record past the peak with the load below
+        ``post_peak_switch_fraction`` x the highest load before it (None: not yet, or the
+        post-peak rate is off)."""
+        if self.post_peak_rate_factor == 1.0 or not history:
+            return None
+        if self._post_peak_time is None:
+            for row in history[self._post_peak_scanned:]:
+                if row["load_N"] > self._peak_seen:
+                    self._peak_seen, self._peak_disp = row["load_N"], row["disp_m"]
+                elif self._peak_seen > 0 and row["disp_m"] > self._peak_disp \
+                        and row["load_N"] < self.post_peak_switch_fraction * self._peak_seen:
+                    self._post_peak_time = row["time_s"]
+                    break
+            self._post_peak_scanned = len(history)
+        return self._post_peak_time
+
     def control(self, sim: Simulation, history: list[dict], nsteps: int) -> None:
         """Set the roller speed for the coming window: the schedule at the window's middle."""
         t_switch = self.switch_time(history)
         t_mid = sim.time + 0.5 * sim.dt * nsteps
         v = self.velocity(t_mid, t_switch)
+        t_post = self.post_peak_time(history)
+        if t_post is not None:
+            ramp = self.ramp_transits * (self._t_wave or 0.0)
+            u = (t_mid - t_post) / ramp if ramp > 0 else 1.0
+            v *= 1.0 + (self.post_peak_rate_factor - 1.0) * smooth_step(u)
         sim.set_boundary_velocity("load", (0.0, -v))
         if self._cap is not None:
             sim.set_particle_velocity(self._cap, velocity=(0.0, -v))
