@@ -22,7 +22,7 @@ from reliability_helpers import ENV, ROOT, egbm, egbm_command, vgbm_model
 #: summary.json entries that measure the machine, not the run (excluded from the comparison)
 WALL_CLOCK_KEYS = ("wall_s", "particle_steps_per_s", "timing")  # timing: per-phase wall times
 RUN_FILES = ("history.csv", "cracks.csv", "circles.csv", "circles.json")
-STEPS = 24_000
+STEPS = 10_000  # the peak comes at about step 5,600 and the five cracks at 5,700-7,400: all after the kill
 CHECKPOINT_EVERY = 2_000
 
 
@@ -88,6 +88,8 @@ def test_killed_run_resumes_from_its_checkpoint_and_ends_identical(model_file, r
     with np.load(ck / "checkpoint.npz") as npz:
         killed_at = int(npz["step_int"])
     assert 0 < killed_at < STEPS and killed_at % CHECKPOINT_EVERY == 0
+    crack_steps = np.loadtxt(reference_run / "cracks.csv", delimiter=",", skiprows=1, usecols=0, ndmin=1)
+    assert (crack_steps > killed_at).any(), "the resumed part must hold bond breaks"
 
     rerun = subprocess.run(cmd, env=ENV, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert rerun.returncode == 0, rerun.stderr

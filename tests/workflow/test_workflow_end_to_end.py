@@ -153,5 +153,9 @@ def test_calibration_reruns_only_for_its_own_config_slices(finished_study, tmp_p
 
     unrelated = planned("unrelated", "classification:\n  sensitivity: 0.2\n")
     assert "table_classification" in unrelated and "calibrate" not in unrelated
+    # photo-sized VGBMs against thin-section ones: only the VGBMs and what follows from them
+    sizes = planned("sizes", "voronoi:\n  grain_sizes_from: photos\n")
+    assert sizes.get("build_vgbm") == 1 and sizes.get("simulate_scb") == 1, sizes
+    assert "build_egbm" not in sizes and "calibrate" not in sizes, sizes
     loading = planned("loading", "loading:\n  rate_m_s: 0.03\n")
     assert loading.get("calibrate") == 1

@@ -1,6 +1,10 @@
 # Specimen generation (paper section 4): one packing, 16 EGBMs, 3 VGBMs, DFN and variants.
 
-SPECIMEN_KEYS = ("microparameters", "dfn", "scb", "seeds", "voronoi")
+# The config slices each build reads (its seed is a param of its own): an EGBM does not depend on
+# the voronoi block, so photo- or thin-section-sized VGBMs can be compared without rebuilding the
+# EGBMs and rerunning the calibration on EGBM-4.
+EGBM_KEYS = ("microparameters", "dfn", "scb")
+VGBM_KEYS = ("microparameters", "dfn", "scb", "voronoi")
 
 
 # Material genesis: one carved SCB packing per particle-size setting, shared by every specimen.
@@ -51,7 +55,7 @@ rule build_egbm:
         specimen="|".join(IMAGE_IDS) or "NONE",
     params:
         cfg=RESOLVED_CONFIG,
-        trigger=lambda w: config_slice(*SPECIMEN_KEYS),
+        trigger=lambda w: config_slice(*EGBM_KEYS),
         cx=lambda w: image_row(w)["centre_x_mm"],
         cy=lambda w: image_row(w)["centre_y_mm"],
         rot=lambda w: image_row(w)["rotation_deg"],
@@ -97,7 +101,7 @@ rule build_vgbm:
         specimen="|".join(VORONOI_IDS) or "NONE",
     params:
         cfg=RESOLVED_CONFIG,
-        trigger=lambda w: config_slice(*SPECIMEN_KEYS),
+        trigger=lambda w: config_slice(*VGBM_KEYS),
         composition=lambda w: SPECIMENS.loc[w.specimen, "voronoi"],
         from_map="--composition-from-grain-map" if GRAIN_SIZES_FROM == "thinsections" else "",
         seed=lambda w: specimen_seed("voronoi", w.specimen),
