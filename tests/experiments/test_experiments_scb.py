@@ -213,3 +213,20 @@ def test_post_peak_rate_leaves_the_run_to_the_switch_unchanged(small_model):
     np.testing.assert_array_equal(one["load_N"].iloc[:switch + 1], four["load_N"].iloc[:switch + 1])
     assert four["velocity_m_s"].iloc[switch] == one["velocity_m_s"].iloc[switch]
     assert four["velocity_m_s"].max() > 3.9 * 0.5 and one["velocity_m_s"].max() <= 0.5
+
+
+def test_a_hand_off_out_of_equilibrium_falls_back_to_the_explicit_start(small_model, monkeypatch):
+    """A handed-off state whose unbalanced force is beyond the limit (2026-12-18: 3.7e3 x the
+    mean bond force on a VGBM where a bonded pair hung on one smooth joint) is not used: the
+    state is restored and the run starts explicitly from zero, saying why in summary.json."""
+    from egbm.dem import static
+
+    monkeypatch.setattr(static, "MAX_HANDOFF_UNBALANCE", 1e-12)  # every hand-off fails
+    exp = get_experiment("scb", rate=0.05, ramp_transits=5.0, roller_radius=2e-3,
+                         cap_half_width=3e-3, stop_fraction=0.5, min_cracks=3, max_disp=2e-4)
+    res = run_simulation(small_model, exp, record_every=50, dt_safety=0.8, circles=False,
+                         static_start_fraction=0.9, max_steps=100_000)
+    info = res.summary["static_start"]
+    assert "not in equilibrium" in info["error"]
+    assert res.history["step"].iloc[0] == 50  # explicit from step 0, no static rows
+    assert res.history["broken"].iloc[-1] >= 3 and res.summary["stop_reason"] == "post_peak"
