@@ -98,3 +98,17 @@ def test_bad_composition_is_refused(packing):
     with pytest.raises(ValueError, match="grain_size_stats"):
         build_vgbm_arrays(packing=packing, composition=TABLE_A2["VGBM-1"], grain_size_stats={"quartz": SIZES["quartz"]},
                           params=table_a1(), dfn_stats=None, dfn={"enabled": False}, seed=1)
+
+
+def test_retarget_rounds_go_on_while_the_size_check_fails(packing):
+    """Rounds beyond the planned ones run only while the size check fails (2026-12-18: the
+    paper-resolution VGBM-3, 7 % biotite, failed with 4 rounds and passes with 5)."""
+    from egbm.specimen.vgbm import voronoi_grains
+
+    laws = {m: {"mu": float(np.log(d * 1e-3)), "sigma": s} for m, (d, s) in THIN_SECTION_LAWS_MM.items()}
+    kwargs = dict(pos=packing.pos, radius=packing.radius, geometry=packing.geometry,
+                  composition=TABLE_A2["VGBM-3"], grain_size_stats=laws, seed=34, retarget_rounds=0)
+    none = voronoi_grains(**kwargs, max_retarget_rounds=0)["report"]
+    assert not none["cell_size_check"]["passed"] and none["retarget_rounds"] == 0
+    more = voronoi_grains(**kwargs, max_retarget_rounds=12)["report"]
+    assert more["cell_size_check"]["passed"] and 1 <= more["retarget_rounds"] <= 12

@@ -99,6 +99,7 @@ def voronoi_grains(*, pos: np.ndarray, radius: np.ndarray, geometry: dict, compo
                    grain_size_stats: dict, seed: int, tolerance_pct: float = 0.5,
                    cell_pixel_m: float | None = None, margin_m: float | None = None, passes: int = 30,
                    retarget_rounds: int = 4, refit_passes: int = 10, max_repair: int = 200, edge_rule: str = "miles_lantuejoul",
+                   max_retarget_rounds: int = 12,
                    size_tolerance: float = 0.05) -> dict:
     """Grain and mineral of every particle from a power diagram matching a composition and sizes.
 
@@ -123,6 +124,9 @@ def voronoi_grains(*, pos: np.ndarray, radius: np.ndarray, geometry: dict, compo
         Capacity passes.
     retarget_rounds, refit_passes : int
         Rounds that re-aim the counted cells at the input law, and weight passes after each.
+    max_retarget_rounds : int
+        Rounds at most: after ``retarget_rounds`` the rounds go on only while the size check
+        (:func:`cell_size_check`) fails.
     max_repair : int
         Weight-shift attempts of the last composition repair (models with few particles per cell).
     edge_rule, size_tolerance
@@ -167,14 +171,20 @@ def voronoi_grains(*, pos: np.ndarray, radius: np.ndarray, geometry: dict, compo
     inside = _specimen_window(points, geometry)
     area = np.pi * radius**2
     repair = "cut cells"
-    for round_ in range(retarget_rounds + 1):
+    round_ = 0
+    while True:
         cut = np.zeros(k, bool)  # cells the outline cuts: pixels both inside and outside the specimen
         cut[np.intersect1d(np.unique(pixel_cell[inside]), np.unique(pixel_cell[~inside]))] = True
         cell_of = power_assign(pos, seeds, weights)
         cell_mineral, comp = repair_composition(cell_of, area, cell_mineral, target, cut,
                                                 tolerance_pct=0.5 * tolerance_pct)
-        if round_ == retarget_rounds:
+        # after the planned rounds, more only while the size check fails (a mineral with few
+        # small cells, e.g. 7 % biotite, can need up to twice the rounds; 2026-12-18, VGBM-3)
+        if round_ >= retarget_rounds and (round_ >= max_retarget_rounds or cell_size_check(
+                np.where(inside, pixel_cell + 1, 0).reshape(shape), cell_mineral, pixel,
+                grain_size_stats, edge_rule=edge_rule, size_tolerance=size_tolerance)["passed"]):
             break
+        round_ += 1
         # the specimen holds a sample of the drawn cells, and the capacity fit pulls sizes toward
         # the mean: move each counted cell's target so that the counted cells' (edge-rule
         # weighted) ln-mean and ln-SD become the input law's, then refit the weights
@@ -231,7 +241,7 @@ def voronoi_grains(*, pos: np.ndarray, radius: np.ndarray, geometry: dict, compo
     report = {"target_pct": {NAMES[c]: float(target[c - 1]) for c in range(1, 5)},
               "achieved_pct": {NAMES[c]: float(comp[c - 1]) for c in range(1, 5)},
               "tolerance_pct": float(tolerance_pct), "n_grains": int(used.size), "n_cells_drawn": int(k),
-              "composition_repair": repair, "cell_size_check": sizes,
+              "composition_repair": repair, "retarget_rounds": round_, "cell_size_check": sizes,
               "note": "cell sizes measured on the power cells inside the specimen outline (pixel raster), "
                       "with the thin sections' edge rule"}
     return {"mineral": mineral.astype(np.int8), "grain": grain.astype(np.int32),
