@@ -72,6 +72,10 @@ LOOSE_FACTOR = 20.0
 MAX_HANDOFF_UNBALANCE = 10.0
 #: largest Newton correction of the hand-off per particle, as a fraction of its radius
 MAX_CORRECTION = 0.01
+#: an active set that cycles is kept when its largest violation (strain of a contact that should
+#: open or close) is at most this fraction of the prescribed displacement: about 1 % of a bond's
+#: force on the contacts concerned (2026-12-18: EGBM-15 cycled at 4e-3 of d on four contacts)
+CYCLE_TOLERANCE = 1e-2
 
 
 class StaticSolveError(RuntimeError):
@@ -287,6 +291,7 @@ class StaticSolution:
     free: np.ndarray = None
     lu_option: int = 0  # the factorisation that worked (index into _LU_OPTIONS)
     loose: np.ndarray = None  # particles pinned because a mechanism let them move (internal)
+    cycle_violation: float = 0.0  # largest violation [m] of a cycling active set that was kept
 
     def strains(self, d: float) -> np.ndarray:
         """Row strains e(d) (active or not)."""
@@ -488,9 +493,22 @@ def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None,
         new = np.where(rows.owner >= 0, closed[np.maximum(rows.owner, 0)], True)
         if np.packbits(new).tobytes() in seen:
             if single:
+                worst_violation = float(violation[flip].max())
+                if worst_violation <= CYCLE_TOLERANCE * max(abs(d) * float(np.abs(pu).max()),
+                                                            1e-300):
+                    # a few contacts at about zero strain flip each other (with sticking
+                    # shear springs the solution need not be unique): keep this state, whose
+                    # largest violation is a small fraction of d, and let the explicit run
+                    # settle the rest
+                    logger.info("static solve: active set cycles after %d iterations; kept "
+                                "with a largest violation of %.3g m (%.2g of d)", it,
+                                worst_violation, worst_violation / max(abs(d), 1e-300))
+                    sol.cycle_violation = worst_violation
+                    sol.solve_s = time.perf_counter() - t0
+                    return sol
                 raise StaticSolveError(f"static solve: the active set of the unilateral "
                                        f"contacts cycles after {it} iterations (at d = "
-                                       f"{d:.4g} m)")
+                                       f"{d:.4g} m; largest violation {worst_violation:.3g} m)")
             single = True
             seen = {np.packbits(active).tobytes()}
             closed = np.where(normal, active, True)
@@ -921,6 +939,8 @@ def static_start(sim, experiment, fraction: float, *, record_every: int) -> tupl
         "offset_load_N": float(sol.load_offset),
         "active_set_iterations": {"first_break": int(first_sol.iterations),
                                   "start": int(sol.iterations)},
+        "active_set_cycle_violation_m": {"first_break": float(first_sol.cycle_violation),
+                                         "start": float(sol.cycle_violation)},
         "dofs": int(sol.dofs), "factor_nnz": int(sol.factor_nnz),
         "factor_mb": 12.0 * sol.factor_nnz / 1e6,
         "pinned_particles": [int(p) for p in sim._perm[np.flatnonzero(sol.pinned)]][:100],
