@@ -36,6 +36,20 @@ def _warnings(err: str, command: str) -> list[str]:
 
 
 # ------------------------------------------------------------------------- segment
+def _kill_after_renames(module: str, renames: int, *, extra_condition: str = "True") -> str:
+    """Trap code for :func:`_killed_at`: ``module``'s ``os.replace`` lets ``renames`` renames into
+    the output folder (the last argument) through, then SIGKILLs the process at the next one."""
+    return (f"import {module}\n"
+            "real, calls = os.replace, []\n"
+            "def replace(a, b):\n"
+            f"    if str(b).startswith(sys.argv[-1]) and {extra_condition}:\n"
+            "        calls.append(b)\n"
+            f"        if len(calls) > {renames}:\n"
+            "            os.kill(os.getpid(), signal.SIGKILL)\n"
+            "    real(a, b)\n"
+            f"{module}.os.replace = replace\n")
+
+
 def _write_photo(path, rgb):
     cv2.imwrite(str(path), np.ascontiguousarray(rgb[:, :, ::-1]))
     return path
@@ -339,15 +353,8 @@ def test_killed_segment_rerun_leaves_old_outputs_or_none_marked_finished(tmp_pat
     # the rerun segments another photo (every output differs), killed after `renamed` renames
     other = _write_photo(tmp_path / "other.png", np.ascontiguousarray(_photo_rgb()[::-1]))
     argv = [str(a) for a in _segment(other, out)]
-    trap = ("import egbm.imaging.pipeline as pl\n"
-            "real, calls = os.replace, []\n"
-            "def replace(a, b):\n"
-            "    if str(b).startswith(sys.argv[-1]) and '.segment-staging' not in str(b):\n"
-            "        calls.append(b)\n"
-            f"        if len(calls) > {renamed}:\n"
-            "            os.kill(os.getpid(), signal.SIGKILL)\n"
-            "    real(a, b)\n"
-            "pl.os.replace = replace\n")
+    trap = _kill_after_renames("egbm.imaging.pipeline", renamed,
+                               extra_condition="'.segment-staging' not in str(b)")
     proc = _killed_at(trap, argv)
     assert proc.returncode == -signal.SIGKILL, proc.stderr
     left = _visible(out)
@@ -380,15 +387,7 @@ def test_killed_stats_rerun_leaves_no_stats_json_beside_new_files(tmp_path):
     assert egbm(_stats(tmp_path / "t.csv", tmp_path / "a.csv", out))[0] == 0
     finished = snapshot(out)
     argv = [str(a) for a in _stats(tmp_path / "other.csv", tmp_path / "a.csv", out)]
-    trap = ("import egbm.io\n"
-            "real, calls = os.replace, []\n"
-            "def replace(a, b):\n"
-            "    if str(b).startswith(sys.argv[-1]):\n"
-            "        calls.append(b)\n"
-            "        if len(calls) > 1:\n"
-            "            os.kill(os.getpid(), signal.SIGKILL)\n"
-            "    real(a, b)\n"
-            "egbm.io.os.replace = replace\n")
+    trap = _kill_after_renames("egbm.io", 1)
     proc = _killed_at(trap, argv)
     assert proc.returncode == -signal.SIGKILL, proc.stderr
     left = _visible(out)

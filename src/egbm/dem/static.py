@@ -61,11 +61,6 @@ REGULARISATION = 1e-9
 #: a unilateral contact opens or closes only when its strain passes this fraction of the
 #: prescribed displacement (1e-4 of d: a contact force of about 1e-4 of a bond's)
 ACTIVE_SET_TOLERANCE = 1e-4
-#: a particle that moves (or whose rim turns) more than this multiple of the prescribed motion
-#: is held only by a mechanism the regularisation lets through (a bonded pair hanging on one
-#: smooth joint turns about it): it is pinned like free-floating debris and the system solved
-#: again. Elastic displacements in a loaded specimen stay within about 2x the loading motion.
-LOOSE_FACTOR = 20.0
 #: a hand-off whose largest unbalanced force exceeds this multiple of the mean bond force is
 #: not an equilibrium (expected about 1e-2; a near-mechanism the Newton corrections followed gave
 #: 3.7e3 before MAX_CORRECTION): the run starts explicitly from zero instead
@@ -290,7 +285,6 @@ class StaticSolution:
     lu: object = None
     free: np.ndarray = None
     lu_option: int = 0  # the factorisation that worked (index into _LU_OPTIONS)
-    loose: np.ndarray = None  # particles pinned because a mechanism let them move (internal)
     cycle_violation: float = 0.0  # largest violation [m] of a cycling active set that was kept
 
     def strains(self, d: float) -> np.ndarray:
@@ -452,11 +446,10 @@ def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None,
     # regularised matrix stays from one active set to the next, and each failed LU of a
     # paper-resolution model costs about 0.5 s
     lu_option = warm.lu_option if warm is not None else 0
-    loose = warm.loose if warm is not None else None
     for it in range(1, MAX_ACTIVE_SET_ITERATIONS + 1):
         sol = _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof, it,
-                            lu_option, loose)
-        lu_option, loose = sol.lu_option, sol.loose
+                            lu_option)
+        lu_option = sol.lu_option
         d = target(sol)
         if not math.isfinite(d):
             d = 0.0
@@ -527,13 +520,11 @@ _LU_OPTIONS = ((False, _SYMMETRIC), (False, {"permc_spec": "COLAMD"}), (True, _S
 
 
 def _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof, iteration,
-                  lu_option=0, loose=None):
+                  lu_option=0):
     coef, partner = _terms(rows, active, slip)
     kmat = _stiffness(rows, coef, partner, ndof)
     grounded = np.flatnonzero(prescribed)
     pinned = _components_pinned(rows, active, nnodes, n, grounded)
-    loose = np.zeros(n, bool) if loose is None else loose
-    pinned[:n] |= loose
     fixed_dof = np.repeat(prescribed | pinned, 3)
     # a dof that no active row touches carries no force: pin it as well
     diag = kmat.diagonal()
@@ -593,16 +584,8 @@ def _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof,
     if np.abs(unit[:n, :2]).max() > 1e4 * ref:
         raise StaticSolveError(_mechanism_message(sim, kff, free, unit.ravel()[free][:, None],
                                                   "displacements 1e4 x the prescribed motion"))
-    moved = np.maximum(np.abs(unit[:n, :2]).max(axis=1), np.abs(unit[:n, 2]) * sim._radius)
-    new_loose = (moved > LOOSE_FACTOR * ref) & ~pinned[:n]
-    if np.any(new_loose):
-        logger.debug("static solve: %d particle(s) moved more than %g x the prescribed motion "
-                     "(a mechanism); pinned and solved again", int(new_loose.sum()), LOOSE_FACTOR)
-        return _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof,
-                             iteration, lu_option, loose | new_loose)
     sol = StaticSolution(sim, rows, geo, active, slip, unit, offset, pu, prescribed,
                          pinned[:n], iteration, nnz, int(free.size), 0.0)
-    sol.loose = loose
     sol.lu = lu if free.size else None
     sol.free = free
     sol.lu_option = lu_option
@@ -952,8 +935,8 @@ def static_start(sim, experiment, fraction: float, *, record_every: int) -> tupl
         "newton_residuals_N": diag["newton_residuals_N"],
     }
     if info["n_pinned"]:
-        logger.warning("static start: %d particle(s) in free-floating clusters or held by a "
-                       "mechanism pinned at zero displacement (model ids %s%s)", info["n_pinned"],
+        logger.warning("static start: %d particle(s) in free-floating clusters pinned at zero "
+                       "displacement (model ids %s%s)", info["n_pinned"],
                        info["pinned_particles"][:10], "..." if info["n_pinned"] > 10 else "")
     logger.info("static start: P1 = %.5g N (%s %s, particles %d-%d), start at %.5g N = %.3g mm, "
                 "equivalent step %d, %d + %d active-set iterations, %d dofs, %.2f s, "

@@ -172,6 +172,7 @@ def voronoi_grains(*, pos: np.ndarray, radius: np.ndarray, geometry: dict, compo
     area = np.pi * radius**2
     repair = "cut cells"
     round_ = 0
+    sizes = None  # the size check of the final cells, when the loop's last one still holds
     while True:
         cut = np.zeros(k, bool)  # cells the outline cuts: pixels both inside and outside the specimen
         cut[np.intersect1d(np.unique(pixel_cell[inside]), np.unique(pixel_cell[~inside]))] = True
@@ -180,10 +181,12 @@ def voronoi_grains(*, pos: np.ndarray, radius: np.ndarray, geometry: dict, compo
                                                 tolerance_pct=0.5 * tolerance_pct)
         # after the planned rounds, more only while the size check fails (a mineral with few
         # small cells, e.g. 7 % biotite, can need up to twice the rounds; 2026-12-18, VGBM-3)
-        if round_ >= retarget_rounds and (round_ >= max_retarget_rounds or cell_size_check(
-                np.where(inside, pixel_cell + 1, 0).reshape(shape), cell_mineral, pixel,
-                grain_size_stats, edge_rule=edge_rule, size_tolerance=size_tolerance)["passed"]):
-            break
+        if round_ >= retarget_rounds:
+            sizes = cell_size_check(np.where(inside, pixel_cell + 1, 0).reshape(shape), cell_mineral,
+                                    pixel, grain_size_stats, edge_rule=edge_rule,
+                                    size_tolerance=size_tolerance)
+            if sizes["passed"] or round_ >= max_retarget_rounds:
+                break
         round_ += 1
         # the specimen holds a sample of the drawn cells, and the capacity fit pulls sizes toward
         # the mean: move each counted cell's target so that the counted cells' (edge-rule
@@ -210,6 +213,7 @@ def voronoi_grains(*, pos: np.ndarray, radius: np.ndarray, geometry: dict, compo
         cell_mineral, comp = repair_composition(cell_of, area, cell_mineral, target, np.ones(k, bool),
                                                 tolerance_pct=0.5 * tolerance_pct)
         repair = "any cells"
+        sizes = None  # minerals of cells changed
     if not np.all(np.abs(target - comp) <= tolerance_pct):
         # few particles per cell: whole cells are too coarse a step; shift the weights of every
         # cell of a mineral together (moves its boundaries by particles), with a flip every 4th try
@@ -228,13 +232,14 @@ def voronoi_grains(*, pos: np.ndarray, radius: np.ndarray, geometry: dict, compo
             cell_of = power_assign(pos, seeds, weights)
             comp = _particle_composition(cell_of, cell_mineral, area)
         pixel_cell = power_assign(points, seeds, weights)
+        sizes = None  # cells moved
     if not np.all(np.abs(target - comp) <= tolerance_pct):
         raise ValueError(f"voronoi_grains: composition {np.round(comp, 2).tolist()} % not within "
                          f"{tolerance_pct} points of {np.round(target, 2).tolist()} % after repair; "
                          "use smaller grains or more particles")
-    labels = np.where(inside, pixel_cell + 1, 0).reshape(shape)
-    sizes = cell_size_check(labels, cell_mineral, pixel, grain_size_stats, edge_rule=edge_rule,
-                            size_tolerance=size_tolerance)
+    if sizes is None:
+        sizes = cell_size_check(np.where(inside, pixel_cell + 1, 0).reshape(shape), cell_mineral, pixel,
+                                grain_size_stats, edge_rule=edge_rule, size_tolerance=size_tolerance)
     # relabel grains 0..G-1 over occupied cells
     used, grain = np.unique(cell_of, return_inverse=True)
     mineral = cell_mineral[cell_of]
