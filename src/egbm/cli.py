@@ -44,12 +44,42 @@ STAGE_COMMANDS = list(dict.fromkeys(COMMAND_MODULES.values()))
 
 def _modules_for(argv: list[str] | None) -> list[str]:
     """The stage modules a command line needs: the one of its subcommand, else every one."""
-    for token in argv or ():
+    tokens = list(argv or ())
+    k = 0
+    while k < len(tokens):
+        token = tokens[k]
         if token in COMMAND_MODULES:
             return [COMMAND_MODULES[token]]
+        if token in _VALUE_OPTIONS:
+            k += 2  # the option's value is not a command
+            continue
         if not token.startswith("-") and not token.isdigit():
             break  # an unknown command: argparse names the choices
+        k += 1
     return STAGE_COMMANDS
+
+
+#: global options that take a value
+_VALUE_OPTIONS = ("--threads", "--contact-law")
+
+
+def load_contact_laws(modules: list[str]) -> None:
+    """Import each ``module`` (or ``module:ATTRIBUTE``) and register the
+    :class:`egbm.dem.laws.ContactLaw` it holds (attribute ``LAW`` by default), so that model
+    files using the law's code load and run (egbm.dem.laws; docs/model-format.md)."""
+    from egbm.dem import laws
+
+    for spec in modules:
+        name, _, attr = spec.partition(":")
+        try:
+            module = importlib.import_module(name)
+        except ImportError as exc:
+            raise UserError(f"--contact-law {spec}: can not import {name!r} ({exc})") from None
+        law = getattr(module, attr or "LAW", None)
+        if not isinstance(law, laws.ContactLaw):
+            raise UserError(f"--contact-law {spec}: {name}.{attr or 'LAW'} is not an "
+                            f"egbm.dem.laws.ContactLaw (got {type(law).__name__})")
+        laws.register(law)
 
 
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
@@ -61,6 +91,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                         help="on an error, also print the full traceback (for bug reports)")
     parser.add_argument("--threads", type=int, default=None,
                         help="numba threads for the hot kernels (default: NUMBA_NUM_THREADS or 1)")
+    parser.add_argument("--contact-law", action="append", default=[], metavar="MODULE[:ATTR]",
+                        help="register the contact law that MODULE defines (attribute LAW) "
+                             "before running; repeatable")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for mod_name in _modules_for(argv):
         try:
@@ -97,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     set_threads(args.threads)
     set_command(args.command)
     try:
+        load_contact_laws(args.contact_law)
         return int(args.func(args) or 0)
     except (UserError, ValueError, FileNotFoundError) as exc:
         if getattr(args, "debug", False):

@@ -117,8 +117,8 @@ def test_internal_order_does_not_change_results():
     np.testing.assert_allclose(a.pos, b.pos, rtol=0, atol=1e-12 * 1e-4)
     np.testing.assert_allclose(a.force, b.force, rtol=1e-6, atol=1e-9 * np.abs(a.force).max())
     # persistent contacts are stored grouped and in internal order: compare in model order
-    ha = a.chist_p[:, np.argsort(a.p_order)]
-    hb = b.chist_p[:, np.argsort(b.p_order)]
+    ha = a.kh_p[np.argsort(a.p_order)]
+    hb = b.kh_p[np.argsort(b.p_order)]
     np.testing.assert_allclose(ha, hb, rtol=1e-6, atol=1e-9 * np.abs(ha).max())
     np.testing.assert_array_equal(b.p_ci[np.argsort(b.p_order)], model.contact_i)
     np.testing.assert_array_equal(b.p_cj[np.argsort(b.p_order)], model.contact_j)

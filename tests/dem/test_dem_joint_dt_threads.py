@@ -57,7 +57,7 @@ def test_broken_joint_slides_at_coulomb_limit():
     expected = (13e6 + fn_break / AREA * math.tan(math.radians(30))) * AREA
     np.testing.assert_allclose(abs(fs_break), expected, rtol=5e-3)
     sim.run(500)
-    fn, fs = sim.chist_p[4, 0], sim.chist_p[5, 0]
+    fn, fs = sim.contact_history("joint_fn")[0], sim.contact_history("joint_fs")[0]
     assert fn > 0
     np.testing.assert_allclose(abs(fs), 1.2 * fn, rtol=1e-12)
 

@@ -53,8 +53,8 @@ def test_shear_and_bending_stiffness():
     theta = sim.rot[1]
     # moment on particle 1 = Mbar + lever-arm term, which vanishes for pure rotation of 1?
     # no: rotation of 1 shears the contact at its surface, so check the bond moment itself
-    np.testing.assert_allclose(-sim.chist_p[3, 0] / theta, KBAR * INERT, rtol=1e-9)
-    np.testing.assert_allclose(sim.chist_p[2, 0] / (R * theta), KBAR * AREA, rtol=1e-9)
+    np.testing.assert_allclose(-sim.contact_history("bond_moment")[0] / theta, KBAR * INERT, rtol=1e-9)
+    np.testing.assert_allclose(sim.contact_history("bond_fs")[0] / (R * theta), KBAR * AREA, rtol=1e-9)
 
 
 def test_tensile_break_at_strength():
@@ -65,7 +65,7 @@ def test_tensile_break_at_strength():
     forces = []
     for _ in range(3000):
         sim.run(10)
-        forces.append(sim.chist_p[1, 0])
+        forces.append(sim.contact_history("bond_fn")[0])
         if sim.broken_count():
             break
     assert sim.broken_count() == 1 and sim.cstate_p[0] == 1
@@ -100,8 +100,8 @@ def test_shear_break_at_mohr_coulomb_and_friction_after(compression_mpa):
         np.testing.assert_allclose(-sigma, compression_mpa * 1e6, rtol=5e-3)
         # the linear part slides on at its Coulomb limit
         sim.run(200)
-        fn = sim.chist_p[8, 0]
-        fs = sim.chist_p[0, 0]
+        fn = sim.contact_history("linear_fn")[0]
+        fs = sim.contact_history("linear_fs")[0]
         assert fn > 0
         np.testing.assert_allclose(abs(fs), 1.2 * fn, rtol=1e-9)
         assert sim.energies()["friction"] > 0

@@ -91,11 +91,9 @@ def test_fn_snapshot_matches_the_engine_history(small_model):
                          observers=[recorder])
     sim = res.simulation
     fn = recorder.arrays()["contact_fn_N"][-1]
-    h = sim.chist_p
-    from egbm.dem.engine import H_FNL, H_PFN, H_SFN
-
     expected = np.empty(sim.n_persistent)
-    expected[sim.p_order] = h[H_PFN] + h[H_SFN] + h[H_FNL]
+    expected[sim.p_order] = (sim.contact_history("bond_fn") + sim.contact_history("joint_fn")
+                             + sim.contact_history("linear_fn"))
     np.testing.assert_allclose(fn, expected.astype(np.float32))
     assert np.any(fn != 0)
 

@@ -13,10 +13,10 @@ from numba import njit
 FASTMATH = frozenset({"contract", "nsz"})
 
 
-def kernel(func=None, *, parallel: bool = False):
+def kernel(func=None, *, parallel: bool = False, cache: bool = True):
     """``numba.njit`` with the project's cache, fastmath and ``error_model='numpy'`` settings."""
     def wrap(f):
-        return njit(cache=True, fastmath=set(FASTMATH), parallel=parallel,
+        return njit(cache=cache, fastmath=set(FASTMATH), parallel=parallel,
                     error_model="numpy")(f)
     return wrap if func is None else wrap(func)
 

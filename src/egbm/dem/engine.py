@@ -14,8 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from egbm.dem import kernels as K
+from egbm.dem import laws as law_registry
 from egbm.dem.laws import BONDED, BROKEN_SHEAR, BROKEN_TENSION, NEVER_BONDED
-from egbm.dem.model_file import MODEL_PBOND, MODEL_SJOINT, Model
+from egbm.dem.laws.linear import linear_energy
+from egbm.dem.model_file import Model
 
 logger = logging.getLogger(__name__)
 
@@ -114,12 +116,8 @@ _STATE_FIELDS = {
 }
 STATE_VERSION = 4  # 4: break records carry the bond moment (brk_p has 8 columns)
 
-# rows of the model-orientation history view ``Simulation.chist_p`` (format of version 1)
-H_FS, H_PFN, H_PFS, H_PM, H_SFN, H_SFS, H_SUN, H_FRIC, H_FNL = range(9)
 # rows of ``Simulation.brk_p``
 B_X, B_Y, B_NX, B_NY, B_ENERGY, B_FN, B_FS, B_M = range(8)
-#: law groups in contact order: parallel bonds, smooth joints, linear contacts
-_GROUP_OF_MODEL = np.array([2, 0, 1])
 
 
 def _model_order(internal: np.ndarray, inv: np.ndarray) -> np.ndarray:
@@ -242,7 +240,7 @@ class Simulation:
         self._moment = np.zeros(n)
         self.d_ci = np.zeros(0, np.int32)
         self.d_cj = np.zeros(0, np.int32)
-        self.d_kh = np.zeros((0, K.N_KH))
+        self.d_kh = np.zeros((0, self.kh_p.shape[1]))
         self.bc_p = np.zeros(0, np.int32)
         self.bc_b = np.zeros(0, np.int32)
         self.bc_fs = np.zeros(0)
@@ -331,26 +329,6 @@ class Simulation:
         """(7, P) break record of the persistent contacts (rows ``B_*``)."""
         return self._brk_p.T
 
-    @property
-    def chist_p(self) -> np.ndarray:
-        """(9, P) contact history of the persistent contacts in rows ``H_*`` (a copy)."""
-        h = np.zeros((9, self.n_persistent))
-        kh = self.kh_p
-        pb = slice(0, self.pb_end)
-        sj = slice(self.pb_end, self.sj_end)
-        h[H_FS] = kh[:, K.KH_FS]
-        h[H_FNL] = kh[:, K.KH_FNL]
-        h[H_FRIC] = kh[:, K.KH_FRIC]
-        h[H_FS, sj] = 0.0
-        h[H_FNL, sj] = 0.0
-        h[H_PFN, pb] = kh[pb, K.KH_PFN]
-        h[H_PFS, pb] = kh[pb, K.KH_PFS]
-        h[H_PM, pb] = kh[pb, K.KH_PM]
-        h[H_SFN, sj] = kh[sj, K.KH_SFN]
-        h[H_SFS, sj] = kh[sj, K.KH_SFS]
-        h[H_SUN, sj] = kh[sj, K.KH_SUN]
-        return h
-
     # ------------------------------------------------------------------ set-up
     def _setup_persistent_contacts(self):
         m = self.model
@@ -359,7 +337,20 @@ class Simulation:
         cj = self._inv[m.contact_j]
         lo = np.minimum(ci, cj)
         hi = np.maximum(ci, cj)
-        group = _GROUP_OF_MODEL[m.contact_model]
+        # contacts grouped by law in the registry's order (egbm.dem.laws)
+        self.laws = tuple(law_registry.REGISTRY)
+        if self.laws[-1].name != "linear":
+            raise RuntimeError("the linear law must be the registry's last (it takes the "
+                               "neighbour search's contacts)")
+        self._kernels = K.kernels_for(self.laws)
+        rank = np.full(256, -1, np.int64)
+        for k, law in enumerate(self.laws):
+            rank[law.code] = k
+        group = rank[m.contact_model.astype(np.int64)]
+        if np.any(group < 0):
+            bad = int(m.contact_model[np.flatnonzero(group < 0)[0]])
+            raise ValueError(f"{m.source}: contact_model {bad} is not a registered law "
+                             f"({law_registry.codes()})")
         self.p_order = np.lexsort((hi, lo, group))
         o = self.p_order
         self._p_ci = ci[o].astype(np.int32)
@@ -370,42 +361,77 @@ class Simulation:
         self._p_keys_sorted = keys[self._p_key_order]
         nc = o.size
         self.n_persistent = nc
-        self.pb_end = int(np.count_nonzero(self.p_model == MODEL_PBOND))
-        self.sj_end = self.pb_end + int(np.count_nonzero(self.p_model == MODEL_SJOINT))
+        counts = np.bincount(group, minlength=len(self.laws))
+        #: bounds of the law groups among the persistent contacts; the last (linear) group
+        #: grows with the neighbour search's contacts (see :attr:`law_ptr`)
+        self._p_law_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         t = self.thickness
-        pb = self.p_model == MODEL_PBOND
-        sj = self.p_model == MODEL_SJOINT
-        kp = np.zeros((nc, K.N_KP))
-        lin = ~sj
-        kp[lin, K.K_KN] = m.contact_kn[o][lin]
-        kp[lin, K.K_KS] = m.contact_ks[o][lin]
-        kp[lin, K.K_MU] = m.contact_mu[o][lin]
-        rb = m.pb_radius[o][pb]
-        area = 2.0 * rb * t
-        inertia = (2.0 / 3.0) * rb**3 * t
-        kp[pb, K.K_KNA] = m.pb_kn[o][pb] * area
-        kp[pb, K.K_KSA] = m.pb_ks[o][pb] * area
-        kp[pb, K.K_KNI] = m.pb_kn[o][pb] * inertia
-        kp[pb, K.K_TENA] = m.pb_ten[o][pb] * area
-        kp[pb, K.K_COHA] = m.pb_coh[o][pb] * area
-        kp[pb, K.K_TAN] = np.tan(np.radians(m.pb_fa_deg[o][pb]))
-        kp[pb, K.K_CM] = m.pb_mcf[o][pb] * rb * area / inertia
-        sarea = 2.0 * m.sj_radius[o][sj] * t
-        kp[sj, K.K_SNX] = m.sj_normal[o][sj, 0]
-        kp[sj, K.K_SNY] = m.sj_normal[o][sj, 1]
-        kp[sj, K.K_SMU] = m.sj_mu[o][sj]
-        kp[sj, K.K_KNA] = m.sj_kn[o][sj] * sarea
-        kp[sj, K.K_KSA] = m.sj_ks[o][sj] * sarea
-        kp[sj, K.K_TENA] = m.sj_ten[o][sj] * sarea
-        kp[sj, K.K_COHA] = m.sj_coh[o][sj] * sarea
-        kp[sj, K.K_TAN] = np.tan(np.radians(m.sj_fa_deg[o][sj]))
+        n_kp, n_kh = law_registry.table_widths()
+        kp = np.zeros((nc, n_kp))
+        rbar = np.zeros(nc)
+        cstate = np.full(nc, NEVER_BONDED, np.int8)
+        for k, law in enumerate(self.laws):
+            rows = slice(int(self._p_law_ptr[k]), int(self._p_law_ptr[k + 1]))
+            idx = o[rows]
+            if law.linear_part:
+                kp[rows, K.K_KN] = m.contact_kn[idx]
+                kp[rows, K.K_KS] = m.contact_ks[idx]
+                kp[rows, K.K_MU] = m.contact_mu[idx]
+            fields = {key: m.contact_field(key)[idx] for key in law.fields}
+            law.constants(fields, t, kp[rows])
+            if law.bond_radius is not None:
+                rbar[rows] = law.bond_radius(fields)
+            if law.starts_bonded:
+                cstate[rows] = BONDED
         self.kp_p = kp
-        self._p_rbar = np.where(sj, m.sj_radius[o], m.pb_radius[o])
-        bonded = pb | sj
-        self.cstate_p = np.where(bonded, BONDED, NEVER_BONDED).astype(np.int8)
-        self.kh_p = np.zeros((nc, K.N_KH))
+        self._p_rbar = rbar
+        self.cstate_p = cstate
+        self.kh_p = np.zeros((nc, n_kh))
         self.brk_step_p = np.full(nc, -1, np.int64)
         self._brk_p = np.zeros((nc, K.N_BRK))
+
+    def contact_history(self, name: str) -> np.ndarray:
+        """One named history column of every persistent contact (sorted persistent order;
+        0 where the contact's law has none): "linear_fn", "linear_fs", "friction_work" of the
+        linear part, and each law's own (``ContactLaw.history_names``: "bond_fn",
+        "bond_fs", "bond_moment", "joint_fn", "joint_fs", "joint_un")."""
+        from egbm.dem.laws.base import LINEAR_HISTORY
+
+        out = np.zeros(self.n_persistent)
+        found = False
+        for k, law in enumerate(self.laws):
+            rows = slice(int(self._p_law_ptr[k]), int(self._p_law_ptr[k + 1]))
+            column = law.history_names.get(name)
+            if column is None and law.linear_part:
+                column = LINEAR_HISTORY.get(name)
+            if column is not None:
+                out[rows] = self.kh_p[rows, column]
+                found = True
+        if not found and name not in LINEAR_HISTORY:
+            known = sorted(set(LINEAR_HISTORY).union(*(law.history_names for law in self.laws)))
+            raise KeyError(f"no contact history {name!r}; known: {known}")
+        return out
+
+    def contact_normal_force_p(self) -> np.ndarray:
+        """Normal force [N] of every persistent contact (sorted persistent order): the linear
+        part's plus the law's own (bond or joint)."""
+        fn = np.zeros(self.n_persistent)
+        ptr = self._p_law_ptr
+        for k, law in enumerate(self.laws):
+            rows = slice(int(ptr[k]), int(ptr[k + 1]))
+            if law.linear_part:
+                fn[rows] = self.kh_p[rows, K.KH_FNL]
+            if law.normal_force_column >= 0:
+                fn[rows] = fn[rows] + self.kh_p[rows, law.normal_force_column]
+        return fn
+
+    @property
+    def law_ptr(self) -> np.ndarray:
+        """Bounds of the law groups in the kernel arrays (persistent then dynamic contacts:
+        the neighbour search's linear contacts extend the last group)."""
+        ptr = self._p_law_ptr.copy()
+        ptr[-1] += self.d_ci.size
+        return ptr
 
     def _new_contact_params(self, ci, cj):
         m = self.model
@@ -415,7 +441,7 @@ class Simulation:
         kratio = 0.5 * (m.mineral_kratio[ma] + m.mineral_kratio[mb])
         mu = 0.5 * (m.mineral_mu[ma] + m.mineral_mu[mb])
         ri, rj = self._radius[ci], self._radius[cj]
-        kp = np.zeros((ci.size, K.N_KP))
+        kp = np.zeros((ci.size, self.kp_p.shape[1]))
         kp[:, K.K_KN] = 2.0 * np.minimum(ri, rj) * self.thickness * emod / (ri + rj)
         kp[:, K.K_KS] = kp[:, K.K_KN] / kratio
         kp[:, K.K_MU] = mu
@@ -436,7 +462,7 @@ class Simulation:
         else:
             keep = np.ones(keys.size, bool)
         pi, pj, keys = pi[keep], pj[keep], keys[keep]
-        new_hist = np.zeros((keys.size, K.N_KH))
+        new_hist = np.zeros((keys.size, self.kh_p.shape[1]))
         if self.d_ci.size:
             old_keys = self.d_ci.astype(np.int64) * self.n + self.d_cj
             loc = np.searchsorted(old_keys, keys)
@@ -466,7 +492,6 @@ class Simulation:
         nd = self.d_ci.size
         self._ci = np.concatenate([self._p_ci, self.d_ci]).astype(np.int32)
         self._cj = np.concatenate([self._p_cj, self.d_cj]).astype(np.int32)
-        self.cmodel = np.concatenate([self.p_model, np.zeros(nd, np.int8)])
         self.cstate = np.concatenate([self.cstate_p, np.zeros(nd, np.int8)])
         self.kp = np.ascontiguousarray(np.concatenate([self.kp_p, self._d_kp]))
         self.kh = np.ascontiguousarray(np.concatenate([self.kh_p, self.d_kh]))
@@ -509,9 +534,27 @@ class Simulation:
                                for p, b in zip(self.bc_p, self.bc_b)], float)
 
     # ------------------------------------------------------------------ time step
+    def _contact_stiffness(self):
+        """(k_normal, k_shear, k_rotation) of every contact for the time step: the linear part
+        plus the law's share."""
+        nc = self._ci.size
+        kn, ks, kr = np.zeros(nc), np.zeros(nc), np.zeros(nc)
+        ptr = self.law_ptr
+        for k, law in enumerate(self.laws):
+            rows = slice(int(ptr[k]), int(ptr[k + 1]))
+            if law.linear_part:
+                kn[rows] = self.kp[rows, K.K_KN]
+                ks[rows] = self.kp[rows, K.K_KS]
+            if law.timestep_stiffness is not None:
+                own = law.timestep_stiffness(self.kp[rows], self.cstate[rows] == BONDED)
+                kn[rows] += own[0]
+                ks[rows] += own[1]
+                kr[rows] += own[2]
+        return kn, ks, kr
+
     def _particle_timesteps_internal(self) -> np.ndarray:
-        kt, kr = K.particle_stiffness(self.n, self._radius, self._ci, self._cj, self.cstate,
-                                      self.kp, self.pb_end, self.sj_end, self.bc_p, self.bc_b,
+        kt, kr = K.particle_stiffness(self.n, self._radius, self._ci, self._cj,
+                                      *self._contact_stiffness(), self.bc_p, self.bc_b,
                                       self.bpar)
         with np.errstate(divide="ignore"):
             dtt = np.sqrt(self._mass / kt)
@@ -557,7 +600,9 @@ class Simulation:
         crit = float(dts.min()) if dts.size else math.inf
         if not math.isfinite(crit):
             # nothing connected yet: the stiffest contact law the model could form
-            lin = np.r_[np.arange(self.pb_end), np.arange(self.sj_end, self._ci.size)]
+            ptr = self.law_ptr
+            lin = np.concatenate([np.arange(ptr[k], ptr[k + 1]) for k, law in
+                                  enumerate(self.laws) if law.linear_part]).astype(np.int64)
             kmax = float(self.kp[lin, K.K_KN].max()) if lin.size else 0.0
             kmax = max(kmax, float(self.bpar[:, K.BP_KN].max()) if self.bpar.size else 0.0,
                        2.0 * self.thickness * float(self.model.mineral_emod.max()))
@@ -620,22 +665,44 @@ class Simulation:
             return 0.0
         return min(1.0, self.dt / self.damping_memory)
 
+    def _particle_table(self):
+        return K.Particles(self._pos, self._vel, self._rot, self._omg, self._radius,
+                           self._inv_mass, self._inv_inertia, self._fixed, self._force,
+                           self._moment, self._pos0, self.damp_work, self.fixed_work,
+                           self._vel_prev, self._omg_prev, self._vel_ref, self._omg_ref)
+
+    def _contact_table(self, **replace):
+        """The kernels' contact table; ``replace`` swaps arrays (copies for a side pass)."""
+        table = K.Contacts(self._ci, self._cj, self.cstate, self.kp, self.kh, self._cout,
+                           self.brk_step, self.brk, self.law_ptr, self._kernels.overlap_rule,
+                           self.adj_ptr, self.adj_idx)
+        return table._replace(**replace) if replace else table
+
+    def _boundary_table(self):
+        return K.Boundaries(self.bpar, self.bc_p, self.bc_b, self.bc_fs, self.bc_fn,
+                            self.breact, self.bfric, self.bwork, self.bdisp)
+
+    def contact_pass(self, table, cout, parallel, pos=None):
+        """One contact evaluation at zero increment on ``table`` (a :data:`kernels.Contacts`,
+        usually with copied history) at positions ``pos`` (default: the current ones), forces
+        into ``cout``; returns the bad contact or -1."""
+        return self._kernels.contact_pass(
+            self.step, 0.0, self._pos if pos is None else pos, self._vel, self._omg,
+            self._radius, table.ci, table.cj,
+            table.cstate, table.kp, table.kh, table.brk_step, table.brk, table.law_ptr,
+            table.overlap_rule, self.overlap_limit, cout, parallel)
+
     def _run(self, nsteps, prange_kernels, threaded):
         nb = len(self.boundaries)
         log = np.zeros((nsteps, nb, 2))
         done = 0
         while done < nsteps:
-            code, ndone, index = K.run_steps(
-                nsteps - done, self.step, self.dt, self.damping, self.thickness, self._pos,
-                self._vel, self._rot, self._omg, self._radius, self._inv_mass,
-                self._inv_inertia, self._fixed, self._ci, self._cj, self.cstate, self.kp,
-                self.kh, self._cout, self.brk_step, self.brk, self.pb_end, self.sj_end,
-                self.adj_ptr, self.adj_idx, self.bpar, self.bc_p, self.bc_b, self.bc_fs,
-                self.bc_fn, self.breact, self.bfric, self.bwork, self.bdisp, self._force,
-                self._moment, self._pos0, 0.5 * self.skin, self.damp_work, self.fixed_work,
-                self.speed_frac, self.overlap_limit, log[done:], self._vel_prev,
-                self._omg_prev, self.fresh and done == 0, *self._pending_velocity(),
-                prange_kernels, threaded, self._vel_ref, self._omg_ref, self._ref_rate())
+            new_mask, new_vel, new_omg = self._pending_velocity()
+            code, ndone, index = self._kernels.run_steps(
+                nsteps - done, self.step, self.dt, self.damping, self._particle_table(),
+                self._contact_table(), self._boundary_table(), 0.5 * self.skin,
+                self.speed_frac, self.overlap_limit, log[done:], self.fresh and done == 0,
+                new_mask, new_vel, new_omg, prange_kernels, threaded, self._ref_rate())
             self.fresh = False
             self._pending = None
             self.step += ndone
@@ -684,14 +751,14 @@ class Simulation:
         for c in idx:
             mc = int(self.p_order[c])
             i, j = int(m.contact_i[mc]), int(m.contact_j[mc])
-            model = int(self.p_model[c])
+            law = law_registry.law_of_code(int(self.p_model[c]))
             step = int(self.brk_step_p[c])
             b = self._brk_p[c]
             rows.append({
                 "step": step, "time_s": None,
                 "x_m": b[K.B_X], "y_m": b[K.B_Y], "nx": b[K.B_NX], "ny": b[K.B_NY],
                 "size_m": 2.0 * float(self._p_rbar[c]),
-                "kind": "intragranular" if model == MODEL_PBOND else "intergranular",
+                "kind": law.crack_kind,
                 "mode": "tensile" if self.cstate_p[c] == BROKEN_TENSION else "shear",
                 "particle_i": i, "particle_j": j,
                 "mineral_i": int(m.particle_mineral[i]), "mineral_j": int(m.particle_mineral[j]),
@@ -719,25 +786,23 @@ class Simulation:
         kinetic = 0.5 * float(np.sum(self._mass[free] * (vmid[free] ** 2).sum(1))
                               + np.sum(self._inertia[free] * wmid[free] ** 2))
         h, p = self.kh, self.kp
-        pbr = slice(0, self.pb_end)
-        sjr = slice(self.pb_end, self.sj_end)
-        lin = np.ones(h.shape[0], bool)
-        lin[sjr] = False
-        with np.errstate(divide="ignore", invalid="ignore"):
-            e_lin = np.where(lin, 0.5 * h[:, K.KH_FNL] ** 2 / p[:, K.K_KN]
-                             + 0.5 * h[:, K.KH_FS] ** 2 / p[:, K.K_KS], 0.0)
-            bonded = self.cstate[pbr] == BONDED
-            e_pb = np.where(bonded, 0.5 * h[pbr, K.KH_PFN] ** 2 / p[pbr, K.K_KNA]
-                            + 0.5 * h[pbr, K.KH_PFS] ** 2 / p[pbr, K.K_KSA]
-                            + 0.5 * h[pbr, K.KH_PM] ** 2 / p[pbr, K.K_KNI], 0.0)
-            e_sj = (0.5 * h[sjr, K.KH_SFN] ** 2 / p[sjr, K.K_KNA]
-                    + 0.5 * h[sjr, K.KH_SFS] ** 2 / p[sjr, K.K_KSA])
+        ptr = self.law_ptr
+        lin = np.zeros(h.shape[0], bool)
+        for k, law in enumerate(self.laws):
+            lin[ptr[k]:ptr[k + 1]] = law.linear_part
+        # the linear parts first, then each law's own energy, in registry order
+        strain_sum = np.where(lin, linear_energy(p, h), 0.0).sum()
+        for k, law in enumerate(self.laws):
+            if law.energy is not None:
+                rows = slice(int(ptr[k]), int(ptr[k + 1]))
+                strain_sum = strain_sum + law.energy(p[rows], h[rows],
+                                                     self.cstate[rows] == BONDED).sum()
         e_bc = 0.0
         if self.bc_p.size:
             kn = self.bpar[self.bc_b, K.BP_KN]
             ks = self.bpar[self.bc_b, K.BP_KS]
             e_bc = float(np.sum(0.5 * self.bc_fn ** 2 / kn + 0.5 * self.bc_fs ** 2 / ks))
-        strain = float(e_lin.sum() + e_pb.sum() + e_sj.sum()) + e_bc
+        strain = float(strain_sum) + e_bc
         friction = float(h[:, K.KH_FRIC].sum()) + self.fric_dyn + float(self.bfric.sum())
         damping = -float(self.damp_work.sum())
         broken = self.brk_step_p >= 0
@@ -840,7 +905,7 @@ class Simulation:
                        "pos0": (self.n, 2), "rot": (self.n,), "omg": (self.n,),
                        "omg_prev": (self.n,), "damp_work": (self.n,), "fixed_work": (self.n,),
                        "vel_ref": (self.n, 2), "omg_ref": (self.n,),
-                       "cstate_p": (self.n_persistent,), "kh_p": (self.n_persistent, K.N_KH),
+                       "cstate_p": (self.n_persistent,), "kh_p": (self.n_persistent, self.kh_p.shape[1]),
                        "brk_step_p": (self.n_persistent,),
                        "brk_p": (self.n_persistent, K.N_BRK), "bpar": self.bpar.shape,
                        "bwork": self.bwork.shape, "bfric": self.bfric.shape,
@@ -856,7 +921,7 @@ class Simulation:
                 raise ValueError(f"checkpoint state: `{k}` holds non-finite values")
             new[attr] = val.copy() if val.ndim else float(val)
         nd = new["d_ci"].shape[0]
-        if new["d_cj"].shape != (nd,) or new["d_kh"].shape != (nd, K.N_KH):
+        if new["d_cj"].shape != (nd,) or new["d_kh"].shape != (nd, self.kh_p.shape[1]):
             raise ValueError("checkpoint state: dynamic contact arrays d_ci, d_cj, d_kh "
                              "disagree in length")
         if nd and (new["d_ci"].min() < 0 or new["d_cj"].max() >= self.n):

@@ -3,11 +3,12 @@
 Data layout. Particles are (N,) or (N, 2) float64 arrays in the engine's *internal* order
 (a Morton order of the initial positions, so that the two particles of a contact usually
 sit close in memory). Contacts are rows of two (C, k) float64 tables, ``kp`` (per-contact
-constants, :data:`K_*` columns) and ``kh`` (history, :data:`KH_*` columns), so that one
-contact's numbers share one or two cache lines. Contacts are grouped by law: parallel bonds
-``[0, pb_end)``, smooth joints ``[pb_end, sj_end)``, linear contacts ``[sj_end, C)``
-(model-file linear contacts, then the neighbour search's), each group sorted by particle;
-the kernels loop over the groups and never branch on the model.
+constants) and ``kh`` (history), whose columns each law defines (:mod:`egbm.dem.laws`), so
+that one contact's numbers share one or two cache lines. Contacts are grouped by law in the
+registry's order, group ``k`` in ``[law_ptr[k], law_ptr[k + 1])`` (parallel bonds, smooth
+joints, then linear contacts: model-file ones, then the neighbour search's), each group
+sorted by particle; the kernels run one compiled loop per law (:func:`kernels_for`) and
+never branch on the model.
 
 The constants are what the laws use directly (stiffness times area, strength times area),
 so each contact streams 10 numbers instead of the 19 raw parameters of the model file.
@@ -29,36 +30,55 @@ One step (contact-laws.md section 3 and pitfall 1):
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from types import FunctionType
 
 import numpy as np
 from numba import prange
 
+from egbm.dem import laws as law_registry
 from egbm.dem._jit import inline, kernel
-from egbm.dem.laws import BONDED, linear_update, pbond_update, sjoint_update
+from egbm.dem.laws import linear as _linear
+from egbm.dem.laws import pbond as _pbond
+from egbm.dem.laws import sjoint as _sjoint
 
-# contact models (model-file codes)
-LINEAR, PBOND, SJOINT = 0, 1, 2
+# the shared columns, re-exported for the engine and the static solver
+from egbm.dem.laws.base import B_ENERGY as B_ENERGY
+from egbm.dem.laws.base import B_FN as B_FN
+from egbm.dem.laws.base import B_FS as B_FS
+from egbm.dem.laws.base import B_M as B_M
+from egbm.dem.laws.base import B_NX as B_NX
+from egbm.dem.laws.base import B_NY as B_NY
+from egbm.dem.laws.base import B_X as B_X
+from egbm.dem.laws.base import B_Y as B_Y
+from egbm.dem.laws.base import (
+    BONDED,
+    O_FX,
+    O_FY,
+    O_MI,
+    O_MJ,
+    OVERLAP_NEVER,
+    OVERLAP_UNBONDED,
+    linear_update,
+)
+from egbm.dem.laws.base import K_KN as K_KN
+from egbm.dem.laws.base import K_KS as K_KS
+from egbm.dem.laws.base import K_MU as K_MU
+from egbm.dem.laws.base import KH_FNL as KH_FNL
+from egbm.dem.laws.base import KH_FRIC as KH_FRIC
+from egbm.dem.laws.base import KH_FS as KH_FS
+from egbm.dem.laws.base import N_BRK as N_BRK
+from egbm.dem.laws.base import N_COUT as N_COUT
 
-# columns of kp (per-contact constants). Linear part (linear contacts and parallel bonds):
-K_KN, K_KS, K_MU = 0, 1, 2
-# parallel bond: kbar_n A, kbar_s A, kbar_n I, sigma_c A, c A, tan(phi), mcf Rbar A / I
-K_KNA, K_KSA, K_KNI, K_TENA, K_COHA, K_TAN, K_CM = 3, 4, 5, 6, 7, 8, 9
-# smooth joint (no linear part): joint normal, mu; k_n A, k_s A, sigma_c A, c A, tan(phi)
-K_SNX, K_SNY, K_SMU = 0, 1, 2
-N_KP = 10
-# columns of kh (history). Linear part: shear force, normal force, friction work
-KH_FS, KH_FNL, KH_FRIC = 0, 1, 2
-# parallel bond: bond normal, shear force, moment; smooth joint: normal, shear force, u_n
-KH_PFN, KH_PFS, KH_PM = 3, 4, 5
-KH_SFN, KH_SFS, KH_SUN = 3, 4, 5
-N_KH = 6
-# columns of cout (force on particle j, moments on i and j)
-O_FX, O_FY, O_MI, O_MJ = 0, 1, 2, 3
-N_COUT = 4
-# columns of the break record brk (step kept apart in brk_step)
-B_X, B_Y, B_NX, B_NY, B_ENERGY, B_FN, B_FS, B_M = 0, 1, 2, 3, 4, 5, 6, 7
-N_BRK = 8
+# contact models (model-file codes) of the built-in laws
+LINEAR, PBOND, SJOINT = _linear.CODE, _pbond.CODE, _sjoint.CODE
+# the built-in laws' own columns (egbm.dem.laws.pbond, .sjoint), for diagnostics and tests
+K_KNA, K_KSA, K_KNI, K_TENA, K_COHA, K_TAN, K_CM = (_pbond.K_KNA, _pbond.K_KSA, _pbond.K_KNI,
+                                                    _pbond.K_TENA, _pbond.K_COHA, _pbond.K_TAN,
+                                                    _pbond.K_CM)
+K_SNX, K_SNY, K_SMU = _sjoint.K_SNX, _sjoint.K_SNY, _sjoint.K_SMU
+KH_PFN, KH_PFS, KH_PM = _pbond.KH_PFN, _pbond.KH_PFS, _pbond.KH_PM
+KH_SFN, KH_SFS, KH_SUN = _sjoint.KH_SFN, _sjoint.KH_SFS, _sjoint.KH_SUN
 # columns of bpar (one row per boundary)
 BP_TYPE, BP_X, BP_Y, BP_A, BP_B, BP_VX, BP_VY, BP_KN, BP_KS, BP_MU = range(10)
 N_BPAR = 10
@@ -66,175 +86,28 @@ WALL, ROLLER = 0, 1
 # error codes returned by run_steps
 OK, NEEDS_REBUILD, BAD_PARTICLE, BAD_OVERLAP = 0, 1, 2, 3
 
+#: the tables run_steps takes (internal order; see the module docstring)
+Particles = namedtuple("Particles", "pos vel rot omg radius inv_mass inv_inertia fixed force "
+                                    "moment pos0 damp_work fixed_work vel_prev omg_prev "
+                                    "vel_ref omg_ref")
+Contacts = namedtuple("Contacts", "ci cj cstate kp kh cout brk_step brk law_ptr overlap_rule "
+                                  "adj_ptr adj_idx")
+Boundaries = namedtuple("Boundaries", "bpar bc_p bc_b bc_fs bc_fn breact bfric bwork bdisp")
+
 
 @inline
 def _cross(rx, ry, fx, fy):
     return rx * fy - ry * fx
 
 
-@inline
-def _kinematics(i, j, pos, vel, omg, radius, dt_inc):
-    """Geometry at x^n and the relative contact velocity at x^(n-1/2).
-
-    The increments use the mid-step normal and lever arms (docs/decisions/dem.md): with the
-    end-of-step normal the incremental laws drift at O(dt) whenever the pair rotates.
-    Returns (ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry).
-    """
-    ri = radius[i]
-    rj = radius[j]
-    dx = pos[j, 0] - pos[i, 0]
-    dy = pos[j, 1] - pos[i, 1]
-    dist = math.sqrt(dx * dx + dy * dy)
-    gap = dist - ri - rj
-    nx = dx / dist
-    ny = dy / dist
-    dvx = vel[j, 0] - vel[i, 0]
-    dvy = vel[j, 1] - vel[i, 1]
-    mx = dx - 0.5 * dt_inc * dvx
-    my = dy - 0.5 * dt_inc * dvy
-    mdist = math.sqrt(mx * mx + my * my)
-    mnx = mx / mdist
-    mny = my / mdist
-    arm_i = ri + 0.5 * (mdist - ri - rj)
-    arm_j = arm_i - mdist  # (x_c - x_j) = arm_j * n
-    # v_rel = (v_j + w_j x (x_c - x_j)) - (v_i + w_i x (x_c - x_i)); w x r = w(-r_y, r_x)
-    spin = omg[j] * arm_j - omg[i] * arm_i
-    vrx = dvx - spin * mny
-    vry = dvy + spin * mnx
-    return ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry
-
-
-@inline
-def _eval_pbond(c, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, brk_step, brk,
-                overlap_limit):
-    """One parallel-bond contact (linear part plus bond). Returns (fx, fy, mi, mj, bad):
-    force on j, moments on i and j, and whether a bond-free overlap is beyond the limit."""
-    i = ci[c]
-    j = cj[c]
-    ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry = _kinematics(i, j, pos, vel, omg, radius,
-                                                                 dt_inc)
-    ds = (-vrx * mny + vry * mnx) * dt_inc
-    fn, fs, slip = linear_update(-gap, ds, kh[c, KH_FS], kp[c, K_KN], kp[c, K_KS], kp[c, K_MU])
-    kh[c, KH_FS] = fs
-    kh[c, KH_FNL] = fn
-    if slip != 0.0:
-        kh[c, KH_FRIC] += slip
-    mom = 0.0
-    bad = False
-    if cstate[c] == BONDED:
-        dn = -(vrx * mnx + vry * mny) * dt_inc
-        dtheta = (omg[j] - omg[i]) * dt_inc
-        ofn = kh[c, KH_PFN]
-        ofs = kh[c, KH_PFS]
-        om = kh[c, KH_PM]
-        pfn, pfs, pm, state = pbond_update(dn, ds, dtheta, ofn, ofs, om,
-                                           kp[c, K_KNA], kp[c, K_KSA], kp[c, K_KNI],
-                                           kp[c, K_TENA], kp[c, K_COHA], kp[c, K_TAN],
-                                           kp[c, K_CM])
-        if state != BONDED:
-            brk_step[c] = step
-            brk[c, B_NX] = nx
-            brk[c, B_NY] = ny
-            brk[c, B_FN] = ofn + kp[c, K_KNA] * dn
-            brk[c, B_FS] = ofs - kp[c, K_KSA] * ds
-            brk[c, B_M] = om - kp[c, K_KNI] * dtheta
-            # energy released: what the bond held before this step's increment (the trial
-            # force of the breaking step never acted on the particles)
-            brk[c, B_ENERGY] = 0.5 * (ofn * ofn / kp[c, K_KNA] + ofs * ofs / kp[c, K_KSA]
-                                      + om * om / kp[c, K_KNI])
-            brk[c, B_X] = pos[i, 0] + (ri + 0.5 * gap) * nx
-            brk[c, B_Y] = pos[i, 1] + (ri + 0.5 * gap) * ny
-            cstate[c] = state
-        kh[c, KH_PFN] = pfn
-        kh[c, KH_PFS] = pfs
-        kh[c, KH_PM] = pm
-        fn += pfn
-        fs += pfs
-        mom = pm
-    else:
-        bad = -gap > overlap_limit * min(ri, rj)
-    fx = fn * nx - fs * ny
-    fy = fn * ny + fs * nx
-    # moments about the centres, lever arms to x_c at the current geometry; n x F = fs
-    ai = ri + 0.5 * gap
-    return fx, fy, -ai * fs - mom, (ai - dist) * fs + mom, bad
-
-
-@inline
-def _eval_sjoint(c, step, dt_inc, thick, pos, vel, omg, radius, ci, cj, cstate, kp, kh,
-                 brk_step, brk):
-    """One smooth-joint contact. Returns (fx, fy, mi, mj)."""
-    i = ci[c]
-    j = cj[c]
-    ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry = _kinematics(i, j, pos, vel, omg, radius,
-                                                                 dt_inc)
-    snx = kp[c, K_SNX]
-    sny = kp[c, K_SNY]
-    dn = -(vrx * snx + vry * sny) * dt_inc
-    ds = (-vrx * sny + vry * snx) * dt_inc
-    ofn = kh[c, KH_SFN]
-    ofs = kh[c, KH_SFS]
-    kna = kp[c, K_KNA]
-    ksa = kp[c, K_KSA]
-    fn, fs, un, state, slip = sjoint_update(dn, ds, ofn, ofs, kh[c, KH_SUN], cstate[c], kna,
-                                            ksa, kp[c, K_TENA], kp[c, K_COHA], kp[c, K_TAN],
-                                            kp[c, K_SMU])
-    if state != cstate[c]:
-        brk_step[c] = step
-        brk[c, B_NX] = snx
-        brk[c, B_NY] = sny
-        brk[c, B_FN] = ofn + kna * dn
-        brk[c, B_FS] = ofs - ksa * ds
-        brk[c, B_ENERGY] = 0.5 * (ofn * ofn / kna + ofs * ofs / ksa)
-        brk[c, B_X] = pos[i, 0] + (ri + 0.5 * gap) * nx
-        brk[c, B_Y] = pos[i, 1] + (ri + 0.5 * gap) * ny
-        cstate[c] = state
-    kh[c, KH_SFN] = fn
-    kh[c, KH_SFS] = fs
-    kh[c, KH_SUN] = un
-    if slip != 0.0:
-        kh[c, KH_FRIC] += slip
-    fx = fn * snx - fs * sny
-    fy = fn * sny + fs * snx
-    ai = ri + 0.5 * gap
-    aj = ai - dist
-    return (fx, fy, -_cross(ai * nx, ai * ny, fx, fy), _cross(aj * nx, aj * ny, fx, fy))
-
-
-@inline
-def _eval_linear(c, dt_inc, pos, vel, omg, radius, ci, cj, kp, kh, overlap_limit):
-    """One linear contact. Returns (active, fx, fy, mi, mj, bad); an open contact with no
-    shear history is skipped early (active False, zero force)."""
-    i = ci[c]
-    j = cj[c]
-    ri = radius[i]
-    rj = radius[j]
-    dx = pos[j, 0] - pos[i, 0]
-    dy = pos[j, 1] - pos[i, 1]
-    lim = ri + rj
-    if dx * dx + dy * dy > lim * lim and kh[c, KH_FS] == 0.0:
-        kh[c, KH_FNL] = 0.0
-        return False, 0.0, 0.0, 0.0, 0.0, False
-    ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry = _kinematics(i, j, pos, vel, omg, radius,
-                                                                 dt_inc)
-    ds = (-vrx * mny + vry * mnx) * dt_inc
-    fn, fs, slip = linear_update(-gap, ds, kh[c, KH_FS], kp[c, K_KN], kp[c, K_KS], kp[c, K_MU])
-    kh[c, KH_FS] = fs
-    kh[c, KH_FNL] = fn
-    if slip != 0.0:
-        kh[c, KH_FRIC] += slip
-    fx = fn * nx - fs * ny
-    fy = fn * ny + fs * nx
-    ai = ri + 0.5 * gap
-    return True, fx, fy, -ai * fs, (ai - dist) * fs, -gap > overlap_limit * min(ri, rj)
-
-
-def _pbond_loop(lo, hi, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, brk_step,
-                brk, overlap_limit, cout):
+def _law_loop(lo, hi, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, brk_step,
+              brk, overlap_limit, cout):
+    """Every contact of one law's group [lo, hi) through the law's ``evaluate`` (a global
+    of each compiled copy, see :func:`kernels_for`). Returns the count of bad overlaps."""
     nbad = 0
     for c in prange(lo, hi):
-        fx, fy, mi, mj, bad = _eval_pbond(c, step, dt_inc, pos, vel, omg, radius, ci, cj,
-                                          cstate, kp, kh, brk_step, brk, overlap_limit)
+        fx, fy, mi, mj, bad = evaluate(c, step, dt_inc, pos, vel, omg, radius, ci, cj,  # noqa: F821
+                                       cstate, kp, kh, brk_step, brk, overlap_limit)
         cout[c, O_FX] = fx
         cout[c, O_FY] = fy
         cout[c, O_MI] = mi
@@ -244,43 +117,43 @@ def _pbond_loop(lo, hi, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp,
     return nbad
 
 
-def _sjoint_loop(lo, hi, step, dt_inc, thick, pos, vel, omg, radius, ci, cj, cstate, kp, kh,
-                 brk_step, brk, cout):
-    for c in prange(lo, hi):
-        fx, fy, mi, mj = _eval_sjoint(c, step, dt_inc, thick, pos, vel, omg, radius, ci, cj,
-                                      cstate, kp, kh, brk_step, brk)
-        cout[c, O_FX] = fx
-        cout[c, O_FY] = fy
-        cout[c, O_MI] = mi
-        cout[c, O_MJ] = mj
-
-
-def _linear_loop(lo, hi, dt_inc, pos, vel, omg, radius, ci, cj, kp, kh, overlap_limit, cout):
-    nbad = 0
-    for c in prange(lo, hi):
-        active, fx, fy, mi, mj, bad = _eval_linear(c, dt_inc, pos, vel, omg, radius, ci, cj,
-                                                   kp, kh, overlap_limit)
-        cout[c, O_FX] = fx
-        cout[c, O_FY] = fy
-        cout[c, O_MI] = mi
-        cout[c, O_MJ] = mj
-        if active and bad:
-            nbad += 1
-    return nbad
+def _pass_link(k, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, brk_step, brk,
+               law_ptr, overlap_limit, cout, parallel):
+    """Law group ``k`` then the rest of the chain (globals ``loop_par``, ``loop_ser`` and
+    ``rest`` of each compiled copy). Returns the count of bad overlaps."""
+    if parallel:
+        nbad = loop_par(law_ptr[k], law_ptr[k + 1], step, dt_inc, pos, vel, omg,  # noqa: F821
+                        radius, ci, cj, cstate, kp, kh, brk_step, brk, overlap_limit, cout)
+    else:
+        nbad = loop_ser(law_ptr[k], law_ptr[k + 1], step, dt_inc, pos, vel, omg,  # noqa: F821
+                        radius, ci, cj, cstate, kp, kh, brk_step, brk, overlap_limit, cout)
+    return nbad + rest(k + 1, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate,  # noqa: F821
+                       kp, kh, brk_step, brk, law_ptr, overlap_limit, cout, parallel)
 
 
 @kernel
-def first_overlap(pos, radius, ci, cj, cstate, pb_end, sj_end, overlap_limit):
-    """The first contact (in contact order) without an intact bond or joint whose overlap is
-    beyond ``overlap_limit`` x the smaller radius, or -1."""
-    for c in range(ci.shape[0]):
-        if c < pb_end and cstate[c] == BONDED or pb_end <= c < sj_end:
+def _pass_end(k, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, brk_step, brk,
+              law_ptr, overlap_limit, cout, parallel):
+    return 0
+
+
+@kernel
+def first_overlap(pos, radius, ci, cj, cstate, law_ptr, overlap_rule, overlap_limit):
+    """The first contact (in contact order) whose overlap is beyond ``overlap_limit`` x the
+    smaller radius, among those its law checks (``overlap_rule`` per law group: OVERLAP_*;
+    a bond or joint while intact is not checked), or -1."""
+    for g in range(law_ptr.shape[0] - 1):
+        rule = overlap_rule[g]
+        if rule == OVERLAP_NEVER:
             continue
-        i = ci[c]
-        j = cj[c]
-        dist = math.hypot(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1])
-        if radius[i] + radius[j] - dist > overlap_limit * min(radius[i], radius[j]):
-            return c
+        for c in range(law_ptr[g], law_ptr[g + 1]):
+            if rule == OVERLAP_UNBONDED and cstate[c] == BONDED:
+                continue
+            i = ci[c]
+            j = cj[c]
+            dist = math.hypot(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1])
+            if radius[i] + radius[j] - dist > overlap_limit * min(radius[i], radius[j]):
+                return c
     return -1
 
 
@@ -443,50 +316,75 @@ def _integrate(dt, alpha, pos, vel, rot, omg, inv_mass, inv_inertia, fixed, forc
     return far, -1
 
 
-def _twin(func, name, parallel):
-    """Compile ``func`` under its own name, serial or parallel (prange), with its own cache."""
-    twin = FunctionType(func.__code__, func.__globals__, name, func.__defaults__,
-                        func.__closure__)
+def _twin(func, name, parallel, *, cache=True, **globals_):
+    """Compile ``func`` under its own name, serial or parallel (prange), with its own cache
+    entry; ``globals_`` replace module globals in this copy (a law's ``evaluate``, the next
+    link of a chain)."""
+    scope = func.__globals__ if not globals_ else {**func.__globals__, **globals_}
+    twin = FunctionType(func.__code__, scope, name, func.__defaults__, func.__closure__)
     twin.__qualname__ = name
     twin.__doc__ = func.__doc__
-    return kernel(twin, parallel=parallel)
+    return kernel(twin, parallel=parallel, cache=cache)
 
 
-# one compiled function per law group. The prange-compiled loops run about 3x faster than the
+# One compiled loop per law group. The prange-compiled loops run about 3x faster than the
 # plain serial ones even on one thread (numba outlines a parfor body into its own function,
 # which LLVM optimises much better here), so the engine uses them on one thread as well for
 # all but small models, where the few microseconds of parfor start-up per loop dominate.
-pbond_loop_ser = _twin(_pbond_loop, "pbond_loop_ser", False)
-pbond_loop_par = _twin(_pbond_loop, "pbond_loop_par", True)
-sjoint_loop_ser = _twin(_sjoint_loop, "sjoint_loop_ser", False)
-sjoint_loop_par = _twin(_sjoint_loop, "sjoint_loop_par", True)
-linear_loop_ser = _twin(_linear_loop, "linear_loop_ser", False)
-linear_loop_par = _twin(_linear_loop, "linear_loop_par", True)
+_LOOPS: dict = {}
+_KERNELS: dict = {}
 
 
-@kernel
-def contact_pass(step, dt_inc, thick, pos, vel, omg, radius, ci, cj, cstate, kp, kh, brk_step,
-                 brk, pb_end, sj_end, overlap_limit, cout, parallel):
-    """Evaluate every contact once; each writes only its own ``cout`` row. Returns the first
-    contact (in contact order) whose bond-free overlap is beyond the limit, or -1."""
-    nc = ci.shape[0]
-    if parallel:
-        nbad = pbond_loop_par(0, pb_end, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate,
-                              kp, kh, brk_step, brk, overlap_limit, cout)
-        sjoint_loop_par(pb_end, sj_end, step, dt_inc, thick, pos, vel, omg, radius, ci, cj,
-                        cstate, kp, kh, brk_step, brk, cout)
-        nbad += linear_loop_par(sj_end, nc, dt_inc, pos, vel, omg, radius, ci, cj, kp, kh,
-                                overlap_limit, cout)
-    else:
-        nbad = pbond_loop_ser(0, pb_end, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate,
-                              kp, kh, brk_step, brk, overlap_limit, cout)
-        sjoint_loop_ser(pb_end, sj_end, step, dt_inc, thick, pos, vel, omg, radius, ci, cj,
-                        cstate, kp, kh, brk_step, brk, cout)
-        nbad += linear_loop_ser(sj_end, nc, dt_inc, pos, vel, omg, radius, ci, cj, kp, kh,
-                                overlap_limit, cout)
+def _law_loops(law):
+    if law.name not in _LOOPS:
+        _LOOPS[law.name] = tuple(
+            _twin(_law_loop, f"law_loop_{kind}_{law.name}", kind == "par",
+                  cache=law.jit_cache, evaluate=law.evaluate) for kind in ("ser", "par"))
+    return _LOOPS[law.name]
+
+
+class LawKernels:
+    """The kernels compiled for one sequence of laws (the registry's, at the time of the
+    call): ``contact_pass`` and ``run_steps`` with the laws' loops chained in order."""
+
+    def __init__(self, laws):
+        self.laws = tuple(laws)
+        cache = all(law.jit_cache for law in self.laws)
+        link = _pass_end
+        for k in range(len(self.laws) - 1, -1, -1):
+            loop_ser, loop_par = _law_loops(self.laws[k])
+            name = "pass_link_" + "_".join(law.name for law in self.laws[k:])
+            link = _twin(_pass_link, name, False, cache=cache, loop_ser=loop_ser,
+                         loop_par=loop_par, rest=link)
+        suffix = "_".join(law.name for law in self.laws)
+        self.contact_pass = _twin(_contact_pass, f"contact_pass_{suffix}", False, cache=cache,
+                                  first_link=link)
+        self.run_steps = _twin(_run_steps, f"run_steps_{suffix}", False, cache=cache,
+                               contact_pass=self.contact_pass)
+        self.overlap_rule = np.array([law.overlap_check for law in self.laws], np.int8)
+
+
+def kernels_for(laws=None) -> LawKernels:
+    """The :class:`LawKernels` of ``laws`` (default: the registry now), compiled once."""
+    laws = tuple(law_registry.REGISTRY if laws is None else laws)
+    key = tuple(id(law) for law in laws)
+    if key not in _KERNELS:
+        _KERNELS[key] = LawKernels(laws)
+    return _KERNELS[key]
+
+
+def _contact_pass(step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, brk_step, brk,
+                  law_ptr, overlap_rule, overlap_limit, cout, parallel):
+    """Evaluate every contact once, law group by law group (``law_ptr``: group bounds); each
+    writes only its own ``cout`` row. Returns the first contact (in contact order) whose
+    checked overlap is beyond the limit, or -1."""
+    nbad = first_link(0, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp,  # noqa: F821
+                      kh, brk_step, brk, law_ptr, overlap_limit, cout, parallel)
     if nbad == 0:
         return -1
-    return first_overlap(pos, radius, ci, cj, cstate, pb_end, sj_end, overlap_limit)
+    return first_overlap(pos, radius, ci, cj, cstate, law_ptr, overlap_rule, overlap_limit)
+
+
 integrate_ser = _twin(_integrate, "integrate_ser", False)
 integrate_par = _twin(_integrate, "integrate_par", True)
 
@@ -500,37 +398,41 @@ def move_boundaries(dt, bpar, breact, bwork, bdisp):
         bdisp[b] += math.sqrt(bpar[b, BP_VX] ** 2 + bpar[b, BP_VY] ** 2) * dt
 
 
-@kernel
-def run_steps(nsteps, step0, dt, alpha, thick, pos, vel, rot, omg, radius, inv_mass,
-              inv_inertia, fixed, ci, cj, cstate, kp, kh, cout, brk_step, brk, pb_end, sj_end,
-              adj_ptr, adj_idx, bpar, bc_p, bc_b, bc_fs, bc_fn, breact, bfric, bwork, bdisp,
-              force, moment, pos0, half_skin, damp_work, fixed_work, speed_frac, overlap_limit,
-              react_log, vel_prev, omg_prev, fresh, new_mask, new_vel, new_omg, parallel,
-              gather, vel_ref, omg_ref, ref_rate):
+def _run_steps(nsteps, step0, dt, alpha, particles, contacts, boundaries, half_skin,
+               speed_frac, overlap_limit, react_log, fresh, new_mask, new_vel, new_omg,
+               parallel, gather, ref_rate):
     """Advance up to ``nsteps`` steps inside one compiled call.
 
-    Returns (code, steps_done, index): code OK, NEEDS_REBUILD (some particle or boundary moved
-    more than half the skin since the last neighbour search; the caller rebuilds and calls
-    again), BAD_PARTICLE (index = particle with non-finite or too large velocity) or
-    BAD_OVERLAP (index = contact). ``react_log`` (nsteps, B, 2) receives the boundary
-    reactions of every step. On the last step ``vel_prev`` / ``omg_prev`` (v^(n-1/2)) are
-    stored. ``fresh``: the velocities were not produced by a
-    previous step (start of a run), so the first contact evaluation takes no increment from
-    them. Particles in ``new_mask`` get ``new_vel``/``new_omg`` after the first contact
-    evaluation: a velocity set between calls acts on the coming move, while the increment of
-    the move just made still uses the old one. ``parallel``: use the prange-compiled loops
-    (they run on numba's current thread count, which may be 1); ``gather``: assemble forces
-    per particle through the CSR adjacency (needed with threads) instead of the serial
-    scatter. All four combinations give the same bits.
+    ``particles``, ``contacts``, ``boundaries``: the :data:`Particles`, :data:`Contacts` and
+    :data:`Boundaries` tables (internal order, updated in place). Returns (code, steps_done,
+    index): code OK, NEEDS_REBUILD (some particle or boundary moved more than half the skin
+    since the last neighbour search; the caller rebuilds and calls again), BAD_PARTICLE
+    (index = particle with non-finite or too large velocity) or BAD_OVERLAP (index =
+    contact). ``react_log`` (nsteps, B, 2) receives the boundary reactions of every step. On
+    the last step ``vel_prev`` / ``omg_prev`` (v^(n-1/2)) are stored. ``fresh``: the
+    velocities were not produced by a previous step (start of a run), so the first contact
+    evaluation takes no increment from them. Particles in ``new_mask`` get
+    ``new_vel``/``new_omg`` after the first contact evaluation: a velocity set between calls
+    acts on the coming move, while the increment of the move just made still uses the old
+    one. ``parallel``: use the prange-compiled loops (they run on numba's current thread
+    count, which may be 1); ``gather``: assemble forces per particle through the CSR
+    adjacency (needed with threads) instead of the serial scatter. All four combinations give
+    the same bits.
     """
+    pos, vel, rot, omg = particles.pos, particles.vel, particles.rot, particles.omg
+    radius, force, moment = particles.radius, particles.force, particles.moment
+    ci, cj, cout = contacts.ci, contacts.cj, contacts.cout
+    bpar, breact, bdisp = boundaries.bpar, boundaries.breact, boundaries.bdisp
     nb = bpar.shape[0]
     half_skin2 = half_skin * half_skin
     for s in range(nsteps):
         step = step0 + s
         last = s == nsteps - 1
         dt_inc = 0.0 if (fresh and s == 0) else dt
-        bad_c = contact_pass(step, dt_inc, thick, pos, vel, omg, radius, ci, cj, cstate, kp, kh,
-                             brk_step, brk, pb_end, sj_end, overlap_limit, cout, parallel)
+        bad_c = contact_pass(step, dt_inc, pos, vel, omg, radius, ci, cj,  # noqa: F821
+                             contacts.cstate, contacts.kp, contacts.kh, contacts.brk_step,
+                             contacts.brk, contacts.law_ptr, contacts.overlap_rule,
+                             overlap_limit, cout, parallel)
         if bad_c >= 0:
             return BAD_OVERLAP, s, bad_c
         if s == 0 and new_mask.shape[0] > 0:
@@ -540,27 +442,32 @@ def run_steps(nsteps, step0, dt, alpha, thick, pos, vel, rot, omg, radius, inv_m
                     vel[p, 1] = new_vel[p, 1]
                     omg[p] = new_omg[p]
         if gather:
-            gather_par(adj_ptr, adj_idx, cout, force, moment)
+            gather_par(contacts.adj_ptr, contacts.adj_idx, cout, force, moment)
         else:
             scatter_ser(ci, cj, cout, force, moment)
-        boundary_pass(dt, pos, vel, omg, radius, bpar, bc_p, bc_b, bc_fs, bc_fn, force, moment,
-                      breact, bfric)
+        boundary_pass(dt, pos, vel, omg, radius, bpar, boundaries.bc_p, boundaries.bc_b,
+                      boundaries.bc_fs, boundaries.bc_fn, force, moment, breact,
+                      boundaries.bfric)
         for b in range(nb):
             react_log[s, b, 0] = breact[b, 0]
             react_log[s, b, 1] = breact[b, 1]
         if parallel:
-            far, bad_p = integrate_par(dt, alpha, pos, vel, rot, omg, inv_mass, inv_inertia,
-                                       fixed, force, moment, pos0, half_skin2, damp_work,
-                                       fixed_work, radius, speed_frac, vel_prev, omg_prev,
-                                       last, vel_ref, omg_ref, ref_rate)
+            far, bad_p = integrate_par(dt, alpha, pos, vel, rot, omg, particles.inv_mass,
+                                       particles.inv_inertia, particles.fixed, force, moment,
+                                       particles.pos0, half_skin2, particles.damp_work,
+                                       particles.fixed_work, radius, speed_frac,
+                                       particles.vel_prev, particles.omg_prev, last,
+                                       particles.vel_ref, particles.omg_ref, ref_rate)
         else:
-            far, bad_p = integrate_ser(dt, alpha, pos, vel, rot, omg, inv_mass, inv_inertia,
-                                       fixed, force, moment, pos0, half_skin2, damp_work,
-                                       fixed_work, radius, speed_frac, vel_prev, omg_prev,
-                                       last, vel_ref, omg_ref, ref_rate)
+            far, bad_p = integrate_ser(dt, alpha, pos, vel, rot, omg, particles.inv_mass,
+                                       particles.inv_inertia, particles.fixed, force, moment,
+                                       particles.pos0, half_skin2, particles.damp_work,
+                                       particles.fixed_work, radius, speed_frac,
+                                       particles.vel_prev, particles.omg_prev, last,
+                                       particles.vel_ref, particles.omg_ref, ref_rate)
         if bad_p >= 0:
             return BAD_PARTICLE, s + 1, bad_p
-        move_boundaries(dt, bpar, breact, bwork, bdisp)
+        move_boundaries(dt, bpar, breact, boundaries.bwork, bdisp)
         bmax = 0.0
         for b in range(nb):
             bmax = max(bmax, bdisp[b])
@@ -655,27 +562,19 @@ def build_adjacency(n, ci, cj):
 
 
 @kernel
-def particle_stiffness(n, radius, ci, cj, cstate, kp, pb_end, sj_end, bc_p, bc_b, bpar):
-    """Per-particle translational and rotational stiffness sums (section 3 recommendation).
-
-    K_t = sum(k_n + kbar_n A + k_s + kbar_s A), K_r = sum(kbar_n I + (k_s + kbar_s A) R^2).
-    """
+def particle_stiffness(n, radius, ci, cj, k_normal, k_shear, k_rotation, bc_p, bc_b, bpar):
+    """Per-particle translational and rotational stiffness sums (section 3 recommendation),
+    from each contact's normal, shear and rotational stiffness (linear part plus its law's
+    share, in contact order): K_t = sum(k_n + k_s), K_r = sum(k_r + k_s R^2), plus the
+    boundary contacts."""
     kt = np.zeros(n)
     kr = np.zeros(n)
     for c in range(ci.shape[0]):
         i = ci[c]
         j = cj[c]
-        krot = 0.0
-        if pb_end <= c < sj_end:
-            knt = kp[c, K_KNA]
-            kst = kp[c, K_KSA]
-        else:
-            knt = kp[c, K_KN]
-            kst = kp[c, K_KS]
-            if c < pb_end and cstate[c] == BONDED:
-                knt += kp[c, K_KNA]
-                kst += kp[c, K_KSA]
-                krot = kp[c, K_KNI]
+        knt = k_normal[c]
+        kst = k_shear[c]
+        krot = k_rotation[c]
         kt[i] += knt + kst
         kt[j] += knt + kst
         kr[i] += krot + kst * radius[i] * radius[i]

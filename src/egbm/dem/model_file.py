@@ -23,7 +23,9 @@ MODEL_LINEAR = 0
 MODEL_PBOND = 1
 MODEL_SJOINT = 2
 
-# key -> (dtype, trailing shape, row group): row group "N" particles, "C" contacts, "M" minerals (5)
+# key -> (dtype, trailing shape): row group "N" particles, "C" contacts, "M" minerals (5). The
+# per-law contact keys (pb_*, sj_*, and those of any registered law) come from the law
+# registry, egbm.dem.laws.
 _PARTICLE_KEYS = {
     "particle_pos": (np.float64, (2,)),
     "particle_radius": (np.float64, ()),
@@ -31,31 +33,14 @@ _PARTICLE_KEYS = {
     "particle_mineral": (np.int8, ()),
     "particle_grain": (np.int32, ()),
 }
-_CONTACT_KEYS = {
+_CORE_CONTACT_KEYS = {
     "contact_i": (np.int32, ()),
     "contact_j": (np.int32, ()),
     "contact_model": (np.int8, ()),
     "contact_kn": (np.float64, ()),
     "contact_ks": (np.float64, ()),
     "contact_mu": (np.float64, ()),
-    "pb_kn": (np.float64, ()),
-    "pb_ks": (np.float64, ()),
-    "pb_radius": (np.float64, ()),
-    "pb_ten": (np.float64, ()),
-    "pb_coh": (np.float64, ()),
-    "pb_fa_deg": (np.float64, ()),
-    "pb_mcf": (np.float64, ()),
-    "sj_kn": (np.float64, ()),
-    "sj_ks": (np.float64, ()),
-    "sj_radius": (np.float64, ()),
-    "sj_ten": (np.float64, ()),
-    "sj_coh": (np.float64, ()),
-    "sj_fa_deg": (np.float64, ()),
-    "sj_mu": (np.float64, ()),
-    "sj_normal": (np.float64, (2,)),
     "dfn_weakened": (np.bool_, ()),
-    "pb_ten_intact": (np.float64, ()),
-    "pb_coh_intact": (np.float64, ()),
 }
 _MINERAL_KEYS = {
     "mineral_emod": (np.float64, ()),
@@ -64,14 +49,12 @@ _MINERAL_KEYS = {
 }
 _EXTRA_KEYS = {"dfn_traces": (np.float64, (4,)), "grain_edges": (np.float64, (4,))}
 
-#: contact keys a writer may leave out: filled with these values (or from another key)
-_CONTACT_DEFAULTS = {
-    "pb_kn": 0.0, "pb_ks": 0.0, "pb_radius": 0.0, "pb_ten": 0.0, "pb_coh": 0.0,
-    "pb_fa_deg": 0.0, "pb_mcf": 1.0, "sj_kn": 0.0, "sj_ks": 0.0, "sj_radius": 0.0,
-    "sj_ten": 0.0, "sj_coh": 0.0, "sj_fa_deg": 0.0, "sj_mu": 0.0, "dfn_weakened": False,
-}
-_REQUIRED_PB = ("pb_kn", "pb_ks", "pb_radius", "pb_ten", "pb_coh", "pb_fa_deg")
-_REQUIRED_SJ = ("sj_kn", "sj_ks", "sj_radius", "sj_ten", "sj_coh", "sj_fa_deg", "sj_mu", "sj_normal")
+
+def _law_keys() -> dict:
+    """Model key -> (law, Field) of every registered law's contact keys."""
+    from egbm.dem import laws
+
+    return {key: (law, spec) for law in laws.REGISTRY for key, spec in law.fields.items()}
 
 
 @dataclass
@@ -93,24 +76,7 @@ class Model:
     contact_kn: np.ndarray
     contact_ks: np.ndarray
     contact_mu: np.ndarray
-    pb_kn: np.ndarray
-    pb_ks: np.ndarray
-    pb_radius: np.ndarray
-    pb_ten: np.ndarray
-    pb_coh: np.ndarray
-    pb_fa_deg: np.ndarray
-    pb_mcf: np.ndarray
-    sj_kn: np.ndarray
-    sj_ks: np.ndarray
-    sj_radius: np.ndarray
-    sj_ten: np.ndarray
-    sj_coh: np.ndarray
-    sj_fa_deg: np.ndarray
-    sj_mu: np.ndarray
-    sj_normal: np.ndarray
     dfn_weakened: np.ndarray
-    pb_ten_intact: np.ndarray
-    pb_coh_intact: np.ndarray
     mineral_emod: np.ndarray
     mineral_kratio: np.ndarray
     mineral_mu: np.ndarray
@@ -119,6 +85,25 @@ class Model:
     thickness: float = 1.0
     meta: dict = field(default_factory=dict)
     source: str = "<memory>"
+    #: the contact laws' own keys (``pb_kn``, ``sj_normal``, ...), (C, ...) arrays; read them
+    #: as attributes (``model.pb_kn``) or with :meth:`contact_field`
+    law_fields: dict = field(default_factory=dict)
+
+    def __getattr__(self, name):
+        if name != "law_fields" and name in self.__dict__.get("law_fields", {}):
+            return self.__dict__["law_fields"][name]
+        raise AttributeError(f"{type(self).__name__} has no attribute or model key {name!r}")
+
+    def __setattr__(self, name, value):
+        law_fields = self.__dict__.get("law_fields")
+        if law_fields is not None and name in law_fields:
+            law_fields[name] = value
+        else:
+            object.__setattr__(self, name, value)
+
+    def contact_field(self, key: str) -> np.ndarray:
+        """The (C, ...) array of a contact key, core or law-owned."""
+        return self.law_fields[key] if key in self.law_fields else getattr(self, key)
 
     @property
     def n_particles(self) -> int:
@@ -130,13 +115,22 @@ class Model:
 
     def arrays(self) -> dict[str, np.ndarray]:
         """All array keys of the file format, as a dict."""
-        return {f.name: getattr(self, f.name) for f in fields(self)
-                if f.name not in ("thickness", "meta", "source")}
+        out = {f.name: getattr(self, f.name) for f in fields(self)
+               if f.name not in ("thickness", "meta", "source", "law_fields")}
+        out.update(self.law_fields)
+        return out
 
     def copy(self) -> Model:
-        kw = {k: v.copy() for k, v in self.arrays().items()}
-        return Model(**kw, thickness=self.thickness, meta=json.loads(json.dumps(self.meta)),
-                     source=self.source)
+        return _model_of(validate_arrays({k: v.copy() for k, v in self.arrays().items()}),
+                         thickness=self.thickness, meta=json.loads(json.dumps(self.meta)),
+                         source=self.source)
+
+
+def _model_of(arrays: dict, **kw) -> Model:
+    """A :class:`Model` from a complete dict of validated arrays."""
+    core = {f.name for f in fields(Model)}
+    return Model(**{k: v for k, v in arrays.items() if k in core},
+                 law_fields={k: v for k, v in arrays.items() if k not in core}, **kw)
 
 
 def _fail(where: str, msg: str) -> None:
@@ -193,22 +187,32 @@ def validate_arrays(arrays: dict, *, where: str = "<model>") -> dict:
     c = np.asarray(a["contact_i"]).shape[0] if np.asarray(a["contact_i"]).ndim else -1
     if c < 0:
         _fail(where, "`contact_i` must be a 1-D array")
+    from egbm.dem import laws as law_registry
+
     model = np.asarray(a["contact_model"])
-    has_pb = bool(np.any(model == MODEL_PBOND))
-    has_sj = bool(np.any(model == MODEL_SJOINT))
-    for key in _REQUIRED_PB if has_pb else ():
-        if key not in a:
-            _fail(where, f"missing key `{key}`, needed because some contact_model is 1")
-    for key in _REQUIRED_SJ if has_sj else ():
-        if key not in a:
-            _fail(where, f"missing key `{key}`, needed because some contact_model is 2")
-    for key, default in _CONTACT_DEFAULTS.items():
-        a.setdefault(key, np.full(c, default))
-    a.setdefault("sj_normal", np.zeros((c, 2)))
-    a.setdefault("pb_ten_intact", np.asarray(a["pb_ten"]))
-    a.setdefault("pb_coh_intact", np.asarray(a["pb_coh"]))
-    for key, (dt, tr) in _CONTACT_KEYS.items():
+    used = {int(code) for code in np.unique(model)} if model.size else set()
+    known = law_registry.codes()
+    unknown = sorted(used - set(known))
+    if unknown:
+        listing = ", ".join(f"{code} ({name})" for code, name in sorted(known.items()))
+        _fail(where, f"`contact_model` holds code(s) {unknown}; expected one of {listing}")
+    law_keys = _law_keys()
+    for key, (law, spec) in law_keys.items():
+        if spec.default is None and law.code in used and key not in a:
+            _fail(where, f"missing key `{key}`, needed because some contact_model is "
+                         f"{law.code} ({law.name})")
+    a.setdefault("dfn_weakened", np.zeros(c, bool))
+    for key, (_law, spec) in law_keys.items():
+        if key in a:
+            continue
+        if isinstance(spec.default, str):
+            a[key] = np.asarray(a[spec.default])
+        else:
+            a[key] = np.full((c,) + spec.shape, 0.0 if spec.default is None else spec.default)
+    for key, (dt, tr) in _CORE_CONTACT_KEYS.items():
         out[key] = _coerce(where, key, a[key], dt, tr, c)
+    for key, (_law, spec) in law_keys.items():
+        out[key] = _coerce(where, key, a[key], spec.dtype, spec.shape, c)
     for key, (dt, tr) in _MINERAL_KEYS.items():
         out[key] = _coerce(where, key, a[key], dt, tr, 5)
     for key, (dt, tr) in _EXTRA_KEYS.items():
@@ -233,46 +237,54 @@ def validate_arrays(arrays: dict, *, where: str = "<model>") -> dict:
         if np.unique(keys).size != c:
             _fail(where, "`contact_i`, `contact_j` hold a duplicate pair")
     m = out["contact_model"]
-    if np.any((m < 0) | (m > 2)):
-        _fail(where, "`contact_model` must be 0 (linear), 1 (parallel bond) or 2 (smooth joint)")
-    lin = m != MODEL_SJOINT
+    lin = np.zeros(c, bool)
+    for law in law_registry.REGISTRY:
+        lin |= (m == law.code) & law.linear_part
     _check_positive(where, "contact_kn", out["contact_kn"], lin)
     _check_positive(where, "contact_ks", out["contact_ks"], lin)
     if np.any(out["contact_mu"][lin] < 0) or not np.all(np.isfinite(out["contact_mu"][lin])):
         _fail(where, "`contact_mu` must be finite and >= 0")
-    pb, sj = m == MODEL_PBOND, m == MODEL_SJOINT
-    for key in ("pb_kn", "pb_ks", "pb_radius"):
-        _check_positive(where, key, out[key], pb)
-    for key in ("pb_ten", "pb_coh"):
-        _check_positive(where, key, out[key], pb, allow_inf=True)
-    for key in ("sj_kn", "sj_ks", "sj_radius"):
-        _check_positive(where, key, out[key], sj)
-    for key in ("sj_ten", "sj_coh"):
-        _check_positive(where, key, out[key], sj, allow_inf=True)
-    for key in ("pb_fa_deg", "sj_fa_deg"):
-        sel = out[key][pb if key.startswith("pb") else sj]
-        if np.any(~np.isfinite(sel) | (sel < 0) | (sel >= 90)):
-            _fail(where, f"`{key}` must lie in [0, 90) degrees")
-    if np.any(out["pb_mcf"][pb] < 0) or np.any(out["pb_mcf"][pb] > 1):
-        _fail(where, "`pb_mcf` must lie in [0, 1]")
-    if np.any(out["sj_mu"][sj] < 0):
-        _fail(where, "`sj_mu` must be >= 0")
-    if np.any(sj):
-        nrm = out["sj_normal"][sj]
-        bad = np.flatnonzero(np.abs(np.hypot(nrm[:, 0], nrm[:, 1]) - 1.0) > 1e-6)
-        if bad.size:
-            _fail(where, f"`sj_normal` must be unit vectors; contact {np.flatnonzero(sj)[bad[0]]} "
-                         f"is {nrm[bad[0]].tolist()}")
-        branch = pos[cj[sj]] - pos[ci[sj]]
-        bad = np.flatnonzero(np.einsum("ij,ij->i", branch, nrm) < 0)
-        if bad.size:
-            _fail(where, f"`sj_normal` must satisfy n.(x_j - x_i) > 0; contact "
-                         f"{np.flatnonzero(sj)[bad[0]]} does not")
+    for key, (law, spec) in law_keys.items():
+        _check_field(where, key, spec.check, out[key], m == law.code, pos, ci, cj)
     _check_positive(where, "mineral_emod", out["mineral_emod"][1:])
     _check_positive(where, "mineral_kratio", out["mineral_kratio"][1:])
     if np.any(out["mineral_mu"] < 0):
         _fail(where, "`mineral_mu` must be >= 0")
     return out
+
+
+def _check_field(where, key, check, arr, mask, pos, ci, cj) -> None:
+    """Apply a law field's value rule (:class:`egbm.dem.laws.Field` ``check``) to its rows."""
+    if check is None or not np.any(mask):
+        return
+    if check == "positive":
+        _check_positive(where, key, arr, mask)
+    elif check == "positive_or_inf":
+        _check_positive(where, key, arr, mask, allow_inf=True)
+    elif check == "angle":
+        sel = arr[mask]
+        if np.any(~np.isfinite(sel) | (sel < 0) | (sel >= 90)):
+            _fail(where, f"`{key}` must lie in [0, 90) degrees")
+    elif check == "fraction":
+        if np.any(arr[mask] < 0) or np.any(arr[mask] > 1):
+            _fail(where, f"`{key}` must lie in [0, 1]")
+    elif check == "nonnegative":
+        if np.any(arr[mask] < 0):
+            _fail(where, f"`{key}` must be >= 0")
+    elif check == "unit_normal":
+        nrm = arr[mask]
+        rows = np.flatnonzero(mask)
+        bad = np.flatnonzero(np.abs(np.hypot(nrm[:, 0], nrm[:, 1]) - 1.0) > 1e-6)
+        if bad.size:
+            _fail(where, f"`{key}` must be unit vectors; contact {rows[bad[0]]} is "
+                         f"{nrm[bad[0]].tolist()}")
+        branch = pos[cj[mask]] - pos[ci[mask]]
+        bad = np.flatnonzero(np.einsum("ij,ij->i", branch, nrm) < 0)
+        if bad.size:
+            _fail(where, f"`{key}` must satisfy n.(x_j - x_i) > 0; contact {rows[bad[0]]} "
+                         "does not")
+    else:
+        raise ValueError(f"unknown field check {check!r} of model key {key!r}")
 
 
 def _meta_of(where: str, value) -> dict:
@@ -298,12 +310,12 @@ def model_from_arrays(arrays: dict, *, where: str = "<model>") -> Model:
     meta = _meta_of(where, arrays.pop("meta_json", arrays.pop("meta", None)))
     arrays.pop("format", None)
     arrays.pop("format_version", None)
-    unknown = set(arrays) - set(_PARTICLE_KEYS) - set(_CONTACT_KEYS) - set(_MINERAL_KEYS) \
-        - set(_EXTRA_KEYS)
+    unknown = set(arrays) - set(_PARTICLE_KEYS) - set(_CORE_CONTACT_KEYS) - set(_law_keys()) \
+        - set(_MINERAL_KEYS) - set(_EXTRA_KEYS)
     if unknown:
         _fail(where, f"unknown keys {sorted(unknown)} (see docs/model-format.md)")
-    return Model(**validate_arrays(arrays, where=where), thickness=thickness, meta=meta,
-                 source=where)
+    return _model_of(validate_arrays(arrays, where=where), thickness=thickness, meta=meta,
+                     source=where)
 
 
 def save_model(path: str | os.PathLike, **arrays) -> Path:

@@ -17,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 
-from egbm.dem.engine import H_FNL, H_PFN, H_SFN
 from egbm.io import atomic_path
 
 SNAPSHOT_FILE = "snapshots.npz"
@@ -50,9 +49,8 @@ class SnapshotRecorder:
     def on_record(self, sim, history) -> None:
         if (len(history) - 1) % self.every:
             return
-        h = sim.chist_p
         fn = np.empty(sim.n_persistent, np.float32)
-        fn[sim.p_order] = h[H_FNL] + h[H_PFN] + h[H_SFN]
+        fn[sim.p_order] = sim.contact_normal_force_p()
         self.frames.append({
             "step": sim.step, "time_s": sim.time,
             "pos_m": sim.pos.astype(np.float32), "vel_m_s": sim.vel.astype(np.float32),

@@ -43,14 +43,8 @@ from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import splu
 
 from egbm.dem import kernels as K
-from egbm.dem.laws import (
-    BONDED,
-    linear_stiffness,
-    pbond_break_factor,
-    pbond_stiffness,
-    sjoint_break_factor,
-    sjoint_stiffness,
-)
+from egbm.dem.laws import BONDED, linear_stiffness
+from egbm.dem.laws.base import frame_rows
 
 logger = logging.getLogger(__name__)
 
@@ -80,6 +74,8 @@ class StaticSolveError(RuntimeError):
 
 # row kinds of the assembled law rows
 ROW_BOND, ROW_UNILATERAL_N, ROW_UNILATERAL_S = 0, 1, 2
+# ``geo["law"]`` of rows that are not a law's own: a contact's linear part, a boundary contact
+LINEAR_PART, BOUNDARY = -1, -2
 
 
 @dataclass
@@ -112,19 +108,13 @@ def _terms(rows: _Rows, active: np.ndarray, slip: np.ndarray):
     return coef, partner
 
 
-def _frame_rows(ni, nj, n, t, m, ai, aj):
-    """Closing and sliding coefficient rows (C, 6) for law-frame normal m."""
-    p = np.column_stack([-m[:, 1], m[:, 0]])
-    tm = np.einsum("ij,ij->i", t, m)
-    tp = np.einsum("ij,ij->i", t, p)
-    bn = np.column_stack([m[:, 0], m[:, 1], tm * ai, -m[:, 0], -m[:, 1], -tm * aj])
-    bs = np.column_stack([-p[:, 0], -p[:, 1], -tp * ai, p[:, 0], p[:, 1], tp * aj])
-    return bn, bs
-
-
 def _assemble_rows(sim) -> tuple[_Rows, dict]:
-    """Every law's rows at the simulation's current (start) geometry, internal order."""
-    n = sim.n
+    """Every law's rows at the simulation's current (start) geometry, internal order.
+
+    ``geo``: per row the kernel ``contact``, the ``law`` (registry index of the simulation's
+    laws; LINEAR_PART for the unilateral linear part of a contact, BOUNDARY for a boundary
+    contact) and the ``role`` (index among the law's rows, or 0 normal / 1 shear), plus the
+    laws' ``history`` column and ``sign`` per row."""
     pos, rad = sim._pos, sim._radius
     ci, cj = sim._ci.astype(np.int64), sim._cj.astype(np.int64)
     nc = ci.size
@@ -136,41 +126,42 @@ def _assemble_rows(sim) -> tuple[_Rows, dict]:
     ai = rad[ci] + 0.5 * gap
     aj = ai - dist
     kp = sim.kp
-    pb = np.zeros(nc, bool)
-    pb[:sim.pb_end] = True
-    sj = np.zeros(nc, bool)
-    sj[sim.pb_end:sim.sj_end] = True
     bonded = sim.cstate == BONDED
-    bn, bs = _frame_rows(ci, cj, nrm, tan, nrm, ai, aj)
-    parts = []  # (node_i, node_j, b, k, g, kind, contact, role)
+    parts = []  # (node_i, node_j, b, k, g, kind, contact, law, role, history, sign)
 
-    def add(sel, b, k, g, kind, role, ni=ci, nj=cj):
+    def add(sel, b, k, g, kind, law, role, history, sign, base=0, ni=ci, nj=cj):
         if np.any(sel):
-            parts.append((ni[sel], nj[sel], b[sel], k[sel], g[sel], np.full(sel.sum(), kind),
-                          np.flatnonzero(sel), np.full(sel.sum(), role)))
+            m = int(sel.sum())
+            parts.append((ni[sel], nj[sel], b[sel], k[sel], g[sel], np.full(m, kind),
+                          base + np.flatnonzero(sel), np.full(m, law), np.full(m, role),
+                          np.full(m, history), np.full(m, sign)))
 
-    zero = np.zeros(nc)
-    # parallel bonds: normal, shear and bending of the bond (bilateral while intact)
-    kbn, kbs, kbr = pbond_stiffness(kp[:, K.K_KNA], kp[:, K.K_KSA], kp[:, K.K_KNI])
-    bt = np.zeros((nc, 6))
-    bt[:, 2], bt[:, 5] = -1.0, 1.0
-    ipb = pb & bonded
-    add(ipb, bn, kbn, zero, ROW_BOND, 0)
-    add(ipb, bs, kbs, zero, ROW_BOND, 1)
-    add(ipb, bt, kbr, zero, ROW_BOND, 2)
-    # smooth joints along their own normal (bilateral while bonded)
-    sjn = kp[:, [K.K_SNX, K.K_SNY]]
-    jbn, jbs = _frame_rows(ci, cj, nrm, tan, np.where(sj[:, None], sjn, nrm), ai, aj)
-    kjn, kjs = sjoint_stiffness(kp[:, K.K_KNA], kp[:, K.K_KSA])
-    isj = sj & bonded
-    add(isj, jbn, kjn, zero, ROW_BOND, 3)
-    add(isj, jbs, kjs, zero, ROW_BOND, 4)
+    ptr = sim.law_ptr
+    linear_part = np.zeros(nc, bool)
+    for index, law in enumerate(sim.laws):
+        lo, hi = int(ptr[index]), int(ptr[index + 1])
+        linear_part[lo:hi] = law.linear_part
+        if law.static_rows is None or hi == lo:
+            continue
+        # the intact bond or joint (bilateral), from the law's own stiffness
+        geometry = {"normal": nrm[lo:hi], "tangent": tan[lo:hi], "arm_i": ai[lo:hi],
+                    "arm_j": aj[lo:hi]}
+        for role, law_rows in enumerate(law.static_rows(geometry, kp[lo:hi], bonded[lo:hi])):
+            sel = np.zeros(nc, bool)
+            sel[lo:hi] = law_rows.sel
+            b = np.zeros((nc, 6))
+            b[lo:hi] = law_rows.b
+            k = np.zeros(nc)
+            k[lo:hi] = law_rows.k
+            add(sel, b, k, np.zeros(nc), ROW_BOND, index, role, law_rows.history,
+                law_rows.sign)
     # the linear part of bonds and every linear contact: unilateral, sticking
-    lin = ~sj
+    bn, bs = frame_rows(tan, nrm, ai, aj)
     kln, kls = linear_stiffness(kp[:, K.K_KN], kp[:, K.K_KS], kp[:, K.K_MU])
-    lin_n = lin & (kln > 0)
-    add(lin_n, bn, kln, -gap, ROW_UNILATERAL_N, 5)
-    add(lin_n & (kls > 0), bs, kls, zero, ROW_UNILATERAL_S, 6)
+    lin_n = linear_part & (kln > 0)
+    add(lin_n, bn, kln, -gap, ROW_UNILATERAL_N, LINEAR_PART, 0, K.KH_FNL, 1.0)
+    add(lin_n & (kls > 0), bs, kls, np.zeros(nc), ROW_UNILATERAL_S, LINEAR_PART, 1, K.KH_FS,
+        -1.0)
     # boundary contacts: node i is the boundary (N + b), node j the particle
     nbc = sim.bc_p.size
     if nbc:
@@ -187,23 +178,17 @@ def _assemble_rows(sim) -> tuple[_Rows, dict]:
                         dd - rad[bp] - bpar[:, K.BP_A])
         btan = np.column_stack([-bnorm[:, 1], bnorm[:, 0]])
         arm = -(rad[bp] + 0.5 * bgap)
-        bbn, bbs = _frame_rows(None, None, bnorm, btan, bnorm, np.zeros(nbc), arm)
+        bbn, bbs = frame_rows(btan, bnorm, np.zeros(nbc), arm)
         kbn_, kbs_ = linear_stiffness(bpar[:, K.BP_KN], bpar[:, K.BP_KS], bpar[:, K.BP_MU])
-        nodes_b = n + bb
-        sel = np.ones(nbc, bool)
-        base = nc
-        for sel_, b_, k_, g_, kind, role in ((sel, bbn, kbn_, -bgap, ROW_UNILATERAL_N, 7),
-                                             (kbs_ > 0, bbs, kbs_, np.zeros(nbc),
-                                              ROW_UNILATERAL_S, 8)):
-            if np.any(sel_):
-                parts.append((nodes_b[sel_], bp[sel_], b_[sel_], k_[sel_], g_[sel_],
-                              np.full(sel_.sum(), kind), base + np.flatnonzero(sel_),
-                              np.full(sel_.sum(), role)))
-    cat = [np.concatenate([p[k] for p in parts]) if parts else np.zeros(0) for k in range(8)]
+        nodes_b = sim.n + bb
+        add(np.ones(nbc, bool), bbn, kbn_, -bgap, ROW_UNILATERAL_N, BOUNDARY, 0, -1, 1.0,
+            base=nc, ni=nodes_b, nj=bp)
+        add(kbs_ > 0, bbs, kbs_, np.zeros(nbc), ROW_UNILATERAL_S, BOUNDARY, 1, -1, -1.0,
+            base=nc, ni=nodes_b, nj=bp)
+    cat = [np.concatenate([p[k] for p in parts]) if parts else np.zeros(0) for k in range(11)]
     rows = _Rows(cat[0].astype(np.int64), cat[1].astype(np.int64), cat[2].reshape(-1, 6),
                  cat[3].astype(float), cat[4].astype(float), cat[5].astype(np.int8))
     contact = cat[6].astype(np.int64)
-    role = cat[7].astype(np.int8)
     # a shear row follows its own contact's normal row
     owner = np.full(rows.k.size, -1, np.int64)
     normal_rows = np.flatnonzero(rows.kind == ROW_UNILATERAL_N)
@@ -222,7 +207,8 @@ def _assemble_rows(sim) -> tuple[_Rows, dict]:
     on_b = srow & (contact >= nc)
     if np.any(on_b):
         rows.mu[on_b] = sim.bpar[sim.bc_b[contact[on_b] - nc], K.BP_MU]
-    geo = {"contact": contact, "role": role, "n_contacts": nc}
+    geo = {"contact": contact, "law": cat[7].astype(np.int64), "role": cat[8].astype(np.int64),
+           "history": cat[9].astype(np.int64), "sign": cat[10].astype(float), "n_contacts": nc}
     return rows, geo
 
 
@@ -332,35 +318,29 @@ class StaticSolution:
         e_u = _row_strain(rows, self.unit, False)
         e_o = (_row_strain(rows, self.offset, True) if corrected is None
                else corrected.e - corrected.d * e_u)
-        nc = geo["n_contacts"]
-        f_u = np.zeros((nc, 5))  # pbond fn, fs, M; sjoint fn, fs
-        f_o = np.zeros((nc, 5))
-        sign = np.array([1.0, -1.0, -1.0, 1.0, -1.0])
-        bond = rows.kind == ROW_BOND
-        for role in range(5):
-            sel = bond & (geo["role"] == role)
-            c = geo["contact"][sel]
-            f_u[c, role] = sign[role] * rows.k[sel] * e_u[sel]
-            f_o[c, role] = sign[role] * rows.k[sel] * e_o[sel]
-        kp = sim.kp
         best = {"d_m": math.inf, "contact": -1, "law": None, "mode": 0}
         bonded = sim.cstate == BONDED
-        for law, lo, hi in (("pbond", 0, sim.pb_end), ("sjoint", sim.pb_end, sim.sj_end)):
+        ptr = sim.law_ptr
+        for index, law in enumerate(sim.laws):
+            if law.break_factor is None:
+                continue
+            lo, hi = int(ptr[index]), int(ptr[index + 1])
             idx = np.arange(lo, hi)[bonded[lo:hi]]
             if idx.size == 0:
                 continue
-            if law == "pbond":
-                d, mode = pbond_break_factor(
-                    f_u[idx, 0], f_u[idx, 1], f_u[idx, 2], f_o[idx, 0], f_o[idx, 1],
-                    f_o[idx, 2], kp[idx, K.K_TENA], kp[idx, K.K_COHA], kp[idx, K.K_TAN],
-                    kp[idx, K.K_CM])
-            else:
-                d, mode = sjoint_break_factor(f_u[idx, 3], f_u[idx, 4], f_o[idx, 3],
-                                              f_o[idx, 4], kp[idx, K.K_TENA],
-                                              kp[idx, K.K_COHA], kp[idx, K.K_TAN])
+            mine = geo["law"] == index
+            nrole = int(geo["role"][mine].max()) + 1 if mine.any() else 0
+            f_u = np.zeros((hi - lo, nrole))
+            f_o = np.zeros((hi - lo, nrole))
+            c = geo["contact"][mine] - lo
+            r = geo["role"][mine]
+            force = geo["sign"][mine] * rows.k[mine]
+            f_u[c, r] = force * e_u[mine]
+            f_o[c, r] = force * e_o[mine]
+            d, mode = law.break_factor(f_u[idx - lo], f_o[idx - lo], sim.kp[idx])
             k = int(np.argmin(d))
             if d[k] < best["d_m"]:
-                best = {"d_m": float(d[k]), "contact": int(idx[k]), "law": law,
+                best = {"d_m": float(d[k]), "contact": int(idx[k]), "law": law.name,
                         "mode": int(mode[k])}
         best["load_N"] = self.load(best["d_m"]) if math.isfinite(best["d_m"]) else math.inf
         return best
@@ -617,11 +597,8 @@ def _mechanism_message(sim, kff, free, x, why) -> str:
 def unbalanced_force_ratio(sim) -> dict:
     """Largest unbalanced force on a free particle at the current state, relative to the mean
     bond/joint force (evaluated with the time loop's own laws, zero increment, on copies)."""
-    kh = sim.kh.copy()
     cout = np.zeros((sim._ci.size, K.N_COUT))
-    K.contact_pass(sim.step, 0.0, sim.thickness, sim._pos, sim._vel, sim._omg, sim._radius,
-                   sim._ci, sim._cj, sim.cstate.copy(), sim.kp, kh, sim.brk_step.copy(),
-                   sim.brk.copy(), sim.pb_end, sim.sj_end, sim.overlap_limit, cout, _prange(sim))
+    sim.contact_pass(_copied_contacts(sim, sim.kh), cout, _prange(sim))
     force = np.zeros((sim.n, 2))
     moment = np.zeros(sim.n)
     K.scatter_ser(sim._ci, sim._cj, cout, force, moment)
@@ -630,7 +607,7 @@ def unbalanced_force_ratio(sim) -> dict:
                     np.zeros((len(sim.boundaries), 2)), np.zeros(len(sim.boundaries)))
     free = ~sim._fixed
     fmag = np.hypot(force[free, 0], force[free, 1])
-    bonded = np.flatnonzero(sim.cstate[:sim.sj_end] == BONDED)
+    bonded = np.flatnonzero(sim.cstate == BONDED)
     fb = np.hypot(cout[bonded, K.O_FX], cout[bonded, K.O_FY])
     mean_bond = float(fb.mean()) if fb.size else 0.0
     worst = float(fmag.max()) if fmag.size else 0.0
@@ -642,25 +619,33 @@ def _histories(sim, sol, e, force):
     """Law histories (kernel ``kh`` rows, boundary fn and fs) of row strains and forces."""
     geo = sol.geo
     nc = geo["n_contacts"]
-    contact, role = geo["contact"], geo["role"]
-    kh = np.zeros((nc, K.N_KH))
+    contact, role, law = geo["contact"], geo["role"], geo["law"]
+    kh = np.zeros((nc, sim.kh_p.shape[1]))
     kh[:sim.n_persistent] = sim.kh_p
     kh[sim.n_persistent:] = sim.d_kh
-    col = {0: K.KH_PFN, 1: K.KH_PFS, 2: K.KH_PM, 3: K.KH_SFN, 4: K.KH_SFS, 5: K.KH_FNL,
-           6: K.KH_FS}
-    sign = {0: 1.0, 1: -1.0, 2: -1.0, 3: 1.0, 4: -1.0, 5: 1.0, 6: -1.0}
-    for r, c in col.items():
-        sel = (role == r) & (contact < nc)
-        kh[contact[sel], c] = sign[r] * force[sel]
-        if r == 3:  # the joint's normal overlap u_n
-            kh[contact[sel], K.KH_SUN] = e[sel]
+    on_contact = (law != BOUNDARY) & (geo["history"] >= 0)
+    kh[contact[on_contact], geo["history"][on_contact]] = (geo["sign"][on_contact]
+                                                           * force[on_contact])
+    for index, contact_law in enumerate(sim.laws):
+        if contact_law.static_history is None:
+            continue
+        for r in np.unique(role[law == index]):
+            sel = (law == index) & (role == r)
+            contact_law.static_history(kh, contact[sel], int(r), e[sel])
     nbc = sim.bc_p.size
     bc_fn = np.zeros(nbc)
     bc_fs = np.zeros(nbc)
-    for r, arr, s in ((7, bc_fn, 1.0), (8, bc_fs, -1.0)):
-        sel = role == r
-        arr[contact[sel] - nc] = s * force[sel]
+    for r, arr in ((0, bc_fn), (1, bc_fs)):
+        sel = (law == BOUNDARY) & (role == r)
+        arr[contact[sel] - nc] = geo["sign"][sel] * force[sel]
     return kh, bc_fn, bc_fs
+
+
+def _copied_contacts(sim, kh):
+    """The kernels' contact table with copies of what a contact pass writes."""
+    return sim._contact_table(cstate=sim.cstate.copy(), kh=kh.copy(),
+                              brk_step=sim.brk_step.copy(), brk=sim.brk.copy(),
+                              cout=np.zeros((sim._ci.size, K.N_COUT)))
 
 
 def _prange(sim) -> bool:
@@ -680,10 +665,7 @@ def _law_forces(sim, q, kh, bc_fn, bc_fs):
     bpar[:, K.BP_X] += q[n:, 0]
     bpar[:, K.BP_Y] += q[n:, 1]
     cout = np.zeros((sim._ci.size, K.N_COUT))
-    K.contact_pass(sim.step, 0.0, sim.thickness, pos, sim._vel, sim._omg, sim._radius,
-                   sim._ci, sim._cj, sim.cstate.copy(), sim.kp, kh.copy(),
-                   sim.brk_step.copy(), sim.brk.copy(), sim.pb_end, sim.sj_end,
-                   sim.overlap_limit, cout, _prange(sim))
+    sim.contact_pass(_copied_contacts(sim, kh), cout, _prange(sim), pos=pos)
     force = np.zeros((n, 2))
     moment = np.zeros(n)
     K.scatter_ser(sim._ci, sim._cj, cout, force, moment)
