@@ -13,6 +13,7 @@ from egbm.experiments.fidelity import (
     cheapest_within,
     expand_grid,
     grading_flags,
+    grading_for,
     packing_tag,
     pareto_front,
     run_id,
@@ -199,9 +200,9 @@ def test_graded_packing_tags_and_flags():
     assert packing_tag(0.09e-3, 2.0) == "r0.09-g2"
     assert grading_flags(1.0) == ["--grading-fine-half-width-mm", "0", "--grading-transition-mm",
                                   "0", "--grading-coarse-factor", "1"]
-    flags = grading_flags(2.0, {"fine_half_width": 5e-3, "transition": 3e-3})
-    assert flags == ["--grading-fine-half-width-mm", "5", "--grading-transition-mm", "3",
-                     "--grading-coarse-factor", "2"]
+    assert grading_for(1.0) is None  # uniform, whatever the config's particles.grading
+    graded = grading_for(2.0, {"fine_half_width": 5e-3, "transition": 3e-3})
+    assert (graded.fine_half_width, graded.transition, graded.coarse_factor) == (5e-3, 3e-3, 2.0)
     grid = expand_grid(BASE, [Knob("coarse_factor", (2.0,), 1.0)])
     assert [r["settings"]["coarse_factor"] for r in grid] == [2.0, 1.0]
     assert grid[0]["run_id"] != grid[1]["run_id"]

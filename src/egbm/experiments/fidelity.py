@@ -374,14 +374,6 @@ class SpecimenSpec:
             raise ValueError(f"fidelity: specimen {self.specimen} ({self.kind}) needs {missing}")
 
 
-def _egbm(argv: list[str]) -> None:
-    from egbm.cli import main
-
-    rc = main([str(a) for a in argv])
-    if rc:
-        raise RuntimeError(f"egbm {' '.join(map(str, argv))} exited with {rc}")
-
-
 def packing_tag(r_min: float, coarse_factor: float = 1.0) -> str:
     """File tag of a study packing: ``r<R_min mm>`` and ``-g<factor>`` when graded."""
     tag = f"r{r_min * 1e3:g}"
@@ -389,8 +381,9 @@ def packing_tag(r_min: float, coarse_factor: float = 1.0) -> str:
 
 
 def grading_flags(coarse_factor: float, zone: Mapping | None = None) -> list[str]:
-    """``egbm build packing`` flags of a packing graded by ``coarse_factor``; factor 1 gives
-    the explicit uniform flags, so that a config with ``particles.grading`` cannot grade it."""
+    """``egbm build packing`` flags of a packing graded by ``coarse_factor`` (for the
+    workflow's rules); factor 1 gives the explicit uniform flags, so that a config with
+    ``particles.grading`` cannot grade it."""
     zone = dict(GRADING_ZONE if zone is None else zone)
     if coarse_factor == 1.0:
         zone = {"fine_half_width": 0.0, "transition": 0.0}
@@ -399,40 +392,54 @@ def grading_flags(coarse_factor: float, zone: Mapping | None = None) -> list[str
             "--grading-coarse-factor", f"{coarse_factor:g}"]
 
 
+def grading_for(coarse_factor: float, zone: Mapping | None = None):
+    """The :class:`egbm.specimen.Grading` of a packing graded by ``coarse_factor`` over
+    ``zone`` (default :data:`GRADING_ZONE`); None (uniform) for factor 1, so that a config with
+    ``particles.grading`` cannot grade it."""
+    from egbm.specimen.configured import grading_from_mapping
+
+    zone = dict(GRADING_ZONE if zone is None else zone)
+    # through mm as printed, as the packing's command line reads them
+    return grading_from_mapping({"fine_half_width_mm": float(f"{zone['fine_half_width'] * 1e3:g}"),
+                                 "transition_mm": float(f"{zone['transition'] * 1e3:g}"),
+                                 "coarse_factor": coarse_factor}, source="fidelity grading")
+
+
 def build_packing(r_min: float, out: str | Path, *, config: str, seed: int | None = None,
                   coarse_factor: float = 1.0, zone: Mapping | None = None) -> Path:
-    """``egbm build packing`` at ``r_min`` [m] into ``out`` (skipped when it exists), graded
-    with ``coarse_factor`` over ``zone`` (default :data:`GRADING_ZONE`) when it is not 1."""
+    """The study packing at ``r_min`` [m] into ``out`` (skipped when it exists), graded with
+    ``coarse_factor`` over ``zone`` (default :data:`GRADING_ZONE`) when it is not 1."""
+    from egbm.config import load_config
+    from egbm.specimen.configured import packing_from_config
+
     out = Path(out)
     if not out.exists():
-        argv = ["build", "packing", "--config", config, "--r-min-mm", f"{r_min * 1e3:g}",
-                "--out", out, *grading_flags(coarse_factor, zone)]
-        if seed is not None:
-            argv += ["--seed", seed]
-        _egbm(argv)
+        # r_min passes through mm as the command line did, so that the same r_min gives the
+        # same packing whichever way it is built
+        packing_from_config(out, load_config(config), where=str(config),
+                            r_min=float(f"{r_min * 1e3:g}") * 1e-3, seed=seed,
+                            grading=grading_for(coarse_factor, zone))
     return out
 
 
 def build_model(spec: SpecimenSpec, packing: str | Path, out: str | Path) -> Path:
-    """``egbm build egbm`` / ``egbm build vgbm`` of ``spec`` on ``packing`` into ``out``
-    (skipped when it exists)."""
+    """The EGBM or VGBM of ``spec`` on ``packing`` into ``out`` (skipped when it exists)."""
+    from egbm.config import load_config
+    from egbm.specimen.configured import dfn_from_config, egbm_from_config, vgbm_from_config
+
     out = Path(out)
     if out.exists():
         return out
-    argv = ["build", "egbm" if spec.kind == "image" else "vgbm", "--packing", packing,
-            "--config", spec.config, "--specimen", spec.specimen, "--out", out]
-    if spec.stats:
-        argv += ["--stats", spec.stats]
-    else:
-        argv += ["--no-dfn"]
-    if spec.seed is not None:
-        argv += ["--seed", spec.seed]
+    cfg = load_config(spec.config)
+    common = dict(packing=packing, stats=spec.stats, specimen=spec.specimen, seed=spec.seed,
+                  dfn=dfn_from_config(cfg, enabled=bool(spec.stats)), where=str(spec.config))
     if spec.kind == "image":
-        argv += ["--grains", spec.grains, "--boundaries", spec.boundaries, "--centre-mm",
-                 *spec.centre_mm, "--rotation-deg", spec.rotation_deg]
+        egbm_from_config(out, cfg, grains=spec.grains, boundaries=spec.boundaries,
+                         centre=(spec.centre_mm[0] * 1e-3, spec.centre_mm[1] * 1e-3),
+                         rotation_deg=spec.rotation_deg, **common)
     else:
-        argv += ["--composition", spec.composition, "--grain-sizes", spec.grain_sizes]
-    _egbm(argv)
+        vgbm_from_config(out, cfg, composition=spec.composition, grain_sizes=spec.grain_sizes,
+                         **common)
     return out
 
 

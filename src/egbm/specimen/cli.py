@@ -6,10 +6,6 @@ converted to SI before the package functions are called.
 
 from __future__ import annotations
 
-from pathlib import Path
-
-from egbm.io import read_json
-
 
 def register(sub) -> None:
     p = sub.add_parser("build", help="specimen generation: packing, EGBM, VGBM, variants, figures")
@@ -106,32 +102,24 @@ def _config(path):
 
 
 def _packing(args) -> int:
-    from egbm.specimen import make_packing
+    from egbm.specimen.configured import packing_from_config
 
     cfg = _config(args.config) if args.config else {}
-    scb, parts = cfg.get("scb", {}), cfg.get("particles", {})
 
-    def pick(flag, section, key, what):
-        value = flag if flag is not None else section.get(key)
-        if value is None:
-            raise ValueError(f"build packing: {what} not given (flag or config key)")
-        return float(value)
+    def mm(value):
+        return None if value is None else value * 1e-3
 
-    r_min = pick(args.r_min_mm, parts, "r_min_mm", "--r-min-mm / particles.r_min_mm") * 1e-3
-    ratio = pick(args.size_ratio, parts, "size_ratio", "--size-ratio / particles.size_ratio")
-    diameter = pick(args.diameter_mm, scb, "diameter_mm", "--diameter-mm / scb.diameter_mm") * 1e-3
-    notch = pick(args.notch_length_mm, scb, "notch_length_mm", "--notch-length-mm / scb.notch_length_mm") * 1e-3
-    width = args.notch_width_mm if args.notch_width_mm is not None else scb.get("notch_width_mm")
-    width = float(width) * 1e-3 if width is not None else 2 * (r_min + r_min * ratio)  # two mean diameters
-    seed = args.seed if args.seed is not None else cfg.get("seeds", {}).get("packing", 0)
-    grading = _grading(args, parts, where=args.config)
-    pk = make_packing(args.out, r_min=r_min, r_max=r_min * ratio, radius=diameter / 2, notch_length=notch,
-                      notch_width=width, seed=int(seed), porosity=args.porosity,
-                      isotropic_stress=args.isotropic_stress_mpa * 1e6,
-                      thickness=float(scb.get("thickness_m", 1.0)), grading=grading)
+    pk = packing_from_config(args.out, cfg, where=str(args.config), r_min=mm(args.r_min_mm),
+                             size_ratio=args.size_ratio, diameter=mm(args.diameter_mm),
+                             notch_length=mm(args.notch_length_mm),
+                             notch_width=mm(args.notch_width_mm), seed=args.seed,
+                             grading=_grading(args, cfg.get("particles", {}),
+                                              where=str(args.config)),
+                             porosity=args.porosity,
+                             isotropic_stress=args.isotropic_stress_mpa * 1e6)
     m = pk.meta
     graded = ""
-    if grading is not None:
+    if m.get("grading_diagnostics"):
         zones = m["grading_diagnostics"]
         graded = (f", graded (fine {zones['fine_zone']['n_particles']}, coarse "
                   f"{zones['coarse_zone']['n_particles']} particles)")
@@ -141,69 +129,44 @@ def _packing(args) -> int:
     return 0
 
 
-_GRADING_KEYS = (("fine_half_width_mm", "grading_fine_half_width_mm", 1e-3),
-                 ("transition_mm", "grading_transition_mm", 1e-3),
-                 ("coarse_factor", "grading_coarse_factor", 1.0))
+_GRADING_FLAGS = (("fine_half_width_mm", "grading_fine_half_width_mm"),
+                  ("transition_mm", "grading_transition_mm"),
+                  ("coarse_factor", "grading_coarse_factor"))
 
 
 def _grading(args, parts, *, where):
-    """The packing grading from the three --grading-* flags, else config particles.grading, else None
-    (also for coarse factor 1: uniform)."""
-    from egbm.specimen.genesis import Grading
+    """The packing grading from the three --grading-* flags, else config particles.grading,
+    else None (also for coarse factor 1: uniform)."""
+    from egbm.specimen.configured import grading_from_mapping
 
-    flags = {key: getattr(args, attr) for key, attr, _ in _GRADING_KEYS}
+    flags = _grading_flags(args, None)
+    if flags is not None or any(getattr(args, attr) is not None for _, attr in _GRADING_FLAGS):
+        return flags
+    return grading_from_mapping(parts.get("grading"), source=f"{where}: particles.grading")
+
+
+def _grading_flags(args, unset):
+    """The packing grading of the three --grading-* flags (a Grading, or None for coarse
+    factor 1: uniform), or ``unset`` when none is given (config particles.grading applies)."""
+    from egbm.specimen.configured import grading_from_mapping
+
+    flags = {key: getattr(args, attr) for key, attr in _GRADING_FLAGS}
     given = [key for key, value in flags.items() if value is not None]
-    if given:
-        if len(given) < len(flags):
-            missing = [f"--{attr.replace('_', '-')}" for key, attr, _ in _GRADING_KEYS if flags[key] is None]
-            raise ValueError(f"build packing: the --grading-* flags go together; missing {', '.join(missing)}")
-        values, source = flags, "--grading-* flags"
-    else:
-        section = parts.get("grading")
-        if section is None:
-            return None
-        source = f"{where}: particles.grading"
-        if not isinstance(section, dict):
-            raise ValueError(f"{source}: expected a mapping with keys "
-                             f"{', '.join(k for k, _, _ in _GRADING_KEYS)}, got {section!r}")
-        missing = [key for key, _, _ in _GRADING_KEYS if section.get(key) is None]
-        unknown = sorted(set(section) - {key for key, _, _ in _GRADING_KEYS})
-        if missing or unknown:
-            raise ValueError(f"{source}: missing keys {missing}, unknown keys {unknown}; expected "
-                             f"{', '.join(k for k, _, _ in _GRADING_KEYS)}")
-        values = section
-    try:
-        si = {key: float(values[key]) * factor for key, _, factor in _GRADING_KEYS}
-        if si["coarse_factor"] == 1.0:  # factor 1 is the uniform packing, whatever the widths
-            return None
-        return Grading(fine_half_width=si["fine_half_width_mm"], transition=si["transition_mm"],
-                       coarse_factor=si["coarse_factor"])
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{source}: {exc}") from None
+    if not given:
+        return unset
+    if len(given) < len(flags):
+        missing = [f"--{attr.replace('_', '-')}" for key, attr in _GRADING_FLAGS
+                   if flags[key] is None]
+        raise ValueError(f"build packing: the --grading-* flags go together; missing "
+                         f"{', '.join(missing)}")
+    return grading_from_mapping(flags, source="--grading-* flags")
 
 
-def _dfn_settings(args, cfg):
-    d = cfg.get("dfn", {})
-    minerals = args.dfn_minerals.split(",") if args.dfn_minerals else d.get("minerals", ["quartz"])
-    return {"enabled": (not args.no_dfn) and bool(d.get("enabled", True)),
-            "alpha_m": float(args.alpha_m if args.alpha_m is not None else d.get("weakening_factor", 0.8)),
-            "minerals": [m.strip() for m in minerals]}
+def _dfn(args, cfg):
+    from egbm.specimen.configured import dfn_from_config
 
-
-
-
-def _common(args):
-    from egbm.specimen.params import params_for_config
-
-    cfg = _config(args.config)
-    # microparameters.parameter_set names Table A1 (the config's block) or a calibrated set.
-    params = params_for_config(cfg, where=str(args.config))
-    dfn = _dfn_settings(args, cfg)
-    stats = read_json(args.stats, "thin-section stats") if args.stats else None
-    if dfn["enabled"] and stats is None:
-        raise ValueError("build: --stats is required unless --no-dfn")
-    span = float(cfg["scb"]["span_mm"]) * 1e-3 if "scb" in cfg else None
-    return cfg, params, dfn, stats, span
+    return dfn_from_config(cfg, enabled=not args.no_dfn, alpha_m=args.alpha_m,
+                           minerals=args.dfn_minerals.split(",") if args.dfn_minerals else None)
 
 
 def _finish(args, meta) -> int:
@@ -223,44 +186,27 @@ def _finish(args, meta) -> int:
 
 
 def _egbm(args) -> int:
-    from egbm.specimen import build_egbm
+    from egbm.specimen.configured import egbm_from_config
 
-    cfg, params, dfn, stats, span = _common(args)
-    seed = args.seed if args.seed is not None else cfg["seeds"]["dfn"]
-    meta = build_egbm(args.out, packing=args.packing, grains_npz=args.grains, boundaries=args.boundaries,
-                      centre_m=(args.centre_mm[0] * 1e-3, args.centre_mm[1] * 1e-3),
-                      rotation_deg=args.rotation_deg, params=params, dfn_stats=stats, dfn=dfn, seed=int(seed),
-                      specimen=args.specimen or Path(args.out).stem, span=span, report_json=args.report)
+    cfg = _config(args.config)
+    meta = egbm_from_config(args.out, cfg, packing=args.packing, grains=args.grains,
+                            boundaries=args.boundaries,
+                            centre=(args.centre_mm[0] * 1e-3, args.centre_mm[1] * 1e-3),
+                            rotation_deg=args.rotation_deg, stats=args.stats,
+                            specimen=args.specimen, seed=args.seed, dfn=_dfn(args, cfg),
+                            report=args.report, where=str(args.config))
     return _finish(args, meta)
 
 
 def _vgbm(args) -> int:
-    from egbm.specimen import build_vgbm
+    from egbm.specimen.configured import vgbm_from_config
 
-    cfg, params, dfn, stats, span = _common(args)
-    comps = cfg.get("voronoi", {}).get("compositions", {})
-    if args.composition in comps:
-        comp = comps[args.composition]
-    else:
-        try:
-            comp = {k.strip(): float(v) for k, v in (item.split("=") for item in args.composition.split(","))}
-        except ValueError:
-            raise ValueError(f"--composition {args.composition!r}: expected a key of voronoi.compositions "
-                             f"({sorted(comps)}) or 'quartz=..,kfeldspar=..,plagioclase=..,biotite=..'") from None
-    from egbm.specimen.vgbm import grain_size_stats_from_summary
-
-    size_data = read_json(args.grain_sizes, "grain-size statistics")
-    sizes = grain_size_stats_from_summary(size_data, where=str(args.grain_sizes))
-    if args.composition_from_grain_map:
-        comp = size_data.get("composition_pct") if isinstance(size_data, dict) else None
-        if not isinstance(comp, dict):
-            raise ValueError(f"{args.grain_sizes}: no composition_pct; expected the grain_sizes.json of "
-                             "`egbm grains analyse` with --composition-from-grain-map")
-    seed = args.seed if args.seed is not None else cfg["seeds"]["voronoi"]
-    tol = float(cfg.get("voronoi", {}).get("composition_tolerance_pct", 0.5))
-    meta = build_vgbm(args.out, packing=args.packing, composition=comp, grain_size_stats=sizes, params=params,
-                      dfn_stats=stats, dfn=dfn, seed=int(seed), specimen=args.specimen or Path(args.out).stem,
-                      tolerance_pct=tol, span=span, report_json=args.report)
+    cfg = _config(args.config)
+    meta = vgbm_from_config(args.out, cfg, packing=args.packing, composition=args.composition,
+                            grain_sizes=args.grain_sizes, stats=args.stats,
+                            specimen=args.specimen, seed=args.seed, dfn=_dfn(args, cfg),
+                            composition_from_grain_map=args.composition_from_grain_map,
+                            report=args.report, where=str(args.config))
     return _finish(args, meta)
 
 
