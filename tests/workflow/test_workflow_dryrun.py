@@ -66,7 +66,11 @@ def test_bad_config_stops_before_any_job(workdir):
 
 
 def test_scb_runs_take_the_circle_settings(workdir):
-    """circles.* reaches `egbm simulate` (a changed diameter is in the run's command line)."""
+    """circles.* reaches `egbm simulate`: the run reads the resolved config, whose run
+    settings hold the changed circles."""
+    from egbm.config import load_config
+    from egbm.settings import RunSettings
+
     overlay = workdir / "config" / "circles.yaml"
     overlay.write_text("circles: {diameter_mm: 2.0, column_offsets_mm: [0.0], support_columns: false}\n")
     result = snakemake(workdir, "-n", "-F", "-c1", "-p", "results/runs/EGBM-1/dfn-on/summary.json",
@@ -74,8 +78,10 @@ def test_scb_runs_take_the_circle_settings(workdir):
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     command = [line for line in result.stdout.splitlines() if "egbm --threads" in line]
     assert command, result.stdout[-3000:]
-    assert "--circle-diameter-mm 2.0" in command[0]
-    assert "--circle-columns-mm 0 " in command[0] and "--no-support-columns" in command[0]
+    assert "--config results/config/resolved.yaml" in command[0]
+    settings = RunSettings.from_config(load_config(workdir / "results/config/resolved.yaml"))
+    assert settings.circle_diameter == 2.0e-3
+    assert settings.circle_columns == (0.0,) and settings.support_columns is False
 
 
 def test_config_overlay_with_a_repeated_key_stops_before_any_job(workdir):

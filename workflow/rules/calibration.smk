@@ -18,10 +18,6 @@ def calibration_trigger():
     return json.dumps({"calibration": cal, "slices": config_slice(*keys)}, sort_keys=True)
 
 
-def _ucs_cfg(key, default):
-    return config.get("ucs", {}).get(key, default)
-
-
 def calibration_threads():
     """All the cores of a local run (--cores); 1 where none is set (e.g. --report)."""
     try:
@@ -71,22 +67,13 @@ rule simulate_ucs:
         out=lambda w, output: os.path.dirname(output.summary),
         checkpoints="results/checkpoints/ucs",
         trigger=lambda w: config_slice("ucs", "dem"),
-        rate=lambda w: _ucs_cfg("rate_m_s", 0.2),
-        ramp=lambda w: _ucs_cfg("ramp_transits", 2.0),
-        max_disp=lambda w: _ucs_cfg("max_displacement_mm", 1.0),
-        min_cracks=lambda w: _ucs_cfg("min_cracks", 10),
-        dem=dem_flags(),
-        stop=config["loading"]["stop_post_peak_fraction"],
-        record=config["loading"]["record_every_steps"],
+        cfg=RESOLVED_CONFIG,
     threads: 1
     message:
         "UCS test"
     shell:
         "egbm --threads {threads} simulate {input.model} --experiment ucs --out {params.out}"
-        " --rate-m-s {params.rate} --ramp-transits {params.ramp} {params.dem}"
-        " --stop-fraction {params.stop} --min-cracks {params.min_cracks}"
-        " --max-disp-mm {params.max_disp} --record-every {params.record}"
-        " --checkpoint-dir {params.checkpoints} --no-circles > {log} 2>&1"
+        " --config {params.cfg} --checkpoint-dir {params.checkpoints} --no-circles > {log} 2>&1"
 
 
 rule ucs:
@@ -115,14 +102,13 @@ rule calibrate:
         trigger=lambda w: calibration_trigger(),
         ucs=lambda w, input: f"--ucs-model {input.ucs[0]}" if input.ucs else "",
         specimen=config["calibration"]["specimen"],
-        run=scb_run_flags(),
     # every study job waits for the calibration: it takes all the cores it is given
     threads: lambda w: calibration_threads()
     message:
         "Calibration search on {config[calibration][specimen]}"
     shell:
         "egbm --threads {threads} calibrate --config {params.cfg} --model {input.model}"
-        " --specimen {params.specimen} {params.ucs} {params.run} --out {params.out} > {log} 2>&1"
+        " --specimen {params.specimen} {params.ucs} --out {params.out} > {log} 2>&1"
 
 
 rule calibration:

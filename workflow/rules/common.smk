@@ -123,60 +123,8 @@ for _name, _photo in config["photos"].items():
                          f"or drop `synthetic` to use a real photo")
 
 
-def dem_flags():
-    """The `egbm simulate` flags of the config's DEM numerics (dem.*), one place for all runs."""
-    dem = config["dem"]
-    flags = [f"--damping {dem['damping']}", f"--dt-safety {dem['timestep_safety']}",
-             f"--density-scale {dem['density_scale']}",
-             f"--damping-memory-transits {dem.get('damping_memory_transits', 0.0)}"]
-    if dem.get("mass_scaling_quantile") is not None:
-        flags.append(f"--mass-scaling-quantile {dem['mass_scaling_quantile']}")
-    if dem.get("boundary_contact_modulus_gpa") is not None:
-        flags.append(f"--boundary-modulus-gpa {dem['boundary_contact_modulus_gpa']}")
-    return " ".join(flags)
-
-
-def circle_flags():
-    """The `egbm simulate` flags of the SCB measurement circles (circles.*)."""
-    c = config["circles"]
-    flags = [f"--circle-diameter-mm {c['diameter_mm']}",
-             "--circle-columns-mm " + " ".join(f"{x:g}" for x in c["column_offsets_mm"])]
-    if not c.get("support_columns", True):
-        flags.append("--no-support-columns")
-    return " ".join(flags)
-
-
-def loading_phase_flags():
-    """The `egbm simulate` flags of the loading phases: a static elastic phase
-    (loading.static_start_fraction) and an optional fast elastic phase (loading.fast_rate_m_s)."""
-    ld = config["loading"]
-    static = (f"--static-start-fraction {ld['static_start_fraction']}"
-              if ld.get("static_start_fraction") else "")
-    if ld.get("fast_rate_m_s") is None:
-        return static
-    flags = [static, f"--fast-rate-m-s {ld['fast_rate_m_s']}",
-             f"--switch-at {ld.get('switch_at', 'crack')}",
-             f"--switch-fraction {ld.get('switch_fraction', 0.6)}"]
-    if ld.get("peak_estimate_kn") is not None:
-        flags.append(f"--peak-estimate-kn {ld['peak_estimate_kn']}")
-    return " ".join(flags)
-
-
 def calibration_enabled():
     """Whether the study runs on the calibrated set (calibration.enabled, default true)."""
     return bool(config.get("calibration", {}).get("enabled", True))
 
 
-def scb_run_flags():
-    """The loading, DEM and SCB flags of one SCB run (`egbm simulate` and `egbm calibrate`),
-    from the config slices of simulate.smk's SIMULATE_KEYS; one place for both."""
-    ld, scb = config["loading"], config["scb"]
-    return " ".join([
-        f"--rate-m-s {ld['rate_m_s']}", loading_phase_flags(), dem_flags(),
-        f"--stop-fraction {ld['stop_post_peak_fraction']}",
-        f"--post-peak-rate-factor {ld.get('post_peak_rate_factor', 1.0)}",
-        f"--max-disp-mm {ld['max_displacement_mm']}", f"--record-every {ld['record_every_steps']}",
-        f"--roller-radius-mm {scb['roller_radius_mm']}",
-        f"--cap-half-width-mm {scb.get('loading_cap_half_width_mm', 0.0)}",
-        f"--ramp-transits {ld.get('ramp_transits', 0.0)}", f"--min-cracks {ld.get('min_cracks', 1)}",
-        f"--quasi-static-tolerance {ld.get('quasi_static_tolerance', 0.02)}", circle_flags()])

@@ -26,8 +26,7 @@ rule simulate_scb:
         out="results/runs/{specimen}/{variant}",
         checkpoints="results/checkpoints/{specimen}-{variant}",
         trigger=lambda w: config_slice(*SIMULATE_KEYS),
-        run=scb_run_flags(),
-        checkpoint=config["loading"]["checkpoint_every_steps"],
+        cfg=RESOLVED_CONFIG,
     threads: scb_threads
     resources:
         mem_mb=lambda w, input, threads, attempt: cluster.scb_resources(
@@ -37,5 +36,5 @@ rule simulate_scb:
     message:
         "SCB test of {wildcards.specimen} ({wildcards.variant})"
     shell:
-        "egbm --threads {threads} simulate {input.model} --experiment scb --out {params.out} {params.run}"
-        " --checkpoint-every {params.checkpoint} --checkpoint-dir {params.checkpoints} > {log} 2>&1"
+        "egbm --threads {threads} simulate {input.model} --experiment scb --out {params.out}"
+        " --config {params.cfg} --checkpoint-dir {params.checkpoints} > {log} 2>&1"

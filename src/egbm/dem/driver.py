@@ -22,8 +22,12 @@ from egbm.dem.checkpoint import CheckpointError, previous_path, read_checkpoint,
 from egbm.dem.engine import Simulation
 from egbm.dem.model_file import Model
 from egbm.io import atomic_path, provenance, write_csv, write_json
+from egbm.settings import MAX_STEPS, RunSettings
 
 logger = logging.getLogger(__name__)
+
+#: defaults of the run settings: egbm.settings.RunSettings (one place)
+_DEFAULT = RunSettings()
 
 HISTORY_COLUMNS = ["step", "time_s", "disp_m", "load_N", "support_left_N", "support_right_N",
                    "broken", "kinetic_J", "strain_J", "friction_J", "damping_J",
@@ -120,12 +124,15 @@ def _checkpoint_path(checkpoint_dir) -> Path | None:
     return None if checkpoint_dir is None else Path(checkpoint_dir) / "checkpoint.npz"
 
 
-def run_simulation(model: Model, experiment, *, dt_safety=0.4, damping=0.7, density_scale=1.0,
-                   damping_memory_transits=0.0, mass_scaling_quantile=None, max_steps=10_000_000,
-                   record_every=200, circles=True, checkpoint_dir=None, checkpoint_every=20_000,
-                   progress_every_s=10.0, out_dir=None, specimen=None,
-                   quasi_static_tolerance=0.02, observers=(), static_start_fraction=None
-                   ) -> RunResult:
+def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
+                   damping=_DEFAULT.damping, density_scale=_DEFAULT.density_scale,
+                   damping_memory_transits=_DEFAULT.damping_memory_transits,
+                   mass_scaling_quantile=_DEFAULT.mass_scaling_quantile, max_steps=MAX_STEPS,
+                   record_every=_DEFAULT.record_every, circles=True, checkpoint_dir=None,
+                   checkpoint_every=_DEFAULT.checkpoint_every, progress_every_s=10.0,
+                   out_dir=None, specimen=None,
+                   quasi_static_tolerance=_DEFAULT.quasi_static_tolerance, observers=(),
+                   static_start_fraction=_DEFAULT.static_start_fraction) -> RunResult:
     """Run ``experiment`` on ``model`` until its stop rule fires or ``max_steps``.
 
     Parameters

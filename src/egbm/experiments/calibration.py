@@ -38,6 +38,7 @@ import yaml
 
 from egbm.dem.model_file import Model
 from egbm.io import write_csv, write_json, write_text
+from egbm.settings import MAX_STEPS
 
 logger = logging.getLogger(__name__)
 
@@ -361,16 +362,14 @@ def calibrate_from_config(cfg: dict, *, model, out, experiment, run_kwargs: dict
         return k
 
     def modulus_of(s, m):
-        from egbm.experiments import get_experiment
+        from egbm.settings import RunSettings
 
-        ld = cfg.get("ucs", {})
-        exp = get_experiment("ucs", rate=float(ld.get("rate_m_s", 0.2)),
-                             ramp_transits=float(ld.get("ramp_transits", 2.0)),
-                             max_disp=float(ld.get("max_displacement_mm", 1.0)) * 1e-3,
-                             min_cracks=int(ld.get("min_cracks", 10)))
-        # the static start is an SCB protocol (UCS runs explicitly from zero)
-        res = run_simulation(scale_model(ucs_base, strength_factor=s, modulus_factor=m), exp,
-                             circles=False, **{**run_kwargs, "static_start_fraction": None})
+        # the study's UCS run (`egbm simulate --experiment ucs --config`): the ucs section on
+        # the dem and loading records; it runs explicitly from zero
+        ucs = RunSettings.for_ucs(cfg)
+        res = run_simulation(scale_model(ucs_base, strength_factor=s, modulus_factor=m),
+                             ucs.experiment("ucs"), circles=False,
+                             **ucs.run_kwargs(max_steps=run_kwargs.get("max_steps", MAX_STEPS)))
         runs.append((f"ucs-{len(runs)}", res))
         u = res.summary["ucs"]
         return {"youngs_modulus_Pa": u["youngs_modulus_Pa"], "ucs_Pa": u["ucs_Pa"]}

@@ -27,6 +27,9 @@ def _register_simulate(subparsers) -> None:
     p.add_argument("model", help="model file (.npz, docs/model-format.md)")
     p.add_argument("--experiment", required=True, choices=("scb", "ucs"))
     p.add_argument("--out", required=True, help="run directory (docs/run-format.md)")
+    p.add_argument("--config", default=None,
+                   help="study config YAML: the run settings of its loading, dem, scb and "
+                        "circles sections (ucs for --experiment ucs); flags override them")
     add_run_arguments(p)
     p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help="on an error, also print the full traceback (as `egbm --debug`)")
@@ -38,100 +41,126 @@ def _register_simulate(subparsers) -> None:
     p.set_defaults(func=simulate_main)
 
 
+#: run flag -> (RunSettings field, factor to SI); a flag left out keeps the base settings'
+#: value (the config's with --config, else the RunSettings default)
+RUN_FLAGS = {
+    "rate_m_s": ("rate", 1.0), "fast_rate_m_s": ("fast_rate", 1.0),
+    "switch_at": ("switch_at", None), "switch_fraction": ("switch_fraction", 1.0),
+    "peak_estimate_kn": ("peak_estimate", 1e3), "ramp_transits": ("ramp_transits", 1.0),
+    "cap_half_width_mm": ("cap_half_width", 1e-3),
+    "static_start_fraction": ("static_start_fraction", 1.0), "damping": ("damping", 1.0),
+    "damping_memory_transits": ("damping_memory_transits", 1.0),
+    "mass_scaling_quantile": ("mass_scaling_quantile", 1.0), "dt_safety": ("dt_safety", 1.0),
+    "density_scale": ("density_scale", 1.0), "stop_fraction": ("stop_fraction", 1.0),
+    "min_cracks": ("min_cracks", None), "post_peak_rate_factor": ("post_peak_rate_factor", 1.0),
+    "post_peak_switch_fraction": ("post_peak_switch_fraction", 1.0),
+    "max_disp_mm": ("max_disp", 1e-3), "record_every": ("record_every", None),
+    "checkpoint_every": ("checkpoint_every", None), "roller_radius_mm": ("roller_radius", 1e-3),
+    "boundary_modulus_gpa": ("boundary_modulus", 1e9),
+    "quasi_static_tolerance": ("quasi_static_tolerance", 1.0),
+    "circle_diameter_mm": ("circle_diameter", 1e-3), "circle_columns_mm": ("circle_columns", 1e-3),
+}
+
+
 def add_run_arguments(p) -> None:
     """The loading and DEM flags of one run; ``egbm simulate`` and ``egbm calibrate`` share
-    them, so the workflow passes both the same flags and a calibration trial is run exactly
-    like a study run."""
-    p.add_argument("--rate-m-s", type=float, default=0.05,
-                   help="loading velocity [m/s] (SCB roller; UCS: platen closing speed)")
-    p.add_argument("--fast-rate-m-s", type=float, default=None,
-                   help="velocity of a fast elastic phase [m/s] (default: none)")
-    p.add_argument("--switch-at", choices=("crack", "load"), default="crack",
-                   help="end the fast phase at the first break or at a load fraction")
-    p.add_argument("--switch-fraction", type=float, default=0.6,
-                   help="--switch-at load: fraction of --peak-estimate-kn")
-    p.add_argument("--peak-estimate-kn", type=float, default=None,
-                   help="estimated peak load [kN] for --switch-at load")
-    p.add_argument("--ramp-transits", type=float, default=0.0,
-                   help="velocity ramps (start, fast-to-slow) in wave transit times (0: steps)")
-    p.add_argument("--cap-half-width-mm", type=float, default=0.0,
-                   help="SCB: rigid loading cap of this half width under the roller [mm] "
-                        "(0: bare roller)")
-    p.add_argument("--static-start-fraction", type=float, default=None,
-                   help="SCB: solve the elastic phase statically and start the explicit run at "
-                        "this fraction of the predicted first-break load (default: explicit "
-                        "from zero)")
-    p.add_argument("--damping", type=float, default=0.7, help="local damping alpha")
-    p.add_argument("--damping-memory-transits", type=float, default=0.0,
-                   help="relative local damping: memory of the running-mean velocity in wave "
-                        "transit times (0: classic local damping)")
-    p.add_argument("--mass-scaling-quantile", type=float, default=None,
-                   help="per-particle density scaling: lift every particle's stable step to "
-                        "this quantile of all (default: off)")
-    p.add_argument("--dt-safety", type=float, default=0.4, help="time-step safety factor")
-    p.add_argument("--density-scale", type=float, default=1.0, help="uniform mass scaling")
-    p.add_argument("--stop-fraction", type=float, default=0.7,
-                   help="stop when load < this fraction of the peak, after the peak")
-    p.add_argument("--min-cracks", type=int, default=1,
-                   help="breaks needed before the post-peak stop may fire")
-    p.add_argument("--post-peak-rate-factor", type=float, default=1.0,
-                   help="SCB: after the peak (load below --post-peak-switch-fraction x P_max) "
-                        "the roller speeds up to this multiple of the rate (1: one rate)")
-    p.add_argument("--post-peak-switch-fraction", type=float, default=0.8,
-                   help="SCB: load fraction of P_max below which the post-peak rate applies")
-    p.add_argument("--max-disp-mm", type=float, default=0.5, help="hard stop on travel [mm]")
-    p.add_argument("--max-steps", type=int, default=10_000_000)
-    p.add_argument("--record-every", type=int, default=200, help="history interval [steps]")
-    p.add_argument("--checkpoint-every", type=int, default=20_000, help="[steps]")
+    them, so a calibration trial is run exactly like a study run. Each flag overrides one
+    field of :class:`egbm.settings.RunSettings` (the config's with ``--config``, else the
+    defaults shown)."""
+    from egbm.settings import MAX_STEPS, RunSettings
+
+    d = RunSettings()
+
+    def flag(name, help_, *, factor=1.0, **kw):
+        default = getattr(d, RUN_FLAGS[name.lstrip("-").replace("-", "_")][0])
+        shown = default if default is None or isinstance(default, (str, bool, int)) \
+            else (tuple(x / factor for x in default) if isinstance(default, tuple)
+                  else default / factor)
+        p.add_argument(name, default=None, help=f"{help_} (default {shown})", **kw)
+
+    flag("--rate-m-s", "loading velocity [m/s] (SCB roller; UCS: platen closing speed)",
+         type=float)
+    flag("--fast-rate-m-s", "velocity of a fast elastic phase [m/s] (None: none)", type=float)
+    flag("--switch-at", "end the fast phase at the first break or at a load fraction",
+         choices=("crack", "load"))
+    flag("--switch-fraction", "--switch-at load: fraction of --peak-estimate-kn", type=float)
+    flag("--peak-estimate-kn", "estimated peak load [kN] for --switch-at load", type=float,
+         factor=1e3)
+    flag("--ramp-transits", "velocity ramps (start, fast-to-slow) in wave transit times "
+         "(0: steps)", type=float)
+    flag("--cap-half-width-mm", "SCB: rigid loading cap of this half width under the roller "
+         "[mm] (0: bare roller)", type=float, factor=1e-3)
+    flag("--static-start-fraction", "SCB: solve the elastic phase statically and start the "
+         "explicit run at this fraction of the predicted first-break load (None or 0: "
+         "explicit from zero)", type=float)
+    flag("--damping", "local damping alpha", type=float)
+    flag("--damping-memory-transits", "relative local damping: memory of the running-mean "
+         "velocity in wave transit times (0: classic local damping)", type=float)
+    flag("--mass-scaling-quantile", "per-particle density scaling: lift every particle's "
+         "stable step to this quantile of all (None: off)", type=float)
+    flag("--dt-safety", "time-step safety factor", type=float)
+    flag("--density-scale", "uniform mass scaling", type=float)
+    flag("--stop-fraction", "stop when load < this fraction of the peak, after the peak",
+         type=float)
+    flag("--min-cracks", "breaks needed before the post-peak stop may fire", type=int)
+    flag("--post-peak-rate-factor", "SCB: after the peak (load below "
+         "--post-peak-switch-fraction x P_max) the roller speeds up to this multiple of the "
+         "rate (1: one rate)", type=float)
+    flag("--post-peak-switch-fraction", "SCB: load fraction of P_max below which the "
+         "post-peak rate applies", type=float)
+    flag("--max-disp-mm", "hard stop on travel [mm]", type=float, factor=1e-3)
+    p.add_argument("--max-steps", type=int, default=MAX_STEPS,
+                   help=f"hard limit on the explicit steps (default {MAX_STEPS})")
+    flag("--record-every", "history interval [steps]", type=int)
+    flag("--checkpoint-every", "checkpoint interval [steps]", type=int)
     p.add_argument("--checkpoint-dir", default=None,
                    help="checkpoint folder (default: OUT.checkpoint, outside the outputs)")
-    p.add_argument("--roller-radius-mm", type=float, default=2.5, help="SCB rollers [mm]")
-    p.add_argument("--boundary-modulus-gpa", type=float, default=64.0,
-                   help="E* of the roller (SCB) and platen (UCS) contacts [GPa]: "
-                        "k_n = 2 t E*, k_s = k_n")
-    p.add_argument("--quasi-static-tolerance", type=float, default=0.02,
-                   help="accepted |P - sum of supports| / P at the peak")
+    flag("--roller-radius-mm", "SCB rollers [mm]", type=float, factor=1e-3)
+    flag("--boundary-modulus-gpa", "E* of the roller (SCB) and platen (UCS) contacts [GPa]: "
+         "k_n = 2 t E*, k_s = k_n", type=float, factor=1e9)
+    flag("--quasi-static-tolerance", "accepted |P - sum of supports| / P at the peak",
+         type=float)
     p.add_argument("--no-circles", action="store_true", help="skip measurement circles")
-    p.add_argument("--circle-diameter-mm", type=float, default=1.25,
-                   help="SCB measurement-circle diameter [mm] (Figure 16)")
-    p.add_argument("--circle-columns-mm", type=float, nargs="+", default=[-1.25, 0.0, 1.25],
-                   help="SCB: x [mm] of the circle columns from the notch tip to the top")
+    flag("--circle-diameter-mm", "SCB measurement-circle diameter [mm] (Figure 16)",
+         type=float, factor=1e-3)
+    flag("--circle-columns-mm", "SCB: x [mm] of the circle columns from the notch tip to "
+         "the top", type=float, nargs="+", factor=1e-3)
     p.add_argument("--no-support-columns", action="store_true",
                    help="SCB: no circle columns above the supports")
 
 
-def experiment_from_args(args):
-    """The experiment object the ``simulate`` flags describe (SI settings)."""
-    from egbm.experiments import get_experiment
+def settings_from_args(args, base=None):
+    """The :class:`egbm.settings.RunSettings` of the run flags on top of ``base`` (default:
+    the config's with ``--config``, else the RunSettings defaults)."""
+    from dataclasses import replace
 
-    common = dict(rate=args.rate_m_s, fast_rate=args.fast_rate_m_s, switch_at=args.switch_at,
-                  switch_fraction=args.switch_fraction,
-                  peak_estimate=None if args.peak_estimate_kn is None
-                  else args.peak_estimate_kn * 1e3,
-                  ramp_transits=args.ramp_transits, stop_fraction=args.stop_fraction,
-                  min_cracks=args.min_cracks, max_disp=args.max_disp_mm * 1e-3)
-    if args.experiment == "scb":
-        return get_experiment("scb", roller_radius=args.roller_radius_mm * 1e-3,
-                              cap_half_width=args.cap_half_width_mm * 1e-3,
-                              circle_diameter=args.circle_diameter_mm * 1e-3,
-                              circle_columns=tuple(x * 1e-3 for x in args.circle_columns_mm),
-                              support_columns=not args.no_support_columns,
-                              roller_emod=args.boundary_modulus_gpa * 1e9,
-                              post_peak_rate_factor=args.post_peak_rate_factor,
-                              post_peak_switch_fraction=args.post_peak_switch_fraction,
-                              **common)
-    return get_experiment(args.experiment, platen_emod=args.boundary_modulus_gpa * 1e9, **common)
+    from egbm.settings import RunSettings
 
+    if base is None:
+        config = getattr(args, "config", None)
+        if config:
+            from egbm.config import load_config
 
-def run_kwargs_from_args(args) -> dict:
-    """``run_simulation`` keyword arguments of the run flags (numerics and records; not the
-    experiment, the circles or the checkpoints)."""
-    return dict(dt_safety=args.dt_safety, damping=args.damping, density_scale=args.density_scale,
-                damping_memory_transits=args.damping_memory_transits,
-                mass_scaling_quantile=args.mass_scaling_quantile, max_steps=args.max_steps,
-                record_every=args.record_every,
-                quasi_static_tolerance=args.quasi_static_tolerance,
-                static_start_fraction=args.static_start_fraction or None)
+            cfg = load_config(config)
+            base = (RunSettings.for_ucs(cfg) if getattr(args, "experiment", "scb") == "ucs"
+                    else RunSettings.from_config(cfg))
+        else:
+            base = RunSettings()
+    values = {}
+    for flag, (name, factor) in RUN_FLAGS.items():
+        value = getattr(args, flag, None)
+        if value is None:
+            continue
+        if name == "static_start_fraction":
+            value = value or None
+        elif isinstance(value, list):
+            value = tuple(x * factor for x in value)
+        elif factor not in (None, 1.0):
+            value = value * factor
+        values[name] = value
+    if getattr(args, "no_support_columns", False):
+        values["support_columns"] = False
+    return replace(base, **values)
 
 
 def simulate_main(args: argparse.Namespace) -> int:
@@ -142,7 +171,8 @@ def simulate_main(args: argparse.Namespace) -> int:
     from egbm.diagnostics import UserError
 
     model = load_model(args.model)
-    experiment = experiment_from_args(args)
+    settings = settings_from_args(args)
+    experiment = settings.experiment(args.experiment)
     observers = []
     if args.snapshot_every < 0:
         raise ValueError(f"--snapshot-every {args.snapshot_every}; expected 0 (off) or a "
@@ -154,9 +184,9 @@ def simulate_main(args: argparse.Namespace) -> int:
         observers.append(ProgressBar(args.max_steps, label=Path(args.out).name))
     ck = args.checkpoint_dir or str(Path(args.out).with_name(Path(args.out).name + ".checkpoint"))
     try:
-        result = run_simulation(model, experiment, **run_kwargs_from_args(args),
+        result = run_simulation(model, experiment, **settings.run_kwargs(max_steps=args.max_steps),
                                 circles=not args.no_circles, checkpoint_dir=ck,
-                                checkpoint_every=args.checkpoint_every, out_dir=args.out,
+                                checkpoint_every=settings.checkpoint_every, out_dir=args.out,
                                 observers=observers,
                                 progress_every_s=math.inf if bar else 10.0)
     except SimulationError as exc:
@@ -231,12 +261,15 @@ def _register_calibrate(subparsers) -> None:
 def _calibrate_main(args) -> int:
     from egbm.config import load_config
     from egbm.experiments.calibration import calibrate_from_config
+    from egbm.settings import RunSettings
 
     cfg = load_config(args.config)
-    # the SCB trials are built from the same flags as `egbm simulate --experiment scb`
+    # the SCB trials run with the settings of `egbm simulate --experiment scb --config`
+    settings = settings_from_args(args, base=RunSettings.from_config(cfg))
     out = calibrate_from_config(cfg, model=args.model, ucs_model=args.ucs_model, out=args.out,
-                                experiment=experiment_from_args(args),
-                                run_kwargs=run_kwargs_from_args(args), specimen=args.specimen,
+                                experiment=settings.experiment("scb"),
+                                run_kwargs=settings.run_kwargs(max_steps=args.max_steps),
+                                specimen=args.specimen,
                                 max_runs=args.max_runs, where=args.config)
     print(f"{args.out}: strength factor {out['strength_factor']:.4f}, modulus factor "
           f"{out['modulus_factor']:.4f}, K_IC {out['k_ic_Pa_sqrt_m'] / 1e6:.4f} MPa m^0.5 "

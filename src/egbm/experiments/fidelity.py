@@ -23,7 +23,7 @@ import logging
 import math
 import time
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +31,7 @@ import pandas as pd
 
 from egbm.analysis import CRACK_TYPES, analyse_run, crack_path_distance
 from egbm.io import save_figure, write_csv, write_json
+from egbm.settings import MAX_STEPS, RunSettings
 
 logger = logging.getLogger(__name__)
 
@@ -144,29 +145,27 @@ def base_from_config(cfg: Mapping, *, r_min: float | None = None) -> dict:
     """The base setting of the config's default profile (SI): its DEM numerics and loading,
     at ``r_min`` [m] (default ``fidelity.base_r_min_mm``, else 0.18 mm: the study runs its
     many settings on a coarser model than the paper's and checks resolution as a knob)."""
-    dem, ld, scb = cfg.get("dem", {}), cfg.get("loading", {}), cfg.get("scb", {})
     fid = cfg.get("fidelity", {}) or {}
     if r_min is None:
         r_min = float(fid.get("base_r_min_mm", 0.18)) * 1e-3
-    fast = ld.get("fast_rate_m_s")
-    if fast is not None and ld.get("switch_at", "crack") != "crack":
+    run = RunSettings.from_config(cfg)
+    if run.fast_rate is not None and run.switch_at != "crack":
         raise ValueError("fidelity: the study's fast_rate knob ends the fast phase at the first "
-                         f"break; loading.switch_at is {ld.get('switch_at')!r}")
-    quantile = dem.get("mass_scaling_quantile")
+                         f"break; loading.switch_at is {run.switch_at!r}")
     grading = cfg.get("particles", {}).get("grading") or {}
     return {
         "r_min": float(r_min),
         "coarse_factor": float(grading.get("coarse_factor", 1.0)),
-        "rate": float(ld.get("rate_m_s", BASE["rate"])),
-        "dt_safety": float(dem.get("timestep_safety", BASE["dt_safety"])),
-        "stop_fraction": float(ld.get("stop_post_peak_fraction", BASE["stop_fraction"])),
-        "damping": float(dem.get("damping", BASE["damping"])),
-        "cap_half_width": float(scb.get("loading_cap_half_width_mm", 1.0)) * 1e-3,
-        "damping_memory": float(dem.get("damping_memory_transits", 0.0)),
-        "mass_quantile": 0.0 if quantile is None else float(quantile),
-        "fast_rate": 0.0 if fast is None else float(fast),
-        "static_start": float(ld.get("static_start_fraction") or 0.0),
-        "post_peak_rate": float(ld.get("post_peak_rate_factor", 1.0)),
+        "rate": run.rate,
+        "dt_safety": run.dt_safety,
+        "stop_fraction": run.stop_fraction,
+        "damping": run.damping,
+        "cap_half_width": run.cap_half_width,
+        "damping_memory": run.damping_memory_transits,
+        "mass_quantile": run.mass_scaling_quantile or 0.0,
+        "fast_rate": run.fast_rate or 0.0,
+        "static_start": run.static_start_fraction or 0.0,
+        "post_peak_rate": run.post_peak_rate_factor,
     }
 
 
@@ -180,15 +179,12 @@ def grading_zone_from_config(cfg: Mapping) -> dict:
 
 
 def fixed_from_config(cfg: Mapping) -> dict:
-    """The loading protocol held fixed in the study, from the config (SI)."""
-    ld, scb = cfg.get("loading", {}), cfg.get("scb", {})
-    return {
-        "ramp_transits": float(ld.get("ramp_transits", FIXED["ramp_transits"])),
-        "min_cracks": int(ld.get("min_cracks", FIXED["min_cracks"])),
-        "max_disp": float(ld.get("max_displacement_mm", FIXED["max_disp"] * 1e3)) * 1e-3,
-        "roller_radius": float(scb.get("roller_radius_mm", FIXED["roller_radius"] * 1e3)) * 1e-3,
-        "record_every": FIXED["record_every"],
-    }
+    """The loading protocol held fixed in the study, from the config (SI); the history is
+    recorded every :data:`FIXED` ``record_every`` steps."""
+    run = RunSettings.from_config(cfg)
+    return {"ramp_transits": run.ramp_transits, "min_cracks": run.min_cracks,
+            "max_disp": run.max_disp, "roller_radius": run.roller_radius,
+            "record_every": FIXED["record_every"]}
 
 
 def expand_grid(base: Mapping, knobs: Iterable[Knob]) -> list[dict]:
@@ -457,6 +453,28 @@ def model_path_for(spec: SpecimenSpec, r_min: float, out_dir: str | Path, *,
 # ----------------------------------------------------------------------------- runs
 
 
+def knob_settings(settings: Mapping, fixed: Mapping | None = None,
+                  base: RunSettings | None = None) -> RunSettings:
+    """The :class:`egbm.settings.RunSettings` of one knob setting (keys of :data:`BASE`, SI;
+    0 means "off" for ``fast_rate``, ``mass_quantile`` and ``static_start``) with the
+    protocol held fixed (keys of :data:`FIXED`), on ``base`` (default: the RunSettings
+    defaults; circles are not measured in the study)."""
+    fixed = {**FIXED, **(fixed or {})}
+    return replace(
+        base if base is not None else RunSettings(),
+        rate=float(settings["rate"]), fast_rate=settings["fast_rate"] or None,
+        cap_half_width=float(settings["cap_half_width"]),
+        stop_fraction=float(settings["stop_fraction"]),
+        post_peak_rate_factor=float(settings.get("post_peak_rate", 1.0)),
+        dt_safety=float(settings["dt_safety"]), damping=float(settings["damping"]),
+        damping_memory_transits=float(settings["damping_memory"]),
+        mass_scaling_quantile=settings["mass_quantile"] or None,
+        static_start_fraction=settings.get("static_start") or None,
+        ramp_transits=float(fixed["ramp_transits"]), min_cracks=int(fixed["min_cracks"]),
+        max_disp=float(fixed["max_disp"]), roller_radius=float(fixed["roller_radius"]),
+        record_every=int(fixed["record_every"]))
+
+
 def run_setting(*, model: str | Path, settings: Mapping, run_dir: str | Path,
                 fixed: Mapping | None = None, lab_k_ic: float | None = None) -> dict:
     """Run one SCB setting on ``model`` and analyse it; reuse a finished run in ``run_dir``.
@@ -481,7 +499,6 @@ def run_setting(*, model: str | Path, settings: Mapping, run_dir: str | Path,
     """
     from egbm.dem.driver import run_simulation
     from egbm.dem.model_file import load_model
-    from egbm.experiments import get_experiment
 
     fixed = {**FIXED, **(fixed or {})}
     run_dir = Path(run_dir)
@@ -490,20 +507,10 @@ def run_setting(*, model: str | Path, settings: Mapping, run_dir: str | Path,
     analysis_path = run_dir / "analysis.json"
     if not (marker.exists() and analysis_path.exists()
             and json.loads(marker.read_text()) == json.loads(json.dumps(record))):
-        experiment = get_experiment(
-            "scb", rate=settings["rate"], ramp_transits=fixed["ramp_transits"],
-            fast_rate=settings["fast_rate"] or None,
-            cap_half_width=settings["cap_half_width"], stop_fraction=settings["stop_fraction"],
-            min_cracks=int(fixed["min_cracks"]), max_disp=fixed["max_disp"],
-            roller_radius=fixed["roller_radius"],
-            post_peak_rate_factor=settings.get("post_peak_rate", 1.0))
+        run = knob_settings(settings, fixed)
         t0 = time.perf_counter()
-        run_simulation(load_model(model), experiment, dt_safety=settings["dt_safety"],
-                       damping=settings["damping"],
-                       damping_memory_transits=settings["damping_memory"],
-                       mass_scaling_quantile=settings["mass_quantile"] or None,
-                       record_every=int(fixed["record_every"]),
-                       static_start_fraction=settings.get("static_start") or None,
+        run_simulation(load_model(model), run.experiment("scb"),
+                       **run.run_kwargs(max_steps=MAX_STEPS),
                        circles=False, out_dir=run_dir, checkpoint_dir=None)
         logger.info("%s: %.1f s", run_dir, time.perf_counter() - t0)
         kwargs = {} if lab_k_ic is None else {"lab_k_ic": lab_k_ic}

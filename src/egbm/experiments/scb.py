@@ -28,6 +28,7 @@ from egbm.dem import kernels as K
 from egbm.dem.engine import Roller, Simulation
 from egbm.dem.experiment import Experiment
 from egbm.dem.model_file import Model
+from egbm.settings import RunSettings
 
 
 def smooth_step(u: float) -> float:
@@ -70,6 +71,10 @@ def post_peak_stop(history: list[dict], *, stop_fraction: float, min_cracks: int
     if last["disp_m"] >= max_disp:
         return "max_displacement"
     return None
+
+
+#: defaults of every setting: egbm.settings.RunSettings (one place)
+_DEFAULT = RunSettings()
 
 
 @dataclass
@@ -127,29 +132,29 @@ class SCBExperiment(Experiment):
         Two more columns above the supports, from the flat edge up.
     """
 
-    rate: float = 0.05
+    rate: float = _DEFAULT.rate
     fast_rate: float | None = None
-    switch_at: str = "crack"
-    switch_fraction: float = 0.6
+    switch_at: str = _DEFAULT.switch_at
+    switch_fraction: float = _DEFAULT.switch_fraction
     peak_estimate: float | None = None
-    ramp_transits: float = 0.0
-    cap_half_width: float = 0.0
+    ramp_transits: float = _DEFAULT.ramp_transits
+    cap_half_width: float = _DEFAULT.cap_half_width
     cap_depth: float | None = None
-    stop_fraction: float = 0.7
-    max_disp: float = 0.5e-3
-    min_cracks: int = 1
-    post_peak_rate_factor: float = 1.0
-    post_peak_switch_fraction: float = 0.8
-    roller_radius: float = 2.5e-3
-    roller_emod: float = 64e9
+    stop_fraction: float = _DEFAULT.stop_fraction
+    max_disp: float = _DEFAULT.max_disp
+    min_cracks: int = _DEFAULT.min_cracks
+    post_peak_rate_factor: float = _DEFAULT.post_peak_rate_factor
+    post_peak_switch_fraction: float = _DEFAULT.post_peak_switch_fraction
+    roller_radius: float = _DEFAULT.roller_radius
+    roller_emod: float = _DEFAULT.boundary_modulus
     roller_kratio: float = 1.0
     roller_mu: float = 0.0
     radius: float | None = None
     span: float | None = None
     notch: float | None = None
-    circle_diameter: float = 1.25e-3
-    circle_columns: tuple = (-1.25e-3, 0.0, 1.25e-3)
-    support_columns: bool = True
+    circle_diameter: float = _DEFAULT.circle_diameter
+    circle_columns: tuple = _DEFAULT.circle_columns
+    support_columns: bool = _DEFAULT.support_columns
     name: str = "scb"
     supports_static_start = True  # class attribute, not a setting
 

@@ -29,6 +29,7 @@ from egbm.dem.engine import Simulation, Wall
 from egbm.dem.experiment import Experiment
 from egbm.dem.model_file import Model
 from egbm.experiments.scb import post_peak_stop, smooth_step, wave_transit_time
+from egbm.settings import RunSettings
 
 logger = logging.getLogger(__name__)
 
@@ -75,6 +76,10 @@ def ucs_and_modulus(stress: np.ndarray, strain: np.ndarray, *, lower: float = 0.
             "modulus_points": int(band.sum())}
 
 
+#: defaults of the shared settings: egbm.settings.RunSettings (the UCS rate is its own)
+_DEFAULT = RunSettings()
+
+
 @dataclass
 class UCSExperiment(Experiment):
     """Uniaxial compression between two platens (SI units).
@@ -94,16 +99,16 @@ class UCSExperiment(Experiment):
     """
 
     rate: float = 0.2
-    ramp_transits: float = 0.0
-    stop_fraction: float = 0.7
-    min_cracks: int = 1
-    max_disp: float = 0.5e-3
-    platen_emod: float = 64e9
+    ramp_transits: float = _DEFAULT.ramp_transits
+    stop_fraction: float = _DEFAULT.stop_fraction
+    min_cracks: int = _DEFAULT.min_cracks
+    max_disp: float = _DEFAULT.max_disp
+    platen_emod: float = _DEFAULT.boundary_modulus
     platen_kratio: float = 1.0
     platen_mu: float = 0.0
     fast_rate: float | None = None
-    switch_at: str = "crack"
-    switch_fraction: float = 0.6
+    switch_at: str = _DEFAULT.switch_at
+    switch_fraction: float = _DEFAULT.switch_fraction
     peak_estimate: float | None = None
     name: str = "ucs"
 

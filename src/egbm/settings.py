@@ -1,0 +1,158 @@
+"""The settings of one DEM run: typed, frozen, SI, with their defaults in one place.
+
+:class:`RunSettings` is what ``egbm simulate`` and ``egbm calibrate`` run with: the loading
+protocol, the DEM numerics, the SCB rollers and loading cap, the measurement circles and the
+records. Its field defaults are those of a bare ``egbm simulate`` (a fast exploratory run);
+:meth:`RunSettings.from_config` is the one conversion of the study config's ``loading``,
+``dem``, ``scb`` and ``circles`` sections (paper units: mm, kN, GPa) into it, and
+:meth:`RunSettings.for_ucs` applies the ``ucs`` section on top. Command-line flags, the
+calibration trials and the fidelity knobs derive their variants from these objects with
+:func:`dataclasses.replace`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
+
+#: hard limit on the explicit steps of one run (a run normally ends by its stop rule)
+MAX_STEPS = 10_000_000
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """One run's settings, SI. Config keys in brackets."""
+
+    rate: float = 0.05                    # [loading.rate_m_s] loading velocity, m/s
+    fast_rate: float | None = None        # [loading.fast_rate_m_s] fast elastic phase, m/s
+    switch_at: str = "crack"              # [loading.switch_at] end of the fast phase
+    switch_fraction: float = 0.6          # [loading.switch_fraction] of peak_estimate
+    peak_estimate: float | None = None    # [loading.peak_estimate_kn] N
+    ramp_transits: float = 0.0            # [loading.ramp_transits] wave transits
+    static_start_fraction: float | None = None  # [loading.static_start_fraction] of P1
+    post_peak_rate_factor: float = 1.0    # [loading.post_peak_rate_factor]
+    post_peak_switch_fraction: float = 0.8  # [loading.post_peak_switch_fraction] of P_max
+    stop_fraction: float = 0.7            # [loading.stop_post_peak_fraction] of P_max
+    min_cracks: int = 1                   # [loading.min_cracks]
+    max_disp: float = 0.5e-3              # [loading.max_displacement_mm] m
+    record_every: int = 200               # [loading.record_every_steps] steps
+    checkpoint_every: int = 20_000        # [loading.checkpoint_every_steps] steps
+    quasi_static_tolerance: float = 0.02  # [loading.quasi_static_tolerance]
+    damping: float = 0.7                  # [dem.damping] local damping alpha
+    damping_memory_transits: float = 0.0  # [dem.damping_memory_transits] 0: classic law
+    mass_scaling_quantile: float | None = None  # [dem.mass_scaling_quantile] None: off
+    dt_safety: float = 0.4                # [dem.timestep_safety]
+    density_scale: float = 1.0            # [dem.density_scale]
+    boundary_modulus: float = 64e9        # [dem.boundary_contact_modulus_gpa] Pa
+    roller_radius: float = 2.5e-3         # [scb.roller_radius_mm] m
+    cap_half_width: float = 0.0           # [scb.loading_cap_half_width_mm] m, 0: bare roller
+    circle_diameter: float = 1.25e-3      # [circles.diameter_mm] m
+    circle_columns: tuple = (-1.25e-3, 0.0, 1.25e-3)  # [circles.column_offsets_mm] m
+    support_columns: bool = True          # [circles.support_columns]
+
+    @classmethod
+    def from_config(cls, cfg: Mapping, base: RunSettings | None = None) -> RunSettings:
+        """The settings of the config's sections; keys the config leaves out keep ``base``'s
+        value (default: the field defaults)."""
+        base = base if base is not None else cls()
+        values = {}
+        for name, (section, key, factor) in _CONFIG_KEYS.items():
+            block = cfg.get(section) or {}
+            if key not in block:
+                continue
+            value = block[key]
+            if name == "static_start_fraction":
+                value = value or None  # false / 0 / null: explicit from zero
+            if value is None:
+                values[name] = None
+            elif name == "circle_columns":
+                values[name] = tuple(float(x) * factor for x in value)
+            elif name in ("switch_at",):
+                values[name] = str(value)
+            elif name == "support_columns":
+                values[name] = bool(value)
+            elif name in ("min_cracks", "record_every", "checkpoint_every"):
+                values[name] = int(value)
+            else:
+                values[name] = float(value) * factor if factor != 1 else float(value)
+        return replace(base, **values)
+
+    @classmethod
+    def for_ucs(cls, cfg: Mapping) -> RunSettings:
+        """The UCS run of the config: its ``dem`` and ``loading`` records and stop rule, with
+        the ``ucs`` section's rate [m/s], ramp, travel [mm] and crack count (defaults the UCS
+        experiment's rate, 2 transits, 1 mm, 10)."""
+        general = cls.from_config({k: cfg.get(k) for k in ("dem",)},
+                                  cls(stop_fraction=float(cfg.get("loading", {}).get(
+                                      "stop_post_peak_fraction", cls.stop_fraction)),
+                                      record_every=int(cfg.get("loading", {}).get(
+                                          "record_every_steps", cls.record_every))))
+        from egbm.experiments.ucs import UCSExperiment
+
+        ucs = cfg.get("ucs") or {}
+        return replace(general, rate=float(ucs.get("rate_m_s", UCSExperiment.rate)),
+                       ramp_transits=float(ucs.get("ramp_transits", 2.0)),
+                       max_disp=float(ucs.get("max_displacement_mm", 1.0)) * 1e-3,
+                       min_cracks=int(ucs.get("min_cracks", 10)))
+
+    def experiment(self, name: str):
+        """The experiment object (``"scb"`` or ``"ucs"``) of these settings."""
+        from egbm.experiments import get_experiment
+
+        common = dict(rate=self.rate, fast_rate=self.fast_rate, switch_at=self.switch_at,
+                      switch_fraction=self.switch_fraction, peak_estimate=self.peak_estimate,
+                      ramp_transits=self.ramp_transits, stop_fraction=self.stop_fraction,
+                      min_cracks=self.min_cracks, max_disp=self.max_disp)
+        if name == "scb":
+            return get_experiment("scb", roller_radius=self.roller_radius,
+                                  cap_half_width=self.cap_half_width,
+                                  circle_diameter=self.circle_diameter,
+                                  circle_columns=tuple(self.circle_columns),
+                                  support_columns=self.support_columns,
+                                  roller_emod=self.boundary_modulus,
+                                  post_peak_rate_factor=self.post_peak_rate_factor,
+                                  post_peak_switch_fraction=self.post_peak_switch_fraction,
+                                  **common)
+        return get_experiment(name, platen_emod=self.boundary_modulus, **common)
+
+    def run_kwargs(self, *, max_steps: int) -> dict:
+        """``egbm.dem.driver.run_simulation`` keyword arguments (numerics and records)."""
+        return dict(dt_safety=self.dt_safety, damping=self.damping,
+                    density_scale=self.density_scale,
+                    damping_memory_transits=self.damping_memory_transits,
+                    mass_scaling_quantile=self.mass_scaling_quantile, max_steps=max_steps,
+                    record_every=self.record_every,
+                    quasi_static_tolerance=self.quasi_static_tolerance,
+                    static_start_fraction=self.static_start_fraction)
+
+
+#: setting -> (config section, key, factor to SI)
+_CONFIG_KEYS = {
+    "rate": ("loading", "rate_m_s", 1.0),
+    "fast_rate": ("loading", "fast_rate_m_s", 1.0),
+    "switch_at": ("loading", "switch_at", 1.0),
+    "switch_fraction": ("loading", "switch_fraction", 1.0),
+    "peak_estimate": ("loading", "peak_estimate_kn", 1e3),
+    "ramp_transits": ("loading", "ramp_transits", 1.0),
+    "static_start_fraction": ("loading", "static_start_fraction", 1.0),
+    "post_peak_rate_factor": ("loading", "post_peak_rate_factor", 1.0),
+    "post_peak_switch_fraction": ("loading", "post_peak_switch_fraction", 1.0),
+    "stop_fraction": ("loading", "stop_post_peak_fraction", 1.0),
+    "min_cracks": ("loading", "min_cracks", 1.0),
+    "max_disp": ("loading", "max_displacement_mm", 1e-3),
+    "record_every": ("loading", "record_every_steps", 1.0),
+    "checkpoint_every": ("loading", "checkpoint_every_steps", 1.0),
+    "quasi_static_tolerance": ("loading", "quasi_static_tolerance", 1.0),
+    "damping": ("dem", "damping", 1.0),
+    "damping_memory_transits": ("dem", "damping_memory_transits", 1.0),
+    "mass_scaling_quantile": ("dem", "mass_scaling_quantile", 1.0),
+    "dt_safety": ("dem", "timestep_safety", 1.0),
+    "density_scale": ("dem", "density_scale", 1.0),
+    "boundary_modulus": ("dem", "boundary_contact_modulus_gpa", 1e9),
+    "roller_radius": ("scb", "roller_radius_mm", 1e-3),
+    "cap_half_width": ("scb", "loading_cap_half_width_mm", 1e-3),
+    "circle_diameter": ("circles", "diameter_mm", 1e-3),
+    "circle_columns": ("circles", "column_offsets_mm", 1e-3),
+    "support_columns": ("circles", "support_columns", 1.0),
+}
+assert set(_CONFIG_KEYS) == {f.name for f in fields(RunSettings)}, "every setting has a config key"
