@@ -34,17 +34,10 @@ onstart:
 
 
 onsuccess:
-    # Provenance beside every result directory: resolved config, seeds, package version, commit.
-    from egbm.io import write_provenance
-
-    _dirs = [Path("results")] + [p for pattern in ("thinsection", "imaging/*", "specimen/*", "models/*",
-                                                     "runs/*/*", "tables", "figures")
-                                 for p in Path("results").glob(pattern) if p.is_dir()]
-    for _d in _dirs:
-        if (_d / "provenance.json").exists() and _d != Path("results"):
-            continue  # the stage wrote its own (with its inputs)
-        write_provenance(_d, dict(config), seed=config["seeds"]["packing"], seeds=config["seeds"])
-    print(f"egbm: provenance written to {len(_dirs)} result directories")
+    # every egbm command recorded its output's provenance beside it (provenance.json: command,
+    # inputs with SHA-256, seed, resolved config, version, commit; egbm.io.record_provenance);
+    # the study's own, results/provenance.json, is written with results/config/resolved.yaml
+    print("egbm: done; provenance.json beside every result")
 
 
 onerror:

@@ -106,6 +106,37 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+#: arguments that name what a command writes (their provenance is recorded beside them)
+_OUTPUT_ARGS = ("out", "out_dir", "output")
+
+
+def _record_provenance(args: argparse.Namespace, argv: list[str]) -> None:
+    """Record beside the command's output how it was made (egbm.io.record_provenance): the
+    command line, the input files it named, its seed and the config (``--config``, else the
+    workflow's resolved config in ``EGBM_CONFIG``)."""
+    from pathlib import Path
+
+    from egbm.io import record_provenance
+
+    outputs = [getattr(args, key) for key in _OUTPUT_ARGS if getattr(args, key, None)]
+    if not outputs:
+        return
+    out = Path(str(outputs[0]))
+    if not out.exists():
+        return
+    inputs = []
+    for key, value in vars(args).items():
+        if key in _OUTPUT_ARGS or key in ("func", "config") or value is None:
+            continue
+        for item in value if isinstance(value, (list, tuple)) else [value]:
+            if isinstance(item, (str, Path)) and len(str(item)) < 4096 and Path(item).exists():
+                inputs.append(item)
+    config = getattr(args, "config", None) or os.environ.get("EGBM_CONFIG")
+    seed = getattr(args, "seed", None)
+    record_provenance(out, command=["egbm", *argv], inputs=inputs, config_path=config,
+                      seed=seed if isinstance(seed, int) else None)
+
+
 def set_threads(threads: int | None) -> None:
     """Set numba's thread count (from a rule's ``threads``) before any kernel runs."""
     if threads is None:
@@ -131,7 +162,10 @@ def main(argv: list[str] | None = None) -> int:
     set_command(args.command)
     try:
         load_contact_laws(args.contact_law)
-        return int(args.func(args) or 0)
+        rc = int(args.func(args) or 0)
+        if rc == 0:
+            _record_provenance(args, argv)
+        return rc
     except (UserError, ValueError, FileNotFoundError) as exc:
         if getattr(args, "debug", False):
             traceback.print_exc()

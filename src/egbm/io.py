@@ -137,3 +137,64 @@ def write_provenance(directory: str | os.PathLike, config: Any = None, *, seed: 
         block["config"] = config
     write_json(path, block)
     return path
+
+
+def _file_record(path: Path) -> dict:
+    """Path, size and (up to 256 MB) SHA-256 of an input file."""
+    rec = {"path": str(path), "bytes": path.stat().st_size}
+    if rec["bytes"] <= 256 * 2**20:
+        digest = hashlib.sha256()
+        with open(path, "rb") as fh:
+            for block in iter(lambda: fh.read(2**20), b""):
+                digest.update(block)
+        rec["sha256"] = digest.hexdigest()
+    return rec
+
+
+def record_provenance(output: str | os.PathLike, *, command: list[str],
+                      inputs: list[str | os.PathLike] = (), config_path: str | os.PathLike | None = None,
+                      seed: int | None = None) -> Path:
+    """Record how ``output`` was made in ``provenance.json`` beside it (in the output itself
+    when it is a directory), written by the stage that made it.
+
+    The file holds the version, commit and (with ``config_path``) the resolved config and
+    its hash of the last writer, and per output name its command line, input files (path,
+    size, SHA-256), seed and time. Several jobs writing into one directory merge their
+    entries under a lock; the file is replaced atomically, so a killed job leaves the old one.
+    """
+    import fcntl
+    import time
+
+    output = Path(output)
+    directory = output if output.is_dir() else output.parent
+    name = "." if output.is_dir() else output.name
+    entry = {"command": [str(a) for a in command],
+             "inputs": [_file_record(Path(p)) for p in inputs if Path(p).is_file()],
+             "input_dirs": [str(p) for p in inputs if Path(p).is_dir()],
+             "written_at": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    if seed is not None:
+        entry["seed"] = int(seed)
+    config = None
+    if config_path is not None and Path(config_path).is_file():
+        import yaml
+
+        config = yaml.safe_load(Path(config_path).read_text()) or {}
+        entry["config"] = str(config_path)
+    path = directory / "provenance.json"
+    directory.mkdir(parents=True, exist_ok=True)
+    lock = os.open(directory, os.O_RDONLY)  # a lock on the directory itself: no extra file
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            current = json.loads(path.read_text()) if path.exists() else {}
+        except (OSError, ValueError):
+            current = {}  # a corrupt record is rewritten, not trusted
+        block = provenance(config)
+        if config is not None:
+            block["config"] = config
+        current.update(block)
+        current.setdefault("outputs", {})[name] = entry
+        write_json(path, current)
+    finally:
+        os.close(lock)  # releases the lock
+    return path

@@ -302,7 +302,8 @@ def test_alpha_outside_0_1_in_build_and_variant(build_inputs, tmp_path, alpha):
     assert code == 2 and "alpha_m must lie in [0, 1]" in err and alpha in err
     code, _, err = egbm(_egbm_args(build_inputs, tmp_path / "e.npz", "--alpha-m", alpha))
     assert code == 2 and "alpha_m must lie in [0, 1]" in err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.npz"]
+    # only the model that was built, and its provenance record
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.npz", "provenance.json"]
 
 
 # ------------------------------------------------------------------------- model files

@@ -174,5 +174,5 @@ def test_segment_killed_while_writing_leaves_no_finished_output(photo, tmp_path,
         assert left == []
     code, _, err = egbm(_segment_argv(photo, out))
     assert code == 0, err
-    assert _visible(out) == sorted(OUTPUT_FILES)
+    assert _visible(out) == sorted([*OUTPUT_FILES, "provenance.json"])  # and its record
     assert json.loads((out / "summary.json").read_text())["grain_counts"]["all"] > 0

@@ -363,7 +363,7 @@ def test_killed_segment_rerun_leaves_old_outputs_or_none_marked_finished(tmp_pat
     assert len(changed) == renamed  # new files did land beside old ones: only the marker tells
     code, _, err = egbm(argv)
     assert code == 0, err
-    assert _visible(out) == sorted(OUTPUT_FILES)
+    assert _visible(out) == sorted([*OUTPUT_FILES, "provenance.json"])  # and its record
     assert json.loads((out / "summary.json").read_text())["source"] == str(other)
 
 

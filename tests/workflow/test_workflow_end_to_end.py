@@ -78,6 +78,15 @@ def test_figures_and_report_exist(finished_study):
     for directory in ("results", "results/models/EGBM-1", "results/runs/EGBM-1/dfn-on", "results/tables"):
         prov = json.loads((finished_study / directory / "provenance.json").read_text())
         assert {"egbm_version", "git_commit", "config_hash", "config"} <= set(prov), directory
+    # written by the stages themselves: each output's command and hashed inputs
+    for directory, output, command in (("results/models/EGBM-1", "dfn-on.npz", "calibrated"),
+                                       ("results/runs/EGBM-1/dfn-on", ".", "simulate"),
+                                       ("results/tables", "scb_runs.csv", "table")):
+        entry = json.loads((finished_study / directory / "provenance.json").read_text())[
+            "outputs"][output]
+        assert command in entry["command"], (directory, entry["command"])
+        assert entry["inputs"] and all(len(i["sha256"]) == 64 for i in entry["inputs"]) or \
+            entry["input_dirs"], (directory, entry)
     html = (finished_study / "results" / "report.html").read_text(errors="replace")
     assert "Figure 14" in html and "Table 2" in html
     for specimen in ("EGBM-1", "EGBM-2", "VGBM-1"):  # the Figure 14 runs' movies

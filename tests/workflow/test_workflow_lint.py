@@ -11,6 +11,7 @@ ROOT = Path(__file__).resolve().parents[2]
 ALLOWED = {
     "Mixed rules and functions in same snakefile.",
     "Environment variable PATH used but not asserted with envvars directive",
+    "Environment variable EGBM_CONFIG used but not asserted with envvars directive",
 }
 
 

@@ -109,6 +109,22 @@ import yaml as _yaml
 # exactly the jobs whose settings changed.
 RESOLVED_CONFIG = _write_if_changed("results/config/resolved.yaml",
                                     _yaml.safe_dump(dict(config), sort_keys=True))
+# Every egbm command records its output's provenance beside it (egbm.io.record_provenance);
+# commands without --config take the resolved config from here (local and cluster jobs inherit
+# the environment of the Snakemake process)
+os.environ["EGBM_CONFIG"] = os.path.abspath(RESOLVED_CONFIG)
+
+
+def _study_provenance():
+    from egbm.io import provenance
+
+    block = provenance(dict(config), seed=config["seeds"]["packing"], seeds=config["seeds"])
+    block["config"] = dict(config)
+    return json.dumps(block, indent=2, sort_keys=True, default=str) + "\n"
+
+
+# the study's own provenance (config, seeds, version, commit), beside its resolved config
+_write_if_changed("results/provenance.json", _study_provenance())
 
 
 def config_slice(*keys):
