@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from egbm.shapefile import read_dbf_records, read_shp_records
-from egbm.thinsection.traces import MINERAL_PROPERTIES, Problem, _feature_rows, _rows_to_table
+from egbm.thinsection.trace_rows import MINERAL_PROPERTIES, Problem, feature_rows, rows_to_table
 
 POLYLINE_TYPES = {3: "PolyLine", 13: "PolyLineZ", 23: "PolyLineM"}
 
@@ -58,9 +58,9 @@ def read_traces_shapefile(path, *, scale_m: float, mineral: str | None = None,
             problems.append(Problem(path.name, index, "parse", "null or deleted record",
                                     "feature"))
             continue
-        new_rows, new_problems = _feature_rows(
+        new_rows, new_problems = feature_rows(
             path, index, parts, rec, names_to_try=fields, mineral=mineral, section=section,
             scale_m=scale_m, bad_part="need >= 2 finite points")
         rows += new_rows
         problems += new_problems
-    return _rows_to_table(rows, problems, polyline)
+    return rows_to_table(rows, problems, polyline)
