@@ -106,14 +106,9 @@ def estimate_particle_count(*, radius: float, notch_length: float, notch_width: 
 
 def model_particle_count(path: str | os.PathLike) -> int:
     """Number of particles in an egbm model or packing NPZ (reads only ``particle_radius``)."""
-    import numpy as np
+    from egbm.formats import particle_count
 
-    with np.load(path) as npz:
-        for key in ("particle_radius", "radius"):
-            if key in npz.files:
-                return int(npz[key].shape[0])
-    raise ValueError(f"{path}: no 'particle_radius' (or 'radius') array; not an egbm model or "
-                     "packing file")
+    return particle_count(path)
 
 
 def dem_step_bound(*, r_min: float, max_displacement: float, rate: float, dt_safety: float,

@@ -127,9 +127,8 @@ def test_wrong_model_format_is_refused(tmp_path):
         contact_j=np.zeros(0),
         contact_model=np.zeros(0),
     )
-    with pytest.raises(
-        ValueError, match="format 'other' version 2; expected 'egbm-model' version 1"
-    ):
+    # the one format floor refuses it as the DEM stage's reader does
+    with pytest.raises(ValueError, match="format is 'other', expected 'egbm-model'"):
         load_model_info(path)
 
 

@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from egbm.formats.model import read_model_npz
+
 HISTORY_COLUMNS = ("step", "disp_m", "load_N")
 SCB_SUPPORT_COLUMNS = ("support_left_N", "support_right_N")
 CRACK_COLUMNS = (
@@ -211,49 +213,43 @@ MODEL_REQUIRED = (
 def load_model_info(path: str | Path) -> ModelInfo:
     """Read the fields of a model file that the analysis and figures use.
 
-    Only numpy is needed, so the analysis does not depend on the DEM package. The format tag and
-    version are checked as ``egbm.dem.model_file`` does.
+    Through the numpy-only format floor (:func:`egbm.formats.read_model_npz`, which checks the
+    format tag and version as the DEM stage's reader does), so the analysis does not depend on
+    the DEM package.
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: model file not found")
-    with np.load(path, allow_pickle=False) as data:
-        missing = [k for k in MODEL_REQUIRED if k not in data.files]
-        if missing:
-            raise ValueError(f"{path}: model file lacks {missing}")
-        fmt, version = str(data["format"]), int(data["format_version"])
-        if fmt != "egbm-model" or version != 1:
-            raise ValueError(
-                f"{path}: format {fmt!r} version {version}; expected 'egbm-model' version 1"
-            )
-        try:
-            meta = json.loads(str(data["meta_json"]))
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}: meta_json is not valid JSON ({exc})") from exc
-        n_contacts = data["contact_i"].shape[0]
-        weakened = (
-            data["dfn_weakened"].astype(bool)
-            if "dfn_weakened" in data.files
-            else np.zeros(n_contacts, dtype=bool)
-        )
-        return ModelInfo(
-            path=path,
-            meta=meta,
-            thickness=float(data["thickness"]),
-            particle_pos=np.asarray(data["particle_pos"], dtype=float),
-            particle_radius=np.asarray(data["particle_radius"], dtype=float),
-            particle_mineral=np.asarray(data["particle_mineral"]).astype(np.int8),
-            contact_i=np.asarray(data["contact_i"]).astype(np.int64),
-            contact_j=np.asarray(data["contact_j"]).astype(np.int64),
-            contact_model=np.asarray(data["contact_model"]).astype(np.int8),
-            dfn_weakened=weakened,
-            dfn_traces=np.asarray(data["dfn_traces"], dtype=float)
-            if "dfn_traces" in data.files
-            else None,
-            grain_edges=np.asarray(data["grain_edges"], dtype=float)
-            if "grain_edges" in data.files
-            else None,
-        )
+    data = read_model_npz(path, (*MODEL_REQUIRED, "dfn_weakened", "dfn_traces", "grain_edges"),
+                          required=MODEL_REQUIRED)
+    try:
+        meta = json.loads(str(data["meta_json"]))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: meta_json is not valid JSON ({exc})") from exc
+    n_contacts = data["contact_i"].shape[0]
+    weakened = (
+        data["dfn_weakened"].astype(bool)
+        if "dfn_weakened" in data
+        else np.zeros(n_contacts, dtype=bool)
+    )
+    return ModelInfo(
+        path=path,
+        meta=meta,
+        thickness=float(data["thickness"]),
+        particle_pos=np.asarray(data["particle_pos"], dtype=float),
+        particle_radius=np.asarray(data["particle_radius"], dtype=float),
+        particle_mineral=np.asarray(data["particle_mineral"]).astype(np.int8),
+        contact_i=np.asarray(data["contact_i"]).astype(np.int64),
+        contact_j=np.asarray(data["contact_j"]).astype(np.int64),
+        contact_model=np.asarray(data["contact_model"]).astype(np.int8),
+        dfn_weakened=weakened,
+        dfn_traces=np.asarray(data["dfn_traces"], dtype=float)
+        if "dfn_traces" in data
+        else None,
+        grain_edges=np.asarray(data["grain_edges"], dtype=float)
+        if "grain_edges" in data
+        else None,
+    )
 
 
 @dataclass(frozen=True)

@@ -14,10 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
+from egbm.formats.model import MODEL_FORMAT, MODEL_FORMAT_VERSION, read_model_npz
 from egbm.io import atomic_path
 
-FORMAT = "egbm-model"
-FORMAT_VERSION = 1
+FORMAT = MODEL_FORMAT
+FORMAT_VERSION = MODEL_FORMAT_VERSION
 
 MODEL_LINEAR = 0
 MODEL_PBOND = 1
@@ -370,22 +371,7 @@ def load_model(path: str | os.PathLike) -> Model:
         version found and the version expected), or a key is missing, ill-shaped or out of range.
     """
     path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"model file {path} does not exist")
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            data = {k: npz[k] for k in npz.files}
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{path}: not a readable NPZ model file ({exc})") from None
-    fmt = str(data.get("format", np.array("<missing>")).item()) if "format" in data else "<missing>"
-    if fmt != FORMAT:
-        _fail(str(path), f"format is {fmt!r}, expected {FORMAT!r}")
-    if "format_version" not in data:
-        _fail(str(path), f"missing `format_version` (this reader reads version {FORMAT_VERSION})")
-    version = int(np.asarray(data["format_version"]))
-    if version != FORMAT_VERSION:
-        _fail(str(path), f"format_version is {version}, but this egbm reads version "
-                         f"{FORMAT_VERSION}; rewrite the file with a matching egbm")
+    data = read_model_npz(path)
     model = model_from_arrays(data, where=str(path))
     check_initial_overlaps(model.particle_pos, model.particle_radius, where=str(path))
     return model
