@@ -56,19 +56,13 @@ def count_points(path) -> int:
 
 
 def _read_cracks(run_dir: Path) -> pd.DataFrame:
+    """The run's cracks.csv through the one run-format reader (none: no rows)."""
+    from egbm.formats.run import read_cracks
+
     path = run_dir / "cracks.csv"
     if not path.is_file():
         return pd.DataFrame(columns=["step", "x_m", "y_m", "kind", "mode", "size_m"])
-    frame = pd.read_csv(path)
-    missing = [c for c in ("step", "x_m", "y_m", "kind", "mode", "size_m") if c not in frame]
-    if missing:
-        raise ValueError(f"{path}: missing columns {missing}; expected docs/run-format.md")
-    for column, codes in (("kind", KIND_CODES), ("mode", MODE_CODES)):
-        bad = sorted(set(frame[column].astype(str)) - set(codes))
-        if bad:
-            raise ValueError(f"{path}: column `{column}` has {bad}; expected one of "
-                             f"{sorted(codes)}")
-    return frame
+    return read_cracks(path)
 
 
 def export_vtk(run_dir, model_path, out_dir=None) -> Path:
