@@ -59,6 +59,7 @@ from egbm.dem.laws.base import (
     O_MJ,
     OVERLAP_NEVER,
     OVERLAP_UNBONDED,
+    cross,
     linear_update,
 )
 from egbm.dem.laws.base import K_KN as K_KN
@@ -93,11 +94,6 @@ Particles = namedtuple("Particles", "pos vel rot omg radius inv_mass inv_inertia
 Contacts = namedtuple("Contacts", "ci cj cstate kp kh cout brk_step brk law_ptr overlap_rule "
                                   "adj_ptr adj_idx")
 Boundaries = namedtuple("Boundaries", "bpar bc_p bc_b bc_fs bc_fn breact bfric bwork bdisp")
-
-
-@inline
-def _cross(rx, ry, fx, fy):
-    return rx * fy - ry * fx
 
 
 def _law_loop(lo, hi, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, brk_step,
@@ -240,7 +236,7 @@ def boundary_pass(dt, pos, vel, omg, radius, bpar, bc_p, bc_b, bc_fs, bc_fn, for
         fy = fn * ny + fs * nx
         force[p, 0] += fx
         force[p, 1] += fy
-        moment[p] += _cross(arm * nx, arm * ny, fx, fy)
+        moment[p] += cross(arm * nx, arm * ny, fx, fy)
         breact[b, 0] += fx
         breact[b, 1] += fy
 
