@@ -30,6 +30,7 @@ class RunSettings:
     peak_estimate: float | None = None    # [loading.peak_estimate_kn] N
     ramp_transits: float = 0.0            # [loading.ramp_transits] wave transits
     static_start_fraction: float | None = None  # [loading.static_start_fraction] of P1
+    static_jump_fraction: float | None = None  # [loading.static_jump_fraction] of the travel
     post_peak_rate_factor: float = 1.0    # [loading.post_peak_rate_factor]
     post_peak_switch_fraction: float = 0.8  # [loading.post_peak_switch_fraction] of P_max
     stop_fraction: float = 0.7            # [loading.stop_post_peak_fraction] of P_max
@@ -61,8 +62,8 @@ class RunSettings:
             if key not in block:
                 continue
             value = block[key]
-            if name == "static_start_fraction":
-                value = value or None  # false / 0 / null: explicit from zero
+            if name in ("static_start_fraction", "static_jump_fraction"):
+                value = value or None  # false / 0 / null: explicit from zero / no jumps
             if value is None:
                 values[name] = None
             elif name == "circle_columns":
@@ -123,7 +124,8 @@ class RunSettings:
                     mass_scaling_quantile=self.mass_scaling_quantile, max_steps=max_steps,
                     record_every=self.record_every,
                     quasi_static_tolerance=self.quasi_static_tolerance,
-                    static_start_fraction=self.static_start_fraction)
+                    static_start_fraction=self.static_start_fraction,
+                    static_jump_fraction=self.static_jump_fraction)
 
 
 #: setting -> (config section, key, factor to SI)
@@ -133,6 +135,7 @@ _CONFIG_KEYS = {
     "peak_estimate": ("loading", "peak_estimate_kn", 1e3),
     "ramp_transits": ("loading", "ramp_transits", 1.0),
     "static_start_fraction": ("loading", "static_start_fraction", 1.0),
+    "static_jump_fraction": ("loading", "static_jump_fraction", 1.0),
     "post_peak_rate_factor": ("loading", "post_peak_rate_factor", 1.0),
     "post_peak_switch_fraction": ("loading", "post_peak_switch_fraction", 1.0),
     "stop_fraction": ("loading", "stop_post_peak_fraction", 1.0), "min_cracks": ("loading", "min_cracks", 1.0),

@@ -237,3 +237,62 @@ def test_a_hand_off_out_of_equilibrium_falls_back_to_the_explicit_start(small_mo
     assert "not in equilibrium" in info["error"]
     assert res.history["step"].iloc[0] == 50  # explicit from step 0, no static rows
     assert res.history["broken"].iloc[-1] >= 3 and res.summary["stop_reason"] == "post_peak"
+
+
+def _jump_runs(small_model, monkeypatch, start):
+    """The small model at the study's rate, with and without static jumps. Its wave transit is
+    about 260 steps, so the jumps' windows are lowered to one transit each (the paper-resolution
+    defaults would never find a stretch long enough here)."""
+    from egbm.dem import static
+
+    monkeypatch.setattr(static, "JUMP_QUIET_TRANSITS", 1.0)
+    monkeypatch.setattr(static, "JUMP_MARGIN_TRANSITS", 1.0)
+    monkeypatch.setattr(static, "JUMP_MIN_TRANSITS", 1.0)
+    runs = {}
+    for fraction in (None, 0.9):
+        exp = get_experiment("scb", rate=0.005, ramp_transits=5.0, roller_radius=2e-3,
+                             cap_half_width=3e-3, stop_fraction=0.3, min_cracks=3,
+                             max_disp=2e-4)
+        runs[fraction] = run_simulation(small_model, exp, record_every=50, dt_safety=0.8,
+                                        damping_memory_transits=3.0, circles=False,
+                                        static_start_fraction=start,
+                                        static_jump_fraction=fraction, max_steps=100_000)
+    return runs
+
+
+def test_static_jumps_follow_the_explicit_run_with_fewer_steps(small_model, monkeypatch):
+    runs = _jump_runs(small_model, monkeypatch, start=None)
+    ref, fast = runs[None], runs[0.9]
+    info = fast.summary["static_jumps"]
+    taken = [j for j in info["records"] if j["taken"]]
+    assert taken and info["jumped_steps"] == sum(j["steps"] for j in taken)
+    assert fast.summary["peak_load_N"] == pytest.approx(ref.summary["peak_load_N"], rel=5e-3)
+    assert abs(len(fast.cracks) - len(ref.cracks)) <= 1
+    assert fast.summary["steps"] + info["jumped_steps"] == fast.history["step"].iloc[-1]
+    assert fast.summary["steps"] < 0.5 * ref.summary["steps"]
+    hist = fast.history
+    assert np.all(np.diff(hist["step"]) == 50) and np.all(np.diff(hist["disp_m"]) >= 0)
+    # along the first jumped stretch (elastic, from a loaded state with bond forces) the
+    # static branch is the explicit run's: load and strain energy within 1 %
+    first = taken[0]
+    steps = np.arange(first["step"] + 50, first["step"] + first["steps"] + 1, 50)
+    a = ref.history.set_index("step").loc[steps]
+    b = hist.set_index("step").loc[steps]
+    assert first["unbalanced_force_ratio"] < 0.05
+    # (the explicit run still rings by about 1 % in the first records after its start ramp)
+    load_err = np.abs(b["load_N"] / a["load_N"] - 1)
+    assert load_err.max() < 0.02 and load_err.iloc[-1] < 0.01
+    assert abs(b["strain_J"].iloc[-1] / a["strain_J"].iloc[-1] - 1) < 0.02
+    # no break inside a jump: the explicit run breaks after it hands over
+    for j in taken:
+        inside = fast.cracks["step"].between(j["step"] + 1, j["step"] + j["steps"])
+        assert not inside.any()
+
+
+def test_a_jump_is_declined_where_the_state_is_not_quasi_static(small_model, monkeypatch):
+    runs = _jump_runs(small_model, monkeypatch, start=None)
+    records = runs[0.9].summary["static_jumps"]["records"]
+    # the first try comes at the end of the start ramp, when the specimen still rings
+    assert not records[0]["taken"] and records[0]["retry"]
+    assert abs(records[0]["static_load_N"] / records[0]["load_N"] - 1) > 0.02
+    assert any(j["taken"] for j in records[1:])

@@ -132,7 +132,8 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
                    checkpoint_every=_DEFAULT.checkpoint_every, progress_every_s=10.0,
                    out_dir=None, specimen=None,
                    quasi_static_tolerance=_DEFAULT.quasi_static_tolerance, observers=(),
-                   static_start_fraction=_DEFAULT.static_start_fraction) -> RunResult:
+                   static_start_fraction=_DEFAULT.static_start_fraction,
+                   static_jump_fraction=_DEFAULT.static_jump_fraction) -> RunResult:
     """Run ``experiment`` on ``model`` until its stop rule fires or ``max_steps``.
 
     Parameters
@@ -170,6 +171,12 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
         the explicit run at this fraction of the predicted first-break load P1, in (0, 1);
         None or 0: explicit from zero load. Needs an experiment with ``static_loading``
         (SCB). ``max_steps`` then counts the explicit steps after the start.
+    static_jump_fraction : float, optional
+        Jump every quiet stretch of the explicit run (no break for
+        :data:`egbm.dem.static.JUMP_QUIET_TRANSITS` wave transits, a steady roller, the load
+        rising) along its static solution to this fraction of the predicted roller travel to
+        the next break (:func:`egbm.dem.static.static_jump`), in (0, 1); None or 0: no jumps.
+        The jumped steps count in the step and time columns, not in ``steps``.
 
     Returns
     -------
@@ -177,6 +184,11 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
     """
     if record_every < 1 or max_steps < 1:
         raise ValueError("record_every and max_steps must be >= 1")
+    if static_jump_fraction and not 0.0 < static_jump_fraction < 1.0:
+        raise ValueError(f"static_jump_fraction must lie in (0, 1) (or be None/0 for no "
+                         f"jumps), got {static_jump_fraction}")
+    if static_jump_fraction and not experiment.supports_static_start:
+        experiment.static_loading(None)  # raises: names the experiment
     if static_start_fraction:
         if not 0.0 < static_start_fraction < 1.0:
             raise ValueError(f"static_start_fraction must lie in (0, 1) (or be None/0 for the "
@@ -201,6 +213,7 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
     cracks: list[dict] = []
     circle_rows: list[dict] = []
     static_info = None
+    jumps: list[dict] = []
     timing = {"setup_s": time.perf_counter() - t_start}
     ck_every = max(record_every, (checkpoint_every // record_every) * record_every)
     ck_path = _checkpoint_path(checkpoint_dir)
@@ -217,6 +230,7 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
             tables = json.loads(str(state["tables_json"]))
             history, cracks, circle_rows = tables["history"], tables["cracks"], tables["circles"]
             static_info = tables.get("static_start")
+            jumps = tables.get("jumps") or []
             if static_info and "error" not in static_info:
                 experiment.start_static()
             logger.info("resumed from %s at step %d", used, sim.step)
@@ -243,6 +257,7 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
     step_limit = step_origin + max_steps
     t_explicit = time.perf_counter()
     row_wall = []  # wall clock at every explicit record (per-phase timing)
+    jump_s = 0.0
     while stop_reason is None and sim.step < step_limit:
         n = min(record_every, step_limit - sim.step)
         experiment.control(sim, history, n)
@@ -270,6 +285,15 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
             circle_rows.append({"step": sim.step, "time_s": sim.time, "circle": k,
                                 "sxx_Pa": s[0], "syy_Pa": s[1], "sxy_Pa": s[2]})
         stop_reason = experiment.stop(history)
+        if static_jump_fraction and stop_reason is None:
+            t_jump = time.perf_counter()
+            jumped = _try_jump(sim, experiment, history, jumps, float(static_jump_fraction),
+                               record_every, started_static=bool(
+                                   static_info and "error" not in static_info))
+            jump_s += time.perf_counter() - t_jump
+            if jumped:
+                history.extend(jumped)
+                stop_reason = experiment.stop(history)
         for observer in observers:
             observer.on_record(sim, history)
         now = time.perf_counter()
@@ -281,7 +305,7 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
             last_progress = now
         if ck_path is not None and (sim.step - step_origin) % ck_every == 0 \
                 and stop_reason is None:
-            _write_checkpoint(ck_path, sim, history, cracks, circle_rows, static_info)
+            _write_checkpoint(ck_path, sim, history, cracks, circle_rows, static_info, jumps)
     if stop_reason is None:
         stop_reason = "max_steps"
     wall = time.perf_counter() - t_start
@@ -298,6 +322,9 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
         timing.update(first_window_s=row_wall[0][1] - t_explicit,
                       explicit_pre_peak_s=t_peak - t_explicit,
                       explicit_post_peak_s=row_wall[-1][1] - t_peak)
+    if static_jump_fraction:
+        timing["static_jumps_s"] = jump_s  # inside the explicit phases' times
+    jumped_steps = sum(j["steps"] for j in jumps if j["taken"])
     quasi = {}
     if peak is not None and not math.isnan(peak["support_left_N"]):
         quasi = quasi_static_difference(float(peak["load_N"]), float(peak["support_left_N"]),
@@ -307,8 +334,10 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
     summary = {
         "experiment": experiment.name, "specimen": specimen or model.meta.get("specimen"),
         "particles": model.n_particles, "contacts": model.n_contacts, "dt_s": sim.dt,
-        "dt_critical_s": sim.dt_critical, "steps": sim.step - step_origin, "wall_s": wall,
-        "particle_steps_per_s": (sim.step - steps_at_start) * model.n_particles / max(wall, 1e-9),
+        "dt_critical_s": sim.dt_critical, "steps": sim.step - step_origin - jumped_steps,
+        "wall_s": wall,
+        "particle_steps_per_s": ((sim.step - steps_at_start - jumped_steps) * model.n_particles
+                                 / max(wall, 1e-9)),
         "peak_load_N": float(peak["load_N"]) if peak is not None else None,
         "disp_at_peak_m": float(peak["disp_m"]) if peak is not None else None,
         "stop_reason": stop_reason, "quasi_static": quasi, "broken": sim.broken_count(),
@@ -318,12 +347,19 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
                          damping_memory_transits=damping_memory_transits,
                          damping_memory_s=sim.damping_memory,
                          mass_scaling_quantile=mass_scaling_quantile, record_every=record_every,
-                         max_steps=max_steps, static_start_fraction=static_start_fraction),
+                         max_steps=max_steps, static_start_fraction=static_start_fraction,
+                         static_jump_fraction=static_jump_fraction),
         "timing": timing,
         "provenance": provenance(None, model=model.source),
     }
     if static_info is not None:
         summary["static_start"] = static_info
+    if static_jump_fraction:
+        summary["static_jumps"] = {
+            "fraction": float(static_jump_fraction),
+            "taken": sum(1 for j in jumps if j["taken"]),
+            "declined": sum(1 for j in jumps if not j["taken"]), "jumped_steps": jumped_steps,
+            "solve_s": float(sum(j.get("solve_s", 0.0) for j in jumps)), "records": jumps}
     if len(hist):
         summary.update(experiment.summarise(hist, sim))
     result = RunResult(hist, crack_df, circ_df, summary, sim)
@@ -364,13 +400,60 @@ def quasi_static_difference(load: float, support_left: float, support_right: flo
             "tolerance": float(tolerance), "passed": bool(rel <= tolerance)}
 
 
+def _try_jump(sim, experiment, history: list[dict], jumps: list[dict], fraction: float,
+              record_every: int, *, started_static: bool) -> list[dict]:
+    """A static jump (:func:`egbm.dem.static.static_jump`) where the run is in a quiet stretch:
+    a break since the last try (or, in a run started explicitly from zero, no try yet), none
+    for the last JUMP_QUIET_TRANSITS transits, the roller at a steady speed and the load
+    rising over them. Appends the try's record to ``jumps`` and returns the jumped stretch's
+    history rows ([] when nothing changed)."""
+    from egbm.dem.static import JUMP_QUIET_TRANSITS, JUMP_RETRIES, static_jump
+
+    last = history[-1]
+    transit_steps = experiment.transit_time() / sim.dt
+    quiet_steps = JUMP_QUIET_TRANSITS * transit_steps
+    retries = 0
+    for record in reversed(jumps):
+        if not (record.get("retry") and record["broken"] == last["broken"]):
+            break
+        retries += 1
+    if 0 < retries < JUMP_RETRIES:
+        # declined as not yet quasi-static: try again one quiet stretch later
+        if last["step"] < jumps[-1]["step"] + quiet_steps:
+            return []
+    else:
+        # a static start hands over just below the first break: nothing to jump before it
+        mark = jumps[-1]["broken"] if jumps else (0 if started_static else -1)
+        if last["broken"] <= mark:
+            return []
+    first_step = last["step"] - quiet_steps
+    window = [row for row in history if row["step"] >= first_step]
+    if len(window) < 3 or history[0]["step"] > first_step:
+        return []
+    start = window[0]
+    rate = float(last.get("velocity_m_s", 0.0))
+    if not (rate > 0 and start["broken"] == last["broken"]
+            and all(abs(row.get("velocity_m_s", 0.0) - rate) <= 1e-9 * rate for row in window)
+            and last["load_N"] > start["load_N"]):
+        return []
+    record, rows = static_jump(sim, experiment, fraction, rate=rate,
+                               transit_steps=transit_steps, record_every=record_every,
+                               last_row=last)
+    record["broken"] = int(last["broken"])
+    jumps.append(record)
+    if not record["taken"]:
+        logger.info("static jump at step %d declined: %s", record["step"],
+                    record.get("reason", "")[:160])
+    return rows
+
+
 def _write_checkpoint(path: Path, sim: Simulation, history, cracks, circle_rows,
-                      static_info=None) -> None:
+                      static_info=None, jumps=()) -> None:
     state = sim.get_state()
     state["bdisp_total"] = sim.bdisp_total
     state["tables_json"] = np.array(json.dumps(
         {"history": history, "cracks": cracks, "circles": circle_rows,
-         "static_start": static_info},
+         "static_start": static_info, "jumps": list(jumps)},
         default=lambda o: o.item() if hasattr(o, "item") else str(o)))
     write_checkpoint(path, state)
 

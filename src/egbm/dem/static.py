@@ -65,6 +65,17 @@ MAX_CORRECTION = 0.01
 #: open or close) is at most this fraction of the prescribed displacement: about 1 % of a bond's
 #: force on the contacts concerned (2026-12-18: EGBM-15 cycled at 4e-3 of d on four contacts)
 CYCLE_TOLERANCE = 1e-2
+#: active-set iterations after which a set within CYCLE_TOLERANCE is kept without a cycle
+SETTLE_ITERATIONS = 10
+#: active-set iterations a static jump may take (each is a factorisation)
+JUMP_ITERATIONS = 12
+#: largest residual of a solve, as a fraction of the largest right-hand side (the stiffest
+#: coupling to the prescribed motion, about 1e11 N per metre of travel at paper resolution);
+#: a regularised factorisation passes it only where the mechanisms it holds are not excited
+RESIDUAL_TOLERANCE = 1e-6
+#: the same in the middle of a run (rattlers pinned): 1e-5 of 1e11 N/m is about 1 N at the
+#: micrometre of a jump, a fraction of a percent of a bond's force
+JUMP_RESIDUAL_TOLERANCE = 1e-5
 
 
 class StaticSolveError(RuntimeError):
@@ -127,25 +138,34 @@ def _assemble_rows(sim) -> tuple[_Rows, dict]:
     aj = ai - dist
     kp = sim.kp
     bonded = sim.cstate == BONDED
-    parts = []  # (node_i, node_j, b, k, g, kind, contact, law, role, history, sign)
+    # the laws' histories at this state: the rows are linearised about its forces (all zero
+    # at the start of a run)
+    kh = np.concatenate([sim.kh_p, sim.d_kh]) if sim.d_kh.size else sim.kh_p
+    parts = []  # (node_i, node_j, b, k, g, kind, contact, law, role, history, sign, mu)
 
-    def add(sel, b, k, g, kind, law, role, history, sign, base=0, ni=ci, nj=cj):
+    def add(sel, b, k, g, kind, law, role, history, sign, base=0, ni=ci, nj=cj, mu=None):
         if np.any(sel):
             m = int(sel.sum())
             parts.append((ni[sel], nj[sel], b[sel], k[sel], g[sel], np.full(m, kind),
                           base + np.flatnonzero(sel), np.full(m, law), np.full(m, role),
-                          np.full(m, history), np.full(m, sign)))
+                          np.full(m, history), np.full(m, sign),
+                          np.zeros(m) if mu is None else mu[sel]))
+
+    def strain_of(force, k):  # a spring's strain from its force (0 where it has no stiffness)
+        return np.divide(force, k, out=np.zeros(k.shape), where=k > 0)
 
     ptr = sim.law_ptr
     linear_part = np.zeros(nc, bool)
+    kinds = {"bond": ROW_BOND, "normal": ROW_UNILATERAL_N, "shear": ROW_UNILATERAL_S}
     for index, law in enumerate(sim.laws):
         lo, hi = int(ptr[index]), int(ptr[index + 1])
         linear_part[lo:hi] = law.linear_part
         if law.static_rows is None or hi == lo:
             continue
-        # the intact bond or joint (bilateral), from the law's own stiffness
+        # the intact bond or joint (bilateral), from the law's own stiffness, and what the law
+        # keeps of a broken one
         geometry = {"normal": nrm[lo:hi], "tangent": tan[lo:hi], "arm_i": ai[lo:hi],
-                    "arm_j": aj[lo:hi]}
+                    "arm_j": aj[lo:hi], "history": kh[lo:hi]}
         for role, law_rows in enumerate(law.static_rows(geometry, kp[lo:hi], bonded[lo:hi])):
             sel = np.zeros(nc, bool)
             sel[lo:hi] = law_rows.sel
@@ -153,15 +173,24 @@ def _assemble_rows(sim) -> tuple[_Rows, dict]:
             b[lo:hi] = law_rows.b
             k = np.zeros(nc)
             k[lo:hi] = law_rows.k
-            add(sel, b, k, np.zeros(nc), ROW_BOND, index, role, law_rows.history,
-                law_rows.sign)
+            g = np.zeros(nc)
+            if law_rows.offset is not None:
+                g[lo:hi] = law_rows.offset
+            elif law_rows.history >= 0:
+                g[lo:hi] = strain_of(law_rows.sign * kh[lo:hi, law_rows.history], law_rows.k)
+            mu = None
+            if law_rows.mu is not None:
+                mu = np.zeros(nc)
+                mu[lo:hi] = law_rows.mu
+            add(sel, b, k, g, kinds[law_rows.kind], index, role, law_rows.history,
+                law_rows.sign, mu=mu)
     # the linear part of bonds and every linear contact: unilateral, sticking
     bn, bs = frame_rows(tan, nrm, ai, aj)
     kln, kls = linear_stiffness(kp[:, K.K_KN], kp[:, K.K_KS], kp[:, K.K_MU])
     lin_n = linear_part & (kln > 0)
     add(lin_n, bn, kln, -gap, ROW_UNILATERAL_N, LINEAR_PART, 0, K.KH_FNL, 1.0)
-    add(lin_n & (kls > 0), bs, kls, np.zeros(nc), ROW_UNILATERAL_S, LINEAR_PART, 1, K.KH_FS,
-        -1.0)
+    add(lin_n & (kls > 0), bs, kls, strain_of(-kh[:, K.KH_FS], kls), ROW_UNILATERAL_S,
+        LINEAR_PART, 1, K.KH_FS, -1.0, mu=kp[:, K.K_MU])
     # boundary contacts: node i is the boundary (N + b), node j the particle
     nbc = sim.bc_p.size
     if nbc:
@@ -183,9 +212,9 @@ def _assemble_rows(sim) -> tuple[_Rows, dict]:
         nodes_b = sim.n + bb
         add(np.ones(nbc, bool), bbn, kbn_, -bgap, ROW_UNILATERAL_N, BOUNDARY, 0, -1, 1.0,
             base=nc, ni=nodes_b, nj=bp)
-        add(kbs_ > 0, bbs, kbs_, np.zeros(nbc), ROW_UNILATERAL_S, BOUNDARY, 1, -1, -1.0,
-            base=nc, ni=nodes_b, nj=bp)
-    cat = [np.concatenate([p[k] for p in parts]) if parts else np.zeros(0) for k in range(11)]
+        add(kbs_ > 0, bbs, kbs_, strain_of(-sim.bc_fs, kbs_), ROW_UNILATERAL_S, BOUNDARY, 1,
+            -1, -1.0, base=nc, ni=nodes_b, nj=bp, mu=bpar[:, K.BP_MU])
+    cat = [np.concatenate([p[k] for p in parts]) if parts else np.zeros(0) for k in range(12)]
     rows = _Rows(cat[0].astype(np.int64), cat[1].astype(np.int64), cat[2].reshape(-1, 6),
                  cat[3].astype(float), cat[4].astype(float), cat[5].astype(np.int8))
     contact = cat[6].astype(np.int64)
@@ -200,13 +229,7 @@ def _assemble_rows(sim) -> tuple[_Rows, dict]:
     owner[shear_rows] = normal_rows[loc]
     rows.owner = owner
     # friction coefficient of every shear row of a unilateral contact
-    rows.mu = np.zeros(rows.k.size)
-    srow = rows.kind == ROW_UNILATERAL_S
-    on_p = srow & (contact < nc)
-    rows.mu[on_p] = kp[contact[on_p], K.K_MU]
-    on_b = srow & (contact >= nc)
-    if np.any(on_b):
-        rows.mu[on_b] = sim.bpar[sim.bc_b[contact[on_b] - nc], K.BP_MU]
+    rows.mu = np.where(rows.kind == ROW_UNILATERAL_S, cat[11].astype(float), 0.0)
     geo = {"contact": contact, "law": cat[7].astype(np.int64), "role": cat[8].astype(np.int64),
            "history": cat[9].astype(np.int64), "sign": cat[10].astype(float), "n_contacts": nc}
     return rows, geo
@@ -362,7 +385,8 @@ def _components_pinned(rows, active, nnodes, n, grounded_nodes):
 
 
 def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None,
-                 warm=None) -> StaticSolution:
+                 warm=None, equilibrate=True, pin_rattlers=False,
+                 max_iterations=MAX_ACTIVE_SET_ITERATIONS) -> StaticSolution:
     """Solve the simulation's bonded model statically for a unit prescribed displacement.
 
     Parameters
@@ -380,6 +404,21 @@ def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None,
     warm : StaticSolution, optional
         A solution of the same simulation state whose active set (and assembled rows) start
         the iteration.
+    equilibrate : bool
+        Solve for the offset that the state's own forces need (the start's overlaps); False:
+        the offset is zero, the state's unbalanced forces stay as they are (a state in the
+        middle of a run, whose small dynamic unbalance a near-mechanism such as a particle
+        on one broken contact would turn into a large displacement).
+    pin_rattlers : bool
+        Pin the particles no bond holds and fewer than two closed contacts touch (rattlers:
+        each is a mechanism) at zero displacement; their contacts then hold their neighbours
+        a little more than they do (a state in the middle of a run, with broken bonds).
+    max_iterations : int
+        Active-set iterations before the solver gives up. From
+        :data:`SETTLE_ITERATIONS` on, an active set whose largest violation is at most
+        :data:`CYCLE_TOLERANCE` of the prescribed displacement is kept (many contacts at
+        about zero strain, each flip a force far below a bond's, as in a model whose DFN
+        bonds are unbonded contacts).
 
     Returns
     -------
@@ -426,9 +465,10 @@ def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None,
     # regularised matrix stays from one active set to the next, and each failed LU of a
     # paper-resolution model costs about 0.5 s
     lu_option = warm.lu_option if warm is not None else 0
-    for it in range(1, MAX_ACTIVE_SET_ITERATIONS + 1):
+    for it in range(1, max_iterations + 1):
         sol = _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof, it,
-                            lu_option)
+                            lu_option, equilibrate, pin_rattlers,
+                            RESIDUAL_TOLERANCE if not pin_rattlers else JUMP_RESIDUAL_TOLERANCE)
         lu_option = sol.lu_option
         d = target(sol)
         if not math.isfinite(d):
@@ -455,10 +495,20 @@ def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None,
                 continue
             sol.solve_s = time.perf_counter() - t0
             return sol
+        worst_violation = float(violation.max())
+        if it >= SETTLE_ITERATIONS and worst_violation <= CYCLE_TOLERANCE * max(
+                abs(d) * float(np.abs(pu).max()), 1e-300):
+            logger.info("static solve: active set kept after %d iterations with a largest "
+                        "violation of %.3g m (%.2g of d)", it, worst_violation,
+                        worst_violation / max(abs(d), 1e-300))
+            sol.cycle_violation = worst_violation
+            sol.solve_s = time.perf_counter() - t0
+            return sol
         seen.add(np.packbits(active).tobytes())
         flip = np.flatnonzero(violation > 0)
-        logger.debug("active set iteration %d: d = %.4g m, flip rows %s (%s)", it, d,
-                     flip[:10], violation[flip[:10]])
+        logger.debug("active set iteration %d: d = %.4g m, %d rows flip, largest violation "
+                     "%.3g m, %d sliding", it, d, flip.size, worst_violation,
+                     int(np.count_nonzero(slip)))
         if single:
             flip = flip[[int(np.argmax(violation[flip]))]]
         closed = np.where(normal, active, True)
@@ -490,7 +540,7 @@ def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None,
             new = np.where(rows.owner >= 0, closed[np.maximum(rows.owner, 0)], True)
         active = new
     raise StaticSolveError(f"static solve: the active set did not settle in "
-                           f"{MAX_ACTIVE_SET_ITERATIONS} iterations")
+                           f"{max_iterations} iterations")
 
 
 _SYMMETRIC = {"permc_spec": "MMD_AT_PLUS_A", "diag_pivot_thresh": 0.0,
@@ -499,12 +549,46 @@ _SYMMETRIC = {"permc_spec": "MMD_AT_PLUS_A", "diag_pivot_thresh": 0.0,
 _LU_OPTIONS = ((False, _SYMMETRIC), (False, {"permc_spec": "COLAMD"}), (True, _SYMMETRIC))
 
 
+def _rattlers(rows, active, prescribed, n):
+    """Particles of the clusters (held together by intact bonds or joints, or single
+    particles) that touch the rest through fewer than two closed contacts, found again as each
+    one found frees its neighbours: they rattle in the pores, and each is a mechanism of the
+    stiffness."""
+    bond = active & (rows.kind == ROW_BOND) & (rows.k > 0) & (rows.node_i < n) \
+        & (rows.node_j < n)
+    graph = sp.coo_matrix((np.ones(int(bond.sum())), (rows.node_i[bond], rows.node_j[bond])),
+                          shape=(n, n))
+    ncomp, label = connected_components(graph, directed=False)
+    anchored = np.zeros(ncomp, bool)
+    anchored[label[prescribed[:n]]] = True
+    normal = active & (rows.kind == ROW_UNILATERAL_N) & (rows.k > 0)
+    ni, nj = rows.node_i[normal], rows.node_j[normal]
+    # a boundary node is a cluster of its own, always held
+    ci = np.where(ni < n, label[np.minimum(ni, n - 1)], ncomp + ni - n)
+    cj = np.where(nj < n, label[np.minimum(nj, n - 1)], ncomp + nj - n)
+    between = ci != cj
+    ci, cj = ci[between], cj[between]
+    nclusters = ncomp + int(max(ni.max(initial=n), nj.max(initial=n))) - n + 1
+    rattler = np.zeros(nclusters, bool)
+    while True:
+        ok = ~rattler[ci] & ~rattler[cj]
+        count = (np.bincount(ci[ok], minlength=nclusters)
+                 + np.bincount(cj[ok], minlength=nclusters))
+        new = np.zeros(nclusters, bool)
+        new[:ncomp] = ~anchored & (count[:ncomp] < 2)
+        if np.array_equal(new, rattler):
+            return rattler[label]
+        rattler = new
+
+
 def _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof, iteration,
-                  lu_option=0):
+                  lu_option=0, equilibrate=True, pin_rattlers=False, residual_tolerance=1e-6):
     coef, partner = _terms(rows, active, slip)
     kmat = _stiffness(rows, coef, partner, ndof)
     grounded = np.flatnonzero(prescribed)
     pinned = _components_pinned(rows, active, nnodes, n, grounded)
+    if pin_rattlers:
+        pinned[:n] |= _rattlers(rows, active, prescribed, n)
     fixed_dof = np.repeat(prescribed | pinned, 3)
     # a dof that no active row touches carries no force: pin it as well
     diag = kmat.diagonal()
@@ -521,6 +605,8 @@ def _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof,
     kff = kmat[free][:, free].tocsc()
     kfp = kmat[free][:, fixd]
     rhs = np.column_stack([-(kfp @ q_pres[fixd]), -gvec[free]])
+    if not equilibrate:
+        rhs = rhs[:, :1]
     unit = q_pres.copy()
     offset = np.zeros(ndof)
     nnz = 0
@@ -548,15 +634,17 @@ def _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof,
             x = lu.solve(rhs)
             nnz = int(lu.L.nnz + lu.U.nnz)
             resid = np.abs(kff @ x - rhs).max(axis=0)
-            if np.all(np.isfinite(x)) and np.all(resid <= 1e-6 * scale):
+            if np.all(np.isfinite(x)) and np.all(resid <= residual_tolerance * scale):
                 break
             error = "ill-conditioned"
+            logger.debug("LU option %d: residual %s of scale %s", option, resid, scale)
         if x is None:
             raise StaticSolveError(_mechanism_message(sim, kff, free, None, error))
-        if not np.all(np.isfinite(x)) or np.any(resid > 1e-6 * scale):
+        if not np.all(np.isfinite(x)) or np.any(resid > residual_tolerance * scale):
             raise StaticSolveError(_mechanism_message(sim, kff, free, x, "ill-conditioned"))
         unit[free] = x[:, 0]
-        offset[free] = x[:, 1]
+        if equilibrate:
+            offset[free] = x[:, 1]
     unit = unit.reshape(nnodes, 3)
     offset = offset.reshape(nnodes, 3)
     # a mechanism that LU did not flag: displacements far beyond the prescribed motion
@@ -747,7 +835,8 @@ def corrected_state(sim, sol: StaticSolution, d: float, *, newton_steps: int = 3
     return CorrectedState(float(d), q, e, force, kh, bc_fn, bc_fs, load, residuals)
 
 
-def hand_off(sim, sol: StaticSolution, d: float, *, rate: float, newton_steps: int = 3) -> dict:
+def hand_off(sim, sol: StaticSolution, d: float, *, rate: float, newton_steps: int = 3,
+             accumulate: bool = False) -> dict:
     """Write the static state at prescribed displacement ``d`` [m] into ``sim`` and give it
     the quasi-static velocity field ``rate`` x unit solution [m/s].
 
@@ -755,7 +844,9 @@ def hand_off(sim, sol: StaticSolution, d: float, *, rate: float, newton_steps: i
     displacement, linear-contact and boundary-contact shear forces (the histories the laws
     carry); boundary positions. The neighbour list is rebuilt at the new positions (histories
     carry over), and the next explicit step takes no increment from the set velocities
-    (``fresh``), so it starts from exactly these forces. Returns the state's diagnostics.
+    (``fresh``), so it starts from exactly these forces. ``accumulate``: the work of the
+    prescribed motion along the static branch is added to the run's (a jump in the middle of a
+    run) instead of replacing it (the start). Returns the state's diagnostics.
     """
     st = corrected_state(sim, sol, d, newton_steps=newton_steps)
     q, kh, bc_fn, bc_fs = st.q, st.kh, st.bc_fn, st.bc_fs
@@ -783,15 +874,16 @@ def hand_off(sim, sol: StaticSolution, d: float, *, rate: float, newton_steps: i
         sim.bpar[b, K.BP_Y] += q[n + b, 1]
     # work done by the prescribed motion along the static branch (trapezoid of P(d))
     work = 0.5 * (sol.load(0.0) + sol.load(d)) * d
-    sim.bwork[:] = 0.0
-    sim.fixed_work[:] = 0.0
+    if not accumulate:
+        sim.bwork[:] = 0.0
+        sim.fixed_work[:] = 0.0
     if np.any(sim._fixed):
         fixed = np.flatnonzero(sim._fixed)
-        sim.fixed_work[fixed] = -work / fixed.size
+        sim.fixed_work[fixed] -= work / fixed.size
     else:
         moving = np.flatnonzero(np.abs(sol.prescribed_unit[n:, :2]).sum(1) > 0)
         if moving.size:
-            sim.bwork[moving[0]] = work
+            sim.bwork[moving[0]] += work
     sim.fresh = True
     # the kernels read kh/cstate from the assembled arrays: rebuild at the new positions
     sim.rebuild()
@@ -926,3 +1018,130 @@ def static_start(sim, experiment, fraction: float, *, record_every: int) -> tupl
                 first["particle_i"], first["particle_j"], target, d_start * 1e3, step_start,
                 first_sol.iterations, sol.iterations, sol.dofs, solve_s, diag["ratio"])
     return info, rows
+
+
+# ------------------------------------------------------------------------------ static jumps
+#: a jump is tried once the run has gone this many wave transits without a break
+JUMP_QUIET_TRANSITS = 3.0
+#: the explicit run takes over at least this many transits of roller travel before the
+#: predicted break (the hand-off settles in a few transits)
+JUMP_MARGIN_TRANSITS = 3.0
+#: a jump is declined where the static load of the state differs from the run's measured load
+#: (a window mean) by more than this fraction: the state is not quasi-static
+JUMP_LOAD_TOLERANCE = 0.02
+#: tries declined that way in one quiet stretch before the run waits for its next break
+JUMP_RETRIES = 3
+#: a jump shorter than this many transits of roller travel is not taken (the solve costs about
+#: as many explicit steps as a few transits)
+JUMP_MIN_TRANSITS = 10.0
+
+
+def static_jump(sim, experiment, fraction: float, *, rate: float, transit_steps: float,
+                record_every: int, last_row: dict) -> tuple[dict, list]:
+    """Jump a quiet stretch of the explicit run (no break for a few transits, the load
+    rising) along its static solution: linearise the model about the current state (its
+    forces, broken bonds and joints, open and closed contacts), predict the roller travel to
+    the next break, and hand over at ``fraction`` of it to the explicit run again.
+
+    ``rate``: the roller speed [m/s] (steady over the stretch); ``transit_steps``: steps per
+    wave transit; ``last_row``: the run's last history row. The jump's length is a multiple
+    of ``record_every`` steps, so records and checkpoints keep their spacing. Returns (the
+    jump's record, history rows of the jumped stretch); the record's ``taken`` says whether
+    the state was changed (a jump that would be shorter than :data:`JUMP_MIN_TRANSITS` or whose
+    hand-off is not an equilibrium is declined, and the run goes on as it was).
+    """
+    if not 0.0 < fraction < 1.0:
+        raise ValueError(f"static_jump_fraction must lie in (0, 1), got {fraction}")
+    t0 = time.perf_counter()
+    step_travel = rate * sim.dt
+    margin = JUMP_MARGIN_TRANSITS * transit_steps * step_travel
+    pu, bu = experiment.static_loading(sim)
+
+    def target(s):
+        d = s.first_break()["d_m"]
+        return max(min(fraction * d, d - margin), 0.0) if math.isfinite(d) else 0.0
+
+    record = {"step": int(sim.step), "taken": False, "load_N": float(last_row["load_N"])}
+    # equilibrated first (the hand-off then also removes the state's dynamic unbalance); where
+    # that unbalance excites a near-mechanism (a particle on a broken contact) the solve is
+    # singular, and the state's own unbalance is kept instead
+    sol = None
+    for equilibrate in (True, False):
+        try:
+            sol = solve_static(sim, particle_unit=pu, boundary_unit=bu, target=target,
+                               equilibrate=equilibrate, pin_rattlers=True,
+                               max_iterations=JUMP_ITERATIONS)
+        except StaticSolveError as exc:
+            error = str(exc)
+        else:
+            record["equilibrated"] = equilibrate
+            break
+    if sol is None:
+        record.update(reason=error, solve_s=time.perf_counter() - t0)
+        return record, []
+    brk = sol.first_break()
+    n_steps = int(target(sol) / step_travel) // record_every * record_every
+    d_jump = n_steps * step_travel
+    record.update(d_break_m=float(brk["d_m"]), iterations=int(sol.iterations),
+                  dofs=int(sol.dofs), n_pinned=int(np.count_nonzero(sol.pinned)),
+                  static_load_N=float(sol.load(0.0)))
+    measured = float(last_row["load_N"])
+    if not abs(sol.load(0.0) - measured) <= JUMP_LOAD_TOLERANCE * abs(measured):
+        # the measured load is not the static load of the state: not quasi-static yet
+        record.update(reason="static load of the state differs from the measured load",
+                      retry=True, solve_s=time.perf_counter() - t0)
+        return record, []
+    if n_steps < JUMP_MIN_TRANSITS * transit_steps:
+        record.update(reason="next break too close", steps=n_steps,
+                      solve_s=time.perf_counter() - t0)
+        return record, []
+    early = sol.first_break(corrected=corrected_state(sim, sol, d_jump))
+    if not early["d_m"] > d_jump:
+        record.update(reason="a bond breaks within the jump (geometric correction)",
+                      solve_s=time.perf_counter() - t0)
+        return record, []
+    before = sim.get_state()
+    bdisp_before = sim.bdisp_total.copy()
+    kinetic = float(sim.energies()["kinetic"])
+    diag = hand_off(sim, sol, d_jump, rate=rate, accumulate=True)
+    if not diag["ratio"] <= MAX_HANDOFF_UNBALANCE:
+        sim.set_state(before)
+        sim.bdisp_total = bdisp_before
+        record.update(reason=f"hand-off not in equilibrium ({diag['ratio']:.3g} x the mean "
+                      "bond force)", solve_s=time.perf_counter() - t0)
+        return record, []
+    moving = np.abs(sol.prescribed_unit[sim.n:, :2]).sum(1)
+    sim.bdisp_total = bdisp_before + d_jump * moving
+    e_u = _row_strain(sol.rows, sol.unit, False)
+    e_o = _row_strain(sol.rows, sol.offset, True)
+    coef, partner = sol.terms()
+    k = np.where(partner == np.arange(partner.size), coef, 0.0)
+    quad = (0.5 * float(np.sum(k * e_u * e_u)), float(np.sum(k * e_u * e_o)),
+            0.5 * float(np.sum(k * e_o * e_o)))
+    step0, time0 = sim.step, sim.time
+    rows = []
+    for done in range(record_every, n_steps + 1, record_every):
+        d = done * step_travel
+        row = {"step": step0 + done, "time_s": time0 + done * sim.dt}
+        row.update(experiment.static_rows(sol, d))
+        row["disp_m"] = float(last_row["disp_m"]) + d
+        work = 0.5 * (sol.load(0.0) + sol.load(d)) * d
+        row.update(broken=int(last_row["broken"]), kinetic_J=0.0,
+                   strain_J=quad[0] * d * d + quad[1] * d + quad[2],
+                   friction_J=float(last_row["friction_J"]),
+                   damping_J=float(last_row["damping_J"]),
+                   boundary_work_J=float(last_row["boundary_work_J"]) + work,
+                   bond_break_J=float(last_row["bond_break_J"]))
+        rows.append(row)
+    sim.step = step0 + n_steps
+    record.update(taken=True, steps=n_steps, d_jump_m=float(d_jump),
+                  load_after_N=float(sol.load(d_jump)), kinetic_dropped_J=kinetic,
+                  unbalanced_force_ratio=float(diag["ratio"]),
+                  over_friction_contacts=int(diag["over_friction_contacts"]),
+                  solve_s=time.perf_counter() - t0)
+    logger.info("static jump at step %d: %d steps (%.3g of the predicted %.4g mm to the next "
+                "break), load %.5g -> %.5g N, %d active-set iterations, %.2f s, unbalanced "
+                "force %.3g x mean bond force", step0, n_steps, d_jump / brk["d_m"],
+                brk["d_m"] * 1e3, last_row["load_N"], sol.load(d_jump), sol.iterations,
+                record["solve_s"], diag["ratio"])
+    return record, rows

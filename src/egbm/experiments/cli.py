@@ -48,7 +48,8 @@ RUN_FLAGS = {
     "switch_at": ("switch_at", None), "switch_fraction": ("switch_fraction", 1.0),
     "peak_estimate_kn": ("peak_estimate", 1e3), "ramp_transits": ("ramp_transits", 1.0),
     "cap_half_width_mm": ("cap_half_width", 1e-3),
-    "static_start_fraction": ("static_start_fraction", 1.0), "damping": ("damping", 1.0),
+    "static_start_fraction": ("static_start_fraction", 1.0),
+    "static_jump_fraction": ("static_jump_fraction", 1.0), "damping": ("damping", 1.0),
     "damping_memory_transits": ("damping_memory_transits", 1.0),
     "mass_scaling_quantile": ("mass_scaling_quantile", 1.0), "dt_safety": ("dt_safety", 1.0),
     "density_scale": ("density_scale", 1.0), "stop_fraction": ("stop_fraction", 1.0),
@@ -93,6 +94,9 @@ def add_run_arguments(p) -> None:
     flag("--static-start-fraction", "SCB: solve the elastic phase statically and start the "
          "explicit run at this fraction of the predicted first-break load (None or 0: "
          "explicit from zero)", type=float)
+    flag("--static-jump-fraction", "SCB: jump quiet stretches of the explicit run (no break, "
+         "load rising) along their static solution to this fraction of the predicted travel "
+         "to the next break (None or 0: no jumps)", type=float)
     flag("--damping", "local damping alpha", type=float)
     flag("--damping-memory-transits", "relative local damping: memory of the running-mean "
          "velocity in wave transit times (0: classic local damping)", type=float)
@@ -151,7 +155,7 @@ def settings_from_args(args, base=None):
         value = getattr(args, flag, None)
         if value is None:
             continue
-        if name == "static_start_fraction":
+        if name in ("static_start_fraction", "static_jump_fraction"):
             value = value or None
         elif isinstance(value, list):
             value = tuple(x * factor for x in value)

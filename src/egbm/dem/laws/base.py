@@ -66,13 +66,22 @@ class StaticRows:
     """A law's rows for the static solver (see :mod:`egbm.dem.static`): for contacts ``sel``
     (bool over the law's contacts), ``b`` (n, 6) coefficients of (u_ix, u_iy, th_i, u_jx,
     u_jy, th_j), stiffness ``k`` [N/m or N m/rad]. The row's force in the law's own sign is
-    ``sign`` x k x strain; ``history`` is the ``kh`` column it is handed to (or -1)."""
+    ``sign`` x k x strain; ``history`` is the ``kh`` column it is handed to (or -1).
+
+    ``kind``: "bond" (bilateral; its strain at the current state is ``sign`` x history / k,
+    so a state with forces is linearised about those forces), or "normal"/"shear" for a
+    unilateral contact the law keeps after a break (a broken joint: compression only, the
+    shear row sliding at ``mu`` x the normal force); those give their current strain in
+    ``offset`` (overlap positive, for the normal row)."""
 
     sel: np.ndarray
     b: np.ndarray
     k: np.ndarray
     sign: float
     history: int
+    kind: str = "bond"
+    offset: np.ndarray | None = None
+    mu: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -114,8 +123,9 @@ class ContactLaw:
         ``(kp, bonded) -> (k_normal, k_shear, k_rotation)`` per contact, the law's share of
         the particles' stiffness sums for the critical time step (linear part excluded).
     static_rows
-        ``(geometry, kp, bonded) -> list[StaticRows]`` of the intact bond or joint
-        (geometry: dict of ``normal``, ``tangent`` (n, 2), ``arm_i``, ``arm_j`` (n,)).
+        ``(geometry, kp, bonded) -> list[StaticRows]`` of the intact bond or joint, and of
+        what the law keeps of a broken one (geometry: dict of ``normal``, ``tangent`` (n, 2),
+        ``arm_i``, ``arm_j`` (n,) and ``history``, the law's ``kh`` rows at the state).
     break_factor
         ``(f_unit, f_offset, kp) -> (d, mode)``: for forces (n, R) of its static rows that grow
         as f_offset + d f_unit, the load factor at which each contact breaks.

@@ -159,16 +159,31 @@ def stiffness(kna, ksa):
 
 
 def static_rows(geometry, kp, bonded):
-    """Rows along and across the joint's own normal of the bonded joints (bilateral)."""
+    """Rows along and across the joint's own normal: bilateral for the bonded joints; for a
+    broken joint a unilateral normal row (the joint-normal overlap u_n, or the force's
+    equivalent where it overlaps) and a shear row that slides at sj_mu (none where sj_mu is
+    0: the broken joint slides freely)."""
     jbn, jbs = frame_rows(geometry["tangent"], kp[:, [K_SNX, K_SNY]], geometry["arm_i"],
                           geometry["arm_j"])
     kjn, kjs = stiffness(kp[:, K_KNA], kp[:, K_KSA])
-    return [StaticRows(bonded, jbn, kjn, 1.0, KH_SFN), StaticRows(bonded, jbs, kjs, -1.0, KH_SFS)]
+    rows = [StaticRows(bonded, jbn, kjn, 1.0, KH_SFN), StaticRows(bonded, jbs, kjs, -1.0, KH_SFS)]
+    kh = geometry.get("history")
+    broken = ~bonded
+    if kh is not None and np.any(broken):
+        un, fn, fs = kh[:, KH_SUN], kh[:, KH_SFN], kh[:, KH_SFS]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            overlap = np.where(un > 0.0, np.where(kjn > 0, fn / kjn, 0.0), un)
+            shear = np.where(kjs > 0, -fs / kjs, 0.0)
+        rows.append(StaticRows(broken, jbn, kjn, 1.0, KH_SFN, kind="normal", offset=overlap))
+        rows.append(StaticRows(broken & (kp[:, K_SMU] > 0), jbs, kjs, -1.0, KH_SFS,
+                               kind="shear", offset=shear, mu=kp[:, K_SMU]))
+    return rows
 
 
 def static_history(kh, contacts, role, strain):
-    """A static state sets the joint-normal overlap u_n to the normal row's strain."""
-    if role == 0:
+    """A static state sets the joint-normal overlap u_n to the normal row's strain (role 0:
+    bonded joints, 2: broken ones)."""
+    if role in (0, 2):
         kh[contacts, KH_SUN] = strain
 
 
