@@ -25,6 +25,7 @@ def test_config_converts_to_si_once():
     assert s.record_every == ld["record_every_steps"]
     assert s.checkpoint_every == ld["checkpoint_every_steps"]
     assert s.static_start_fraction == ld["static_start_fraction"]
+    assert s.static_jump_fraction == ld["static_jump_fraction"]
     assert s.dt_safety == dem["timestep_safety"]
     assert s.boundary_modulus == dem["boundary_contact_modulus_gpa"] * 1e9
     assert s.roller_radius == scb["roller_radius_mm"] * 1e-3
@@ -35,8 +36,9 @@ def test_config_converts_to_si_once():
 
 
 def test_missing_keys_keep_the_defaults_and_false_static_start_is_off():
-    s = RunSettings.from_config({"loading": {"rate_m_s": 0.01, "static_start_fraction": False}})
-    assert s.rate == 0.01 and s.static_start_fraction is None
+    s = RunSettings.from_config({"loading": {"rate_m_s": 0.01, "static_start_fraction": False,
+                                             "static_jump_fraction": False}})
+    assert s.rate == 0.01 and s.static_start_fraction is None and s.static_jump_fraction is None
     assert dataclasses.replace(s, rate=RunSettings().rate) == RunSettings()
 
 

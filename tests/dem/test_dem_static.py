@@ -86,3 +86,25 @@ def test_floating_particles_and_clusters_are_pinned_not_nan():
     pinned = np.flatnonzero(sol.pinned[sim._inv])
     assert set(pinned) == {2, 3, 4}
     assert np.all(np.isfinite(sol.unit)) and sol.load_unit > 0
+
+
+def test_rattler_clusters_are_those_fewer_than_two_contacts_hold():
+    from egbm.dem.static import ROW_BOND, ROW_UNILATERAL_N, _rattlers, _Rows
+
+    # particles 0-1 bonded (the body, 0 prescribed); 2 on two contacts, with 1 and 6; 6 only
+    # on 2, so it rattles, and then so does 2; 3 on two contacts (0 and 1); the bonded pair
+    # 4-5 on one contact with 3
+    pairs = [(0, 1, ROW_BOND), (1, 2, ROW_UNILATERAL_N), (0, 3, ROW_UNILATERAL_N),
+             (1, 3, ROW_UNILATERAL_N), (4, 5, ROW_BOND), (3, 4, ROW_UNILATERAL_N),
+             (2, 6, ROW_UNILATERAL_N)]
+    ni, nj, kind = (np.array(x) for x in zip(*pairs, strict=True))
+    rows = _Rows(ni, nj, np.zeros((ni.size, 6)), np.ones(ni.size), np.zeros(ni.size),
+                 kind.astype(np.int8))
+    prescribed = np.zeros(7, bool)
+    prescribed[0] = True
+    rattler = _rattlers(rows, np.ones(ni.size, bool), prescribed, 7)
+    assert np.flatnonzero(rattler).tolist() == [2, 4, 5, 6]
+    # an open contact does not hold: with 0-3 open, 3 rattles as well
+    active = np.ones(ni.size, bool)
+    active[2] = False
+    assert np.flatnonzero(_rattlers(rows, active, prescribed, 7)).tolist() == [2, 3, 4, 5, 6]

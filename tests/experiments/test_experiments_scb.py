@@ -296,3 +296,47 @@ def test_a_jump_is_declined_where_the_state_is_not_quasi_static(small_model, mon
     assert not records[0]["taken"] and records[0]["retry"]
     assert abs(records[0]["static_load_N"] / records[0]["load_N"] - 1) > 0.02
     assert any(j["taken"] for j in records[1:])
+
+
+def test_a_run_with_jumps_killed_after_its_first_jump_resumes_to_the_same_result(
+        small_model, monkeypatch, tmp_path):
+    from egbm.dem import static
+
+    monkeypatch.setattr(static, "JUMP_QUIET_TRANSITS", 1.0)
+    monkeypatch.setattr(static, "JUMP_MARGIN_TRANSITS", 1.0)
+    monkeypatch.setattr(static, "JUMP_MIN_TRANSITS", 1.0)
+
+    class Killed(Exception):
+        pass
+
+    class KillAfterJump:
+        def on_record(self, sim, history):
+            if sim.step > 27_000:  # after the first jump (1,550 -> 26,300), before the peak
+                raise Killed
+
+        def on_finish(self, out_dir):
+            pass
+
+    def run(observers=()):
+        exp = get_experiment("scb", rate=0.005, ramp_transits=5.0, roller_radius=2e-3,
+                             cap_half_width=3e-3, stop_fraction=0.3, min_cracks=3,
+                             max_disp=2e-4)
+        return run_simulation(small_model, exp, record_every=50, dt_safety=0.8,
+                              damping_memory_transits=3.0, circles=False,
+                              static_jump_fraction=0.9, max_steps=100_000,
+                              checkpoint_dir=tmp_path / "ck", checkpoint_every=500,
+                              observers=observers)
+
+    with pytest.raises(Killed):
+        run([KillAfterJump()])
+    assert (tmp_path / "ck" / "checkpoint.npz").exists()
+    resumed = run()  # from the checkpoint; a finished run removes its checkpoints
+    assert not (tmp_path / "ck" / "checkpoint.npz").exists()
+    whole = run()
+    drop = ("solve_s",)  # wall-clock times
+    records = [[{k: v for k, v in r.items() if k not in drop} for r in res.summary[
+        "static_jumps"]["records"]] for res in (resumed, whole)]
+    assert records[0] == records[1]
+    assert resumed.history.equals(whole.history)
+    assert resumed.cracks.equals(whole.cracks)
+    assert resumed.summary["static_jumps"]["taken"] == whole.summary["static_jumps"]["taken"] >= 1

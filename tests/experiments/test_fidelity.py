@@ -14,6 +14,7 @@ from egbm.experiments.fidelity import (
     expand_grid,
     grading_flags,
     grading_for,
+    knob_settings,
     packing_tag,
     pareto_front,
     run_id,
@@ -138,9 +139,12 @@ def test_base_follows_the_config():
     base = base_from_config(cfg)
     assert base == {"r_min": 0.27e-3, "coarse_factor": 1.0, "rate": 0.03, "dt_safety": 0.6, "stop_fraction": 0.8,
                     "damping": 0.5, "cap_half_width": 1.5e-3, "damping_memory": 2.0,
-                    "mass_quantile": 0.0, "fast_rate": 0.1, "static_start": 0.0, "post_peak_rate": 3.0}
+                    "mass_quantile": 0.0, "fast_rate": 0.1, "static_start": 0.0, "post_peak_rate": 3.0,
+                    "static_jump": 0.0}
     assert set(base) == set(BASE)
     assert base_from_config({"loading": {"static_start_fraction": 0.8}})["static_start"] == 0.8
+    assert base_from_config({"loading": {"static_jump_fraction": False}})["static_jump"] == 0.0
+    assert knob_settings({**BASE, "static_jump": 0.8}).static_jump_fraction == 0.8
     with pytest.raises(ValueError, match="switch_at"):
         base_from_config({"loading": {"fast_rate_m_s": 0.1, "switch_at": "load"}})
 

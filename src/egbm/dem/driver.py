@@ -287,9 +287,10 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
         stop_reason = experiment.stop(history)
         if static_jump_fraction and stop_reason is None:
             t_jump = time.perf_counter()
+            started = bool(static_info and "error" not in static_info)
             jumped = _try_jump(sim, experiment, history, jumps, float(static_jump_fraction),
-                               record_every, started_static=bool(
-                                   static_info and "error" not in static_info))
+                               record_every, started_static=started,
+                               start_stiffness=static_info["stiffness_N_m"] if started else None)
             jump_s += time.perf_counter() - t_jump
             if jumped:
                 history.extend(jumped)
@@ -401,45 +402,64 @@ def quasi_static_difference(load: float, support_left: float, support_right: flo
 
 
 def _try_jump(sim, experiment, history: list[dict], jumps: list[dict], fraction: float,
-              record_every: int, *, started_static: bool) -> list[dict]:
+              record_every: int, *, started_static: bool,
+              start_stiffness: float | None = None) -> list[dict]:
     """A static jump (:func:`egbm.dem.static.static_jump`) where the run is in a quiet stretch:
-    a break since the last try (or, in a run started explicitly from zero, no try yet), none
-    for the last JUMP_QUIET_TRANSITS transits, the roller at a steady speed and the load
-    rising over them. Appends the try's record to ``jumps`` and returns the jumped stretch's
-    history rows ([] when nothing changed)."""
-    from egbm.dem.static import JUMP_QUIET_TRANSITS, JUMP_RETRIES, static_jump
+    no break for the last JUMP_QUIET_TRANSITS transits, the roller at a steady speed and the
+    load rising over them, in a stretch not yet tried (a stretch is the run between two
+    breaks; a static start hands over just below the first break, so its first stretch is
+    not tried). A try declined because the run was not yet loading elastically is repeated,
+    once the load's slope over the quiet window matches the stiffness that try found, at most
+    JUMP_RETRIES times, and not where the next break the try predicted is now too close. A
+    first try waits while the slope is outside 0.7-1.15 x the last stiffness solved (the run
+    still rebounds from its last breaks; cracks lower the stiffness a little, a few percent per
+    stretch in the study). Appends each try's record
+    to ``jumps`` and returns the jumped stretch's history rows ([] when nothing changed)."""
+    from egbm.dem.static import (
+        JUMP_MARGIN_TRANSITS,
+        JUMP_MIN_TRANSITS,
+        JUMP_QUIET_TRANSITS,
+        JUMP_RETRIES,
+        JUMP_SLOPE_TOLERANCE,
+        static_jump,
+    )
 
     last = history[-1]
-    transit_steps = experiment.transit_time() / sim.dt
-    quiet_steps = JUMP_QUIET_TRANSITS * transit_steps
-    retries = 0
-    for record in reversed(jumps):
-        if not (record.get("retry") and record["broken"] == last["broken"]):
-            break
-        retries += 1
-    if 0 < retries < JUMP_RETRIES:
-        # declined as not yet quasi-static: try again one quiet stretch later
-        if last["step"] < jumps[-1]["step"] + quiet_steps:
-            return []
-    else:
-        # a static start hands over just below the first break: nothing to jump before it
-        mark = jumps[-1]["broken"] if jumps else (0 if started_static else -1)
-        if last["broken"] <= mark:
-            return []
-    first_step = last["step"] - quiet_steps
-    window = [row for row in history if row["step"] >= first_step]
-    if len(window) < 3 or history[0]["step"] > first_step:
+    broken = int(last["broken"])
+    tried = [j for j in jumps if j["broken"] == broken]
+    if not jumps and started_static and broken == 0:
         return []
+    if tried and not (tried[-1].get("retry") and len(tried) < JUMP_RETRIES):
+        return []
+    transit_steps = experiment.transit_time() / sim.dt
+    first_step = last["step"] - JUMP_QUIET_TRANSITS * transit_steps
+    if history[0]["step"] > first_step:
+        return []
+    window = [row for row in history if row["step"] >= first_step]
     start = window[0]
     rate = float(last.get("velocity_m_s", 0.0))
-    if not (rate > 0 and start["broken"] == last["broken"]
+    if not (len(window) >= 3 and rate > 0 and start["broken"] == broken
             and all(abs(row.get("velocity_m_s", 0.0) - rate) <= 1e-9 * rate for row in window)
             and last["load_N"] > start["load_N"]):
         return []
+    slope = float(np.polyfit([row["disp_m"] for row in window],
+                             [row["load_N"] for row in window], 1)[0])
+    if tried:
+        if abs(slope / tried[-1]["stiffness_N_m"] - 1.0) > JUMP_SLOPE_TOLERANCE:
+            return []  # still relaxing: wait (no solve) until the slope matches the stiffness
+        travelled = float(last["disp_m"]) - tried[-1]["disp_m"]
+        if tried[-1]["d_break_m"] - travelled < (JUMP_MIN_TRANSITS + JUMP_MARGIN_TRANSITS) * \
+                transit_steps * rate * sim.dt:
+            return []  # the break that try predicted is now too close to jump
+    else:
+        known = [j["stiffness_N_m"] for j in jumps if "stiffness_N_m" in j]
+        reference = known[-1] if known else start_stiffness
+        if reference and not 0.7 * reference <= slope <= 1.15 * reference:
+            return []
     record, rows = static_jump(sim, experiment, fraction, rate=rate,
                                transit_steps=transit_steps, record_every=record_every,
-                               last_row=last)
-    record["broken"] = int(last["broken"])
+                               last_row=last, measured_slope=slope)
+    record["broken"] = broken
     jumps.append(record)
     if not record["taken"]:
         logger.info("static jump at step %d declined: %s", record["step"],

@@ -1029,7 +1029,11 @@ JUMP_MARGIN_TRANSITS = 3.0
 #: a jump is declined where the static load of the state differs from the run's measured load
 #: (a window mean) by more than this fraction: the state is not quasi-static
 JUMP_LOAD_TOLERANCE = 0.02
-#: tries declined that way in one quiet stretch before the run waits for its next break
+#: a jump is declined where the load's slope over the quiet stretch differs from the state's
+#: static stiffness by more than this fraction: the run is not loading elastically yet
+JUMP_SLOPE_TOLERANCE = 0.05
+#: solves tried in one stretch between breaks (the first and the retries of a state that was
+#: not yet loading elastically)
 JUMP_RETRIES = 3
 #: a jump shorter than this many transits of roller travel is not taken (the solve costs about
 #: as many explicit steps as a few transits)
@@ -1037,18 +1041,21 @@ JUMP_MIN_TRANSITS = 10.0
 
 
 def static_jump(sim, experiment, fraction: float, *, rate: float, transit_steps: float,
-                record_every: int, last_row: dict) -> tuple[dict, list]:
+                record_every: int, last_row: dict, measured_slope: float) -> tuple[dict, list]:
     """Jump a quiet stretch of the explicit run (no break for a few transits, the load
     rising) along its static solution: linearise the model about the current state (its
     forces, broken bonds and joints, open and closed contacts), predict the roller travel to
     the next break, and hand over at ``fraction`` of it to the explicit run again.
 
     ``rate``: the roller speed [m/s] (steady over the stretch); ``transit_steps``: steps per
-    wave transit; ``last_row``: the run's last history row. The jump's length is a multiple
+    wave transit; ``last_row``: the run's last history row; ``measured_slope``: the load's
+    slope against roller travel over the quiet stretch [N/m]. The jump's length is a multiple
     of ``record_every`` steps, so records and checkpoints keep their spacing. Returns (the
     jump's record, history rows of the jumped stretch); the record's ``taken`` says whether
     the state was changed (a jump that would be shorter than :data:`JUMP_MIN_TRANSITS` or whose
-    hand-off is not an equilibrium is declined, and the run goes on as it was).
+    hand-off is not an equilibrium is declined, and the run goes on as it was; so is one
+    whose state is not loading elastically: its static load or its stiffness differs from the
+    measured load or slope, and the record's ``retry`` says so).
     """
     if not 0.0 < fraction < 1.0:
         raise ValueError(f"static_jump_fraction must lie in (0, 1), got {fraction}")
@@ -1061,7 +1068,8 @@ def static_jump(sim, experiment, fraction: float, *, rate: float, transit_steps:
         d = s.first_break()["d_m"]
         return max(min(fraction * d, d - margin), 0.0) if math.isfinite(d) else 0.0
 
-    record = {"step": int(sim.step), "taken": False, "load_N": float(last_row["load_N"])}
+    record = {"step": int(sim.step), "taken": False, "load_N": float(last_row["load_N"]),
+              "disp_m": float(last_row["disp_m"])}
     # equilibrated first (the hand-off then also removes the state's dynamic unbalance); where
     # that unbalance excites a near-mechanism (a particle on a broken contact) the solve is
     # singular, and the state's own unbalance is kept instead
@@ -1084,12 +1092,19 @@ def static_jump(sim, experiment, fraction: float, *, rate: float, transit_steps:
     d_jump = n_steps * step_travel
     record.update(d_break_m=float(brk["d_m"]), iterations=int(sol.iterations),
                   dofs=int(sol.dofs), n_pinned=int(np.count_nonzero(sol.pinned)),
-                  static_load_N=float(sol.load(0.0)))
+                  static_load_N=float(sol.load(0.0)), stiffness_N_m=float(sol.load_unit),
+                  measured_slope_N_m=float(measured_slope))
     measured = float(last_row["load_N"])
     if not abs(sol.load(0.0) - measured) <= JUMP_LOAD_TOLERANCE * abs(measured):
         # the measured load is not the static load of the state: not quasi-static yet
         record.update(reason="static load of the state differs from the measured load",
                       retry=True, solve_s=time.perf_counter() - t0)
+        return record, []
+    if not abs(measured_slope / sol.load_unit - 1.0) <= JUMP_SLOPE_TOLERANCE:
+        # the load rises at another rate than the state's stiffness gives: the run is still
+        # relaxing after its last breaks (a crack arrests, the specimen rebounds)
+        record.update(reason=f"measured slope {measured_slope / sol.load_unit:.3g} x the "
+                      "static stiffness", retry=True, solve_s=time.perf_counter() - t0)
         return record, []
     if n_steps < JUMP_MIN_TRANSITS * transit_steps:
         record.update(reason="next break too close", steps=n_steps,

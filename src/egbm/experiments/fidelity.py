@@ -41,7 +41,9 @@ logger = logging.getLogger(__name__)
 #: scaling quantile; 0 = off), fast_rate (fast elastic phase until the first break [m/s];
 #: 0 = none), coarse_factor (graded packing: particle scale away from the ligament, 1 =
 #: uniform; model knob), static_start (static solve of the elastic phase, explicit run from
-#: this fraction of the predicted first-break load; 0 = explicit from zero). The workflow
+#: this fraction of the predicted first-break load; 0 = explicit from zero), static_jump
+#: (quiet stretches jumped statically to this fraction of the travel to the next break; 0 =
+#: none), post_peak_rate (roller speed-up after the peak; 1 = none). The workflow
 #: takes it from the config (:func:`base_from_config`).
 BASE: dict = {
     "r_min": 0.18e-3,
@@ -56,6 +58,7 @@ BASE: dict = {
     "fast_rate": 0.0,
     "static_start": 0.95,
     "post_peak_rate": 1.0,
+    "static_jump": 0.9,
 }
 
 #: Settings held fixed in every run (the config's loading protocol, SI).
@@ -88,6 +91,7 @@ KNOB_UNITS = {
     "fast_rate": ("m/s", 1.0),
     "static_start": ("P1", 1.0),
     "post_peak_rate": ("x rate", 1.0),
+    "static_jump": ("travel", 1.0),
 }
 
 
@@ -116,7 +120,7 @@ class Knob:
 #: The converged loading: slow enough that halving the rate from 0.005 m/s changes P_max by
 #: 0.3 % or less with relative damping (docs/fidelity.md), real masses, no fast phase.
 SLOW_EXACT: tuple = (("rate", 0.0025), ("mass_quantile", 0.0), ("fast_rate", 0.0),
-                     ("static_start", 0.0))
+                     ("static_start", 0.0), ("static_jump", 0.0))
 
 #: The study's knobs, cheapest first (stop rule, safety and damping reuse one model).
 DEFAULT_KNOBS: tuple[Knob, ...] = (
@@ -131,7 +135,9 @@ DEFAULT_KNOBS: tuple[Knob, ...] = (
     Knob("mass_quantile", (0.0, 0.2, 0.5, 0.8), 0.0, SLOW_EXACT),
     Knob("fast_rate", (0.0, 0.05), 0.0, SLOW_EXACT),
     # the static elastic phase against the explicit run from zero (same numerics otherwise)
-    Knob("static_start", (0.5, 0.8, 0.9, 0.95, 0.98), 0.0),
+    Knob("static_start", (0.5, 0.8, 0.9, 0.95, 0.98), 0.0, (("static_jump", 0.0),)),
+    # static jumps over the quiet stretches against the explicit run through them
+    Knob("static_jump", (0.8, 0.9, 0.95), 0.0),
     # a faster roller once the load has fallen below 0.8 P_max, against one rate to the end
     Knob("post_peak_rate", (2.0, 4.0, 10.0), 1.0),
     # the paper resolution (R_min 0.09 mm, 13,585 particles) is the finest affordable reference
@@ -166,6 +172,7 @@ def base_from_config(cfg: Mapping, *, r_min: float | None = None) -> dict:
         "fast_rate": run.fast_rate or 0.0,
         "static_start": run.static_start_fraction or 0.0,
         "post_peak_rate": run.post_peak_rate_factor,
+        "static_jump": run.static_jump_fraction or 0.0,
     }
 
 
@@ -233,11 +240,12 @@ def run_id(settings: Mapping) -> str:
     """A directory-safe label of a setting, equal for equal settings (values in display units)."""
     short = {"r_min": "r", "coarse_factor": "g", "rate": "v", "dt_safety": "s",
              "stop_fraction": "f", "damping": "d", "cap_half_width": "c", "damping_memory": "m", "mass_quantile": "q", "fast_rate": "p",
-             "static_start": "a", "post_peak_rate": "u"}
+             "static_start": "a", "post_peak_rate": "u", "static_jump": "j"}
     parts = []
     for key in BASE:
-        if key == "post_peak_rate" and settings.get(key, 1.0) == 1.0:
-            continue  # the labels of the runs from before this knob stay valid
+        if (key == "post_peak_rate" and settings.get(key, 1.0) == 1.0) or (
+                key == "static_jump" and not settings.get(key)):
+            continue  # the labels of the runs from before these knobs stay valid
         factor = KNOB_UNITS[key][1]
         parts.append(f"{short[key]}{settings[key] * factor:g}")
     return "_".join(parts)
@@ -470,6 +478,7 @@ def knob_settings(settings: Mapping, fixed: Mapping | None = None,
         damping_memory_transits=float(settings["damping_memory"]),
         mass_scaling_quantile=settings["mass_quantile"] or None,
         static_start_fraction=settings.get("static_start") or None,
+        static_jump_fraction=settings.get("static_jump") or None,
         ramp_transits=float(fixed["ramp_transits"]), min_cracks=int(fixed["min_cracks"]),
         max_disp=float(fixed["max_disp"]), roller_radius=float(fixed["roller_radius"]),
         record_every=int(fixed["record_every"]))
@@ -611,6 +620,7 @@ KNOB_LABELS = {
     "fast_rate": "fast elastic phase rate (0: none)",
     "static_start": "static start at this fraction of P1 (0: explicit from zero)",
     "post_peak_rate": "roller speed-up after 0.8 P_max past the peak (1: none)",
+    "static_jump": "static jumps to this fraction of the travel to the next break (0: none)",
 }
 
 
