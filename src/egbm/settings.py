@@ -152,3 +152,148 @@ _CONFIG_KEYS = {
     "circle_columns": ("circles", "column_offsets_mm", 1e-3), "support_columns": ("circles", "support_columns", 1.0),
 }
 assert set(_CONFIG_KEYS) == {f.name for f in fields(RunSettings)}, "every setting has a config key"
+
+
+# ------------------------------------------------------------------------ the stages' slices
+# Each stage reads its config section through one frozen type here: SI units, defaults in the
+# type's fields and nowhere else (the schema validates, it holds no defaults; command-line
+# flags default to None and fall back to these). ``from_config(cfg)`` takes the validated
+# config dict; a section or key the config leaves out keeps the field default.
+
+
+def _converted(name: str, value, default, factor: float):
+    if value is None:
+        return None
+    if isinstance(default, bool):
+        return bool(value)
+    if isinstance(default, int):
+        return int(value)
+    if isinstance(default, str):
+        return str(value)
+    if isinstance(default, tuple):
+        return tuple(value)
+    if isinstance(value, str):  # a text field without a default
+        return value
+    return float(value) * factor
+
+
+def _slice_values(cls, block: Mapping) -> dict:
+    values = {}
+    for f in fields(cls):
+        key, factor = cls.KEYS.get(f.name, (f.name, 1.0))
+        if key in block:
+            values[f.name] = _converted(f.name, block[key], f.default, factor)
+    return values
+
+
+class _ConfigSlice:
+    """Mixin: ``SECTION`` (the config key) and ``KEYS`` (field -> config key, factor to SI for
+    the fields whose config key carries a unit)."""
+
+    SECTION = ""
+    KEYS: dict = {}
+
+    @classmethod
+    def from_config(cls, cfg: Mapping):
+        block = (cfg or {}).get(cls.SECTION) or {}
+        return cls(**_slice_values(cls, block))
+
+
+@dataclass(frozen=True)
+class ImagingSettings(_ConfigSlice):
+    """[imaging] enhancement and vectorisation of a photograph (paper section 2.3)."""
+
+    median_radius_px: int = 5           # median filter radius r, kernel 2r+1; 0: off
+    min_speck_area_px: int = 400        # smaller regions go to their dominant neighbour
+    simplify_tolerance_px: float = 1.5  # boundary simplification; 0: exact pixel edges
+    auto_thresholds: bool = True        # also report automatic thresholds beside Table 1's
+
+    SECTION = "imaging"
+
+
+@dataclass(frozen=True)
+class PhotoSettings:
+    """[photos.<name>] one photograph: its file, pixel size [m] and Table 1 thresholds
+    (L* biotite|quartz, L* quartz|feldspar, b* plagioclase|K-feldspar; None: automatic)."""
+
+    file: str
+    pixel_size: float
+    thresholds: tuple[float, float, float] | None = None
+
+    @classmethod
+    def from_config(cls, cfg: Mapping, name: str) -> PhotoSettings:
+        photos = (cfg or {}).get("photos") or {}
+        if name not in photos:
+            raise KeyError(f"config: photos.{name} not found; expected one of {sorted(photos)}")
+        photo = photos[name]
+        th = photo.get("thresholds")
+        thresholds = None if not th else (float(th["L_biotite_quartz"]),
+                                          float(th["L_quartz_feldspar"]),
+                                          float(th["b_kfeldspar"]))
+        return cls(file=str(photo["file"]), pixel_size=float(photo["pixel_size_mm"]) * 1e-3,
+                   thresholds=thresholds)
+
+
+@dataclass(frozen=True)
+class ThinsectionSettings(_ConfigSlice):
+    """[thinsection] how the traced microcracks are read and fitted (paper section 3)."""
+
+    traces_format: str | None = None    # csv | fracpaq | geojson | shapefile; None: by suffix
+    traces_unit: str = "mm"             # mm | m | um | px
+    bootstrap_samples: int = 200        # resamples of the fits' confidence intervals
+    min_fit_count: int = 10             # fewest traces of a mineral for its distribution fits
+
+    SECTION = "thinsection"
+
+
+@dataclass(frozen=True)
+class DfnSettings(_ConfigSlice):
+    """[dfn] the DFN that weakens the bonds it crosses (paper section 4.2)."""
+
+    enabled: bool = True
+    minerals: tuple = ("quartz",)       # minerals that receive a DFN
+    weakening_factor: float = 0.8       # alpha_m: strengths x alpha_m on crossing bonds
+
+    SECTION = "dfn"
+
+
+@dataclass(frozen=True)
+class VoronoiSettings(_ConfigSlice):
+    """[voronoi] the Voronoi GBMs' grain-size laws and composition check (Appendix A3)."""
+
+    grain_sizes_from: str = "thinsections"   # thinsections | photos
+    edge_rule: str = "miles_lantuejoul"      # miles_lantuejoul | excluded | all
+    bootstrap_samples: int = 500             # resamples of the lognormal CIs
+    composition_tolerance_pct: float = 0.5   # allowed composition error, percentage points
+
+    SECTION = "voronoi"
+
+
+@dataclass(frozen=True)
+class ClassificationSettings(_ConfigSlice):
+    """[classification] cracking-pattern types (paper section 5.4), SI."""
+
+    lab_k_ic: float = 1.279e6           # [k_ic_lab_mpa_sqrt_m] Pa m^0.5: the paper's lab K_IC
+    cutoff_rule: str = "jenks"          # jenks | largest_gap | median | fixed
+    bootstrap_samples: int = 2000       # specimen resamples for the type stability
+    k_norm_cutoff: float = 1.0          # with cutoff_rule fixed
+    cit_cutoff: float = 0.5             # with cutoff_rule fixed
+    sensitivity: float = 0.10           # cut-offs moved by +- this fraction
+
+    SECTION = "classification"
+    KEYS = {"lab_k_ic": ("k_ic_lab_mpa_sqrt_m", 1e6)}
+
+
+@dataclass(frozen=True)
+class ClaimsSettings(_ConfigSlice):
+    """[claims] the paper's claims as tested statements."""
+
+    fracture_zone_half_width: float = 5e-3  # [fracture_zone_half_width_mm] m
+
+    SECTION = "claims"
+    KEYS = {"fracture_zone_half_width": ("fracture_zone_half_width_mm", 1e-3)}
+
+
+def bootstrap_seed(cfg: Mapping) -> int:
+    """``seeds.bootstrap`` of the config (0 where it has none)."""
+    return int(((cfg or {}).get("seeds") or {}).get("bootstrap", 0))

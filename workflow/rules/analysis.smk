@@ -105,13 +105,6 @@ rule table_alpha_sweep:
         "egbm analyse alpha-sweep --runs {input} --out {output} > {log} 2>&1"
 
 
-def classify_cut_args():
-    c = config["classification"]
-    if c["cutoff_rule"] == "fixed":
-        return f"--k-cut {c['k_norm_cutoff']} --cit-cut {c['cit_cutoff']}"
-    return f"--rule {c['cutoff_rule']}"
-
-
 # Cracking-pattern types (section 5.4) and their sensitivity to the cut-offs.
 rule table_classification:
     message:
@@ -130,14 +123,11 @@ rule table_classification:
     benchmark:
         "results/benchmarks/analysis/table_classification.tsv"
     params:
-        cuts=classify_cut_args(),
-        lab=config["classification"]["k_ic_lab_mpa_sqrt_m"],
-        step=config["classification"]["sensitivity"],
-        bootstrap=config["classification"].get("bootstrap_samples", 2000),
-        seed=config["seeds"]["bootstrap"],
+        cfg=RESOLVED_CONFIG,
+        trigger=lambda w: json.dumps({"classification": config["classification"],
+                                      "seed": config["seeds"]["bootstrap"]}, sort_keys=True),
     shell:
-        "egbm analyse classify --runs {input} {params.cuts} --lab-kic-mpa {params.lab} --step {params.step}"
-        " --bootstrap {params.bootstrap} --seed {params.seed}"
+        "egbm analyse classify --runs {input} --config {params.cfg}"
         " --out {output.classes} --sensitivity-out {output.sensitivity} --cuts-out {output.cuts} > {log} 2>&1"
 
 
@@ -186,8 +176,9 @@ rule table_claims:
         ablation=lambda w, input: f"--ablation {input.ablation}" if input.ablation else "",
         share=lambda w, input: f"--quartz-share {input.share}" if input.share else "",
         models=lambda w, input: f"--models {' '.join(input.models)}" if input.models else "",
-        zone=config.get("claims", {}).get("fracture_zone_half_width_mm", 5.0),
-        seed=config["seeds"]["bootstrap"],
+        cfg=RESOLVED_CONFIG,
+        trigger=lambda w: json.dumps({"claims": config.get("claims"),
+                                      "seed": config["seeds"]["bootstrap"]}, sort_keys=True),
     message:
         "The paper's claims as tested statements (claims.csv)"
     conda:
@@ -195,7 +186,7 @@ rule table_claims:
     shell:
         "egbm analyse claims --runs {input.runs} --classes {input.classes} --cuts {input.cuts}"
         " {params.ablation} {params.share} --cracks {input.cracks} {params.models}"
-        " --fracture-zone-mm {params.zone} --seed {params.seed} --out {output} > {log} 2>&1"
+        " --config {params.cfg} --out {output} > {log} 2>&1"
 
 
 # Every comparison with the paper's numbers that docs/results.md makes, as one table.

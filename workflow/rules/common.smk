@@ -9,6 +9,7 @@ from pathlib import Path
 from egbm import cluster
 from egbm.config import load_specimens, read_yaml, validate_config
 from egbm.config import specimen_seed as egbm_specimen_seed
+from egbm.settings import VoronoiSettings
 
 # Snakemake's YAML loader keeps the last of a repeated key; read every config file again with
 # egbm's loader, which refuses one and names both lines.

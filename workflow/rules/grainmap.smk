@@ -3,7 +3,7 @@
 # A real grain map lives at voronoi.grain_maps.<VGBM>.file; stand-ins (with `synthetic`) are generated.
 
 GRAIN_MAPS = config["voronoi"].get("grain_maps", {})
-GRAIN_SIZES_FROM = config["voronoi"].get("grain_sizes_from", "thinsections")
+GRAIN_SIZES_FROM = VoronoiSettings.from_config(config).grain_sizes_from
 GRAINMAP_OUTPUTS = ((["results/figures/figureA2_grain_sizes.png", "results/tables/tableA2_grain_maps.csv"]
                      if GRAIN_MAPS else [])
                     + ([f"results/tables/vgbm_{GRAIN_SIZES_FROM}.csv"] if VORONOI_IDS else []))
@@ -86,17 +86,16 @@ rule grainmap_analysis:
         section="|".join(GRAIN_MAPS) or "NONE",
     params:
         flags=grain_map_flags,
-        edge_rule=config["voronoi"].get("edge_rule", "miles_lantuejoul"),
-        bootstrap=config["voronoi"].get("bootstrap_samples", 500),
-        seed=config["seeds"]["bootstrap"],
+        cfg=RESOLVED_CONFIG,
+        trigger=lambda w: config_slice("voronoi", "seeds"),
     threads: 1
     message:
         "Grain-map analysis (Appendix A3) of {wildcards.section}"
     conda:
         "../envs/egbm.yaml"
     shell:
-        "egbm grains analyse --map {input.map} {params.flags} --edge-rule {params.edge_rule}"
-        " --bootstrap {params.bootstrap} --seed {params.seed} --name {wildcards.section}"
+        "egbm grains analyse --map {input.map} {params.flags} --config {params.cfg}"
+        " --name {wildcards.section}"
         " --out-dir results/grainmaps/{wildcards.section} > {log} 2>&1"
 
 

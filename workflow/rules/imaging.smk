@@ -19,11 +19,9 @@ rule segment_photo:
     benchmark:
         "results/benchmarks/imaging/segment_photo/{photo}.tsv"
     params:
-        pixel_size_mm=lambda w: config["photos"][w.photo]["pixel_size_mm"],
-        thresholds=lambda w: photo_thresholds(w.photo),
-        median=config["imaging"]["median_radius_px"],
-        speck=config["imaging"]["min_speck_area_px"],
-        simplify=config["imaging"]["simplify_tolerance_px"],
+        cfg=RESOLVED_CONFIG,
+        trigger=lambda w: json.dumps({"photo": config["photos"][w.photo],
+                                      "imaging": config["imaging"]}, sort_keys=True),
         outdir="results/imaging/{photo}",
     threads: 1
     resources:
@@ -31,8 +29,7 @@ rule segment_photo:
     message:
         "Segmenting and vectorising the photograph {wildcards.photo}"
     shell:
-        "egbm segment {input.photo} --pixel-size-mm {params.pixel_size_mm} --thresholds {params.thresholds}"
-        " --median-radius-px {params.median} --min-speck-px {params.speck} --simplify-px {params.simplify}"
+        "egbm segment {input.photo} --config {params.cfg} --photo-name {wildcards.photo}"
         " --out {params.outdir} > {log} 2>&1"
 
 

@@ -19,16 +19,14 @@ rule thinsection_stats:
     benchmark:
         "results/benchmarks/thinsection/thinsection_stats.tsv"
     params:
-        fmt=config["thinsection"]["traces_format"],
-        unit=config["thinsection"]["traces_unit"],
-        bootstrap=config["thinsection"]["bootstrap_samples"],
-        seed=config["seeds"]["bootstrap"],
+        cfg=RESOLVED_CONFIG,
+        trigger=lambda w: json.dumps({"thinsection": config["thinsection"],
+                                      "seed": config["seeds"]["bootstrap"]}, sort_keys=True),
     threads: 1
     message:
         "Fitting the thin-section microcrack statistics"
     shell:
-        "egbm stats --traces {input.traces} --format {params.fmt} --unit {params.unit}"
-        " --areas {input.areas} --bootstrap {params.bootstrap} --seed {params.seed}"
+        "egbm stats --traces {input.traces} --areas {input.areas} --config {params.cfg}"
         " --out results/thinsection > {log} 2>&1"
 
 

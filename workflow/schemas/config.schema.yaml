@@ -219,14 +219,12 @@ properties:
           analysis of voronoi.grain_maps.<VGBM>, which also gives the composition) or photos (the
           photographs' colour regions, results/imaging/grain_sizes.json, with voronoi.compositions)
         enum: [thinsections, photos]
-        default: thinsections
       edge_rule:
         description: >-
           crystals cut by the section edge: miles_lantuejoul (left out, the others weighted by
           1 / area of positions that keep them inside), excluded (left out, unweighted), all (kept)
         enum: [miles_lantuejoul, excluded, all]
-        default: miles_lantuejoul
-      bootstrap_samples: {description: bootstrap resamples of the lognormal CIs, type: integer, minimum: 0, default: 500}
+      bootstrap_samples: {description: bootstrap resamples of the lognormal CIs, type: integer, minimum: 0}
       grain_maps:
         description: one labelled thin-section grain map per VGBM id (one label per crystal, a mineral per label)
         type: object

@@ -6,11 +6,14 @@ converted to SI here and nowhere else.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import pandas as pd
 
+from egbm.config import load_config
 from egbm.io import write_csv, write_json
+from egbm.settings import ClaimsSettings, ClassificationSettings, bootstrap_seed
 
 from . import study
 from .cracks import crack_path_distance
@@ -100,26 +103,45 @@ def _cmd_alpha(args) -> int:
     return 0
 
 
+def classification_settings(args) -> tuple[ClassificationSettings, int]:
+    """The classification settings and bootstrap seed of a call: flags over the config's
+    classification section over the settings' defaults."""
+    cfg = load_config(args.config) if args.config else {}
+    settings = ClassificationSettings.from_config(cfg)
+    flags = {"lab_k_ic": None if args.lab_kic_mpa is None else args.lab_kic_mpa * 1e6,
+             "sensitivity": args.step, "bootstrap_samples": args.bootstrap,
+             "cutoff_rule": args.rule}
+    if args.k_cut is not None and args.cit_cut is not None:
+        flags.update(cutoff_rule="fixed", k_norm_cutoff=args.k_cut, cit_cutoff=args.cit_cut)
+    settings = replace(settings, **{k: v for k, v in flags.items() if v is not None})
+    seed = args.seed if args.seed is not None else bootstrap_seed(cfg)
+    return settings, seed
+
+
 def _cmd_classify(args) -> int:
     runs = runs_frame(args.runs)
     kind = None if args.kind == "all" else args.kind
-    lab = args.lab_kic_mpa * 1e6
-    rule = "fixed" if args.k_cut is not None and args.cit_cut is not None else args.rule
-    common = dict(k_cut=args.k_cut, cit_cut=args.cit_cut, kind=kind, lab_k_ic=lab, rule=rule)
+    settings, seed = classification_settings(args)
+    lab, rule = settings.lab_k_ic, settings.cutoff_rule
+    fixed = rule == "fixed"
+    common = dict(k_cut=settings.k_norm_cutoff if fixed else args.k_cut,
+                  cit_cut=settings.cit_cutoff if fixed else args.cit_cut, kind=kind,
+                  lab_k_ic=lab, rule=rule)
     table, cuts = study.classify_patterns(runs, **common)
-    stability = study.classification_stability(runs, **common, n_resamples=args.bootstrap,
-                                               seed=args.seed)
+    stability = study.classification_stability(runs, **common,
+                                               n_resamples=settings.bootstrap_samples,
+                                               seed=seed)
     table = table.merge(stability[["specimen", "stability"]], on="specimen", how="left")
     sens = None
     if args.sensitivity_out:
-        sens = study.classification_sensitivity(runs, **common,
-                                                factors=(1 - args.step, 1 + args.step))
+        step = settings.sensitivity
+        sens = study.classification_sensitivity(runs, **common, factors=(1 - step, 1 + step))
     write_csv(args.out, table)
     if sens is not None:
         write_csv(args.sensitivity_out, sens)
     if args.cuts_out:
         write_json(args.cuts_out, {**cuts, "rule": rule, "lab_k_ic_Pa_sqrt_m": lab, "kind": kind,
-                                   "bootstrap_samples": args.bootstrap, "seed": args.seed,
+                                   "bootstrap_samples": settings.bootstrap_samples, "seed": seed,
                                    "mean_stability": float(table["stability"].mean())})
     return 0
 
@@ -150,11 +172,10 @@ def _read_table(path, what, required=("specimen",)) -> pd.DataFrame:
 
 
 def _cmd_claims(args) -> int:
-    from egbm.dem.model_file import load_model
     from egbm.io import read_json
 
     from .claims import claims_table, pooled_intragranular, quartz_fraction_near_ligament
-    from .runio import read_cracks
+    from .runio import load_model_info, read_cracks
 
     runs = runs_frame([args.runs])
     classes = _read_table(args.classes, "classification table",
@@ -164,10 +185,13 @@ def _cmd_claims(args) -> int:
                            ("specimen", "peak_load_change_pct")) if args.ablation else None
     share = read_json(args.quartz_share, "quartz share") if args.quartz_share else None
     cracks = pooled_intragranular([read_cracks(p) for p in args.cracks or []])
-    width = args.fracture_zone_mm * 1e-3
+    cfg = load_config(args.config) if args.config else {}
+    width = (args.fracture_zone_mm * 1e-3 if args.fracture_zone_mm is not None
+             else ClaimsSettings.from_config(cfg).fracture_zone_half_width)
+    seed = args.seed if args.seed is not None else bootstrap_seed(cfg)
     near = {}
     for path in args.models or []:
-        model = load_model(path)
+        model = load_model_info(path)
         geo = model.meta.get("geometry", {})
         if "notch_length_m" not in geo or "radius_m" not in geo:
             raise ValueError(f"{path}: model meta geometry lacks notch_length_m/radius_m")
@@ -177,7 +201,7 @@ def _cmd_claims(args) -> int:
                                                    radius=float(geo["radius_m"]))
     table = claims_table(runs=runs, classes=classes, cuts=cuts, ablation=ablation,
                          quartz_share=share, intra_cracks=cracks, quartz_near_ligament=near,
-                         fracture_zone_half_width=width, seed=args.seed,
+                         fracture_zone_half_width=width, seed=seed,
                          n_resamples=args.resamples)
     write_csv(args.out, table)
     for row in table.itertuples():
@@ -323,19 +347,22 @@ def register(subparsers) -> None:
     p.add_argument(
         "--kind", default="image", help="specimen kind classified ('all' for every kind)"
     )
-    p.add_argument(
-        "--lab-kic-mpa", type=float, default=LAB_K_IC / 1e6, help="normalising K_IC [MPa m^0.5]"
-    )
+    defaults = ClassificationSettings()
+    p.add_argument("--config", help="study config: its classification section and "
+                                    "seeds.bootstrap (flags override)")
+    p.add_argument("--lab-kic-mpa", type=float,
+                   help=f"normalising K_IC [MPa m^0.5] (default {defaults.lab_k_ic / 1e6:g})")
     p.add_argument("--sensitivity-out", help="CSV: types when each cut-off moves by +-step")
-    p.add_argument(
-        "--step", type=float, default=0.1, help="relative cut-off move for the sensitivity (0.1)"
-    )
+    p.add_argument("--step", type=float, help="relative cut-off move for the sensitivity "
+                                              f"(default {defaults.sensitivity:g})")
     p.add_argument("--cuts-out", help="JSON with the cut-offs used")
-    p.add_argument("--rule", choices=study.CUTOFF_RULES, default="jenks",
-                   help="cut-off rule where --k-cut/--cit-cut are not given (default jenks)")
-    p.add_argument("--bootstrap", type=int, default=2000,
-                   help="specimen resamples for the per-specimen type stability")
-    p.add_argument("--seed", type=int, default=0, help="bootstrap seed")
+    p.add_argument("--rule", choices=study.CUTOFF_RULES,
+                   help="cut-off rule where --k-cut/--cit-cut are not given "
+                        f"(default {defaults.cutoff_rule})")
+    p.add_argument("--bootstrap", type=int,
+                   help="specimen resamples for the per-specimen type stability "
+                        f"(default {defaults.bootstrap_samples})")
+    p.add_argument("--seed", type=int, help="bootstrap seed (default seeds.bootstrap, or 0)")
     p.set_defaults(func=_cmd_classify)
 
     p = sub.add_parser("claims", help="the paper's mechanism claims as tested statements")
@@ -346,10 +373,13 @@ def register(subparsers) -> None:
     p.add_argument("--quartz-share", help="dfn_quartz_share.json")
     p.add_argument("--cracks", nargs="*", help="cracks.csv of the EGBM runs (orientations)")
     p.add_argument("--models", nargs="*", help="DFN-on models of the DFN-off specimens")
-    p.add_argument("--fracture-zone-mm", type=float, default=5.0,
-                   help="half width of the fracture zone around the ligament [mm]")
+    p.add_argument("--config", help="study config: claims.fracture_zone_half_width_mm and "
+                                    "seeds.bootstrap (flags override)")
+    p.add_argument("--fracture-zone-mm", type=float,
+                   help="half width of the fracture zone around the ligament [mm] (default "
+                        f"{ClaimsSettings().fracture_zone_half_width * 1e3:g})")
     p.add_argument("--resamples", type=int, default=2000)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, help="bootstrap seed (default seeds.bootstrap, or 0)")
     p.add_argument("--out", required=True, help="claims.csv to write")
     p.set_defaults(func=_cmd_claims)
 

@@ -13,8 +13,11 @@ from __future__ import annotations
 
 import numpy as np
 
-#: laboratory fracture toughness of the Kowloon granite specimen [Pa m^0.5] (paper section 5.1)
-LAB_K_IC = 1.279e6
+from egbm.settings import ClassificationSettings
+
+#: laboratory fracture toughness of the Kowloon granite specimen [Pa m^0.5] (paper section 5.1),
+#: the default normalisation of the classification (config classification.k_ic_lab_mpa_sqrt_m)
+LAB_K_IC = ClassificationSettings.lab_k_ic
 
 BETA_RANGE = (0.4, 0.6)
 SPAN_RATIO_RANGE = (0.5, 0.8)

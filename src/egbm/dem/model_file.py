@@ -14,8 +14,16 @@ from pathlib import Path
 
 import numpy as np
 
-from egbm.formats.model import MODEL_FORMAT, MODEL_FORMAT_VERSION, read_model_npz
-from egbm.io import atomic_path
+from egbm.formats.model import (
+    CORE_CONTACT_KEYS,
+    EXTRA_KEYS,
+    MINERAL_KEYS,
+    MODEL_FORMAT,
+    MODEL_FORMAT_VERSION,
+    PARTICLE_KEYS,
+    read_model_npz,
+    write_model_npz,
+)
 
 FORMAT = MODEL_FORMAT
 FORMAT_VERSION = MODEL_FORMAT_VERSION
@@ -24,31 +32,13 @@ MODEL_LINEAR = 0
 MODEL_PBOND = 1
 MODEL_SJOINT = 2
 
-# key -> (dtype, trailing shape): row group "N" particles, "C" contacts, "M" minerals (5). The
-# per-law contact keys (pb_*, sj_*, and those of any registered law) come from the law
-# registry, egbm.dem.laws.
-_PARTICLE_KEYS = {
-    "particle_pos": (np.float64, (2,)),
-    "particle_radius": (np.float64, ()),
-    "particle_density": (np.float64, ()),
-    "particle_mineral": (np.int8, ()),
-    "particle_grain": (np.int32, ()),
-}
-_CORE_CONTACT_KEYS = {
-    "contact_i": (np.int32, ()),
-    "contact_j": (np.int32, ()),
-    "contact_model": (np.int8, ()),
-    "contact_kn": (np.float64, ()),
-    "contact_ks": (np.float64, ()),
-    "contact_mu": (np.float64, ()),
-    "dfn_weakened": (np.bool_, ()),
-}
-_MINERAL_KEYS = {
-    "mineral_emod": (np.float64, ()),
-    "mineral_kratio": (np.float64, ()),
-    "mineral_mu": (np.float64, ()),
-}
-_EXTRA_KEYS = {"dfn_traces": (np.float64, (4,)), "grain_edges": (np.float64, (4,))}
+# The keys every model has (particles, contacts, minerals) belong to the format floor; the
+# per-law contact keys (pb_*, sj_*, and those of any registered law) to the law registry,
+# egbm.dem.laws.
+_PARTICLE_KEYS = PARTICLE_KEYS
+_CORE_CONTACT_KEYS = CORE_CONTACT_KEYS
+_MINERAL_KEYS = MINERAL_KEYS
+_EXTRA_KEYS = EXTRA_KEYS
 
 
 def _law_keys() -> dict:
@@ -346,17 +336,8 @@ def save_model(path: str | os.PathLike, **arrays) -> Path:
 
 
 def write_model(path: str | os.PathLike, model: Model) -> Path:
-    """Write an already validated :class:`Model` atomically."""
-    path = Path(path)
-    payload = model.arrays()
-    payload["format"] = np.array(FORMAT)
-    payload["format_version"] = np.array(FORMAT_VERSION, dtype=np.int64)
-    payload["thickness"] = np.array(float(model.thickness))
-    payload["meta_json"] = np.array(json.dumps(model.meta, sort_keys=True))
-    with atomic_path(path, suffix=".npz") as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **payload)
-    return path
+    """Write an already validated :class:`Model` atomically (``egbm.formats.write_model_npz``)."""
+    return write_model_npz(path, model.arrays(), meta=model.meta, thickness=model.thickness)
 
 
 def load_model(path: str | os.PathLike) -> Model:

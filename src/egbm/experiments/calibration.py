@@ -39,11 +39,15 @@ import yaml
 from egbm.dem.model_file import Model
 from egbm.io import write_csv, write_json, write_text
 from egbm.settings import MAX_STEPS
+from egbm.specimen.calibrated import (  # noqa: F401 - the calibration record's readers
+    MODULUS_ARRAYS,
+    STRENGTH_ARRAYS,
+    apply_calibration,
+    read_calibration,
+)
 
 logger = logging.getLogger(__name__)
 
-STRENGTH_ARRAYS = ("pb_ten", "pb_coh", "pb_ten_intact", "pb_coh_intact", "sj_ten", "sj_coh")
-MODULUS_ARRAYS = ("contact_kn", "contact_ks", "pb_kn", "pb_ks", "sj_kn", "sj_ks", "mineral_emod")
 
 
 # ---------------------------------------------------------------------------- parameter sets
@@ -438,45 +442,6 @@ def _targets_met(result: dict, tolerance: float) -> dict:
         out[name] = {"target": target, "achieved": achieved, "rel_error": rel,
                      "met": bool(abs(rel) <= tolerance), "searched": name != "ucs"}
     return out
-
-
-def read_calibration(path) -> dict:
-    """The factors of a ``calibration.json`` (``strength_factor``, ``modulus_factor``)."""
-    import json
-
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: calibration record not found (run `egbm calibrate`)")
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not valid JSON ({exc})") from None
-    for key in ("strength_factor", "modulus_factor"):
-        value = data.get(key)
-        if not isinstance(value, (int, float)) or not value > 0:
-            raise ValueError(f"{path}: {key}: expected a positive number, got {value!r}")
-    return data
-
-
-def apply_calibration(model_path, out, *, calibration=None) -> dict:
-    """Write ``model_path`` scaled by the factors of a ``calibration.json`` (or unchanged,
-    ``calibration=None``) to ``out``. Scaling the built arrays equals a build with the scaled
-    parameter set (module docstring). Returns the factors applied."""
-    from egbm.dem.model_file import load_model, write_model
-
-    model = load_model(model_path)
-    if calibration is None:
-        factors = {"strength": 1.0, "modulus": 1.0, "source": "none (Table A1 as configured)"}
-        scaled = model.copy()
-        scaled.meta["calibration_factors"] = factors
-    else:
-        data = read_calibration(calibration)
-        scaled = scale_model(model, strength_factor=float(data["strength_factor"]),
-                             modulus_factor=float(data["modulus_factor"]))
-        factors = dict(scaled.meta["calibration_factors"], source=str(calibration))
-        scaled.meta["calibration_factors"] = factors
-    write_model(out, scaled)
-    return factors
 
 
 def _markdown(table: pd.DataFrame, result: dict, chosen: str) -> str:

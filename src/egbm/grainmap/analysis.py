@@ -24,6 +24,7 @@ from numba import njit
 
 from egbm.grainmap.io import GrainMap
 from egbm.minerals import NAMES
+from egbm.settings import VoronoiSettings
 
 EDGE_RULES = ("miles_lantuejoul", "excluded", "all")
 
@@ -100,8 +101,9 @@ def weighted_lognormal(d: np.ndarray, w: np.ndarray) -> tuple[float, float]:
     return mu, math.sqrt(var)
 
 
-def analyse_grain_map(gm: GrainMap, *, edge_rule: str = "miles_lantuejoul", bootstrap: int = 500,
-                      seed: int = 0, reference_pct: dict | None = None, tolerance_pct: float = 0.5,
+def analyse_grain_map(gm: GrainMap, *, edge_rule: str = VoronoiSettings.edge_rule,
+                      bootstrap: int = VoronoiSettings.bootstrap_samples,
+                      seed: int = 0, reference_pct: dict | None = None, tolerance_pct: float = VoronoiSettings.composition_tolerance_pct,
                       truth: dict | None = None) -> tuple[dict, dict]:
     """Composition, grain counts and lognormal equivalent-diameter fits per mineral.
 

@@ -6,7 +6,11 @@ Units at this edge are the config's (mm, percent); the package works in metres.
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
+
+from egbm.config import load_config
+from egbm.settings import VoronoiSettings, bootstrap_seed
 
 
 def register(sub) -> None:
@@ -20,12 +24,19 @@ def register(sub) -> None:
     an.add_argument("--minerals-csv", default=None, help="label -> mineral table (default beside the raster)")
     an.add_argument("--unit-mm", type=float, default=1.0, help="polygon maps: mm per file unit")
     an.add_argument("--mineral-field", default=None, help="polygon maps: attribute holding the mineral")
-    an.add_argument("--edge-rule", default="miles_lantuejoul", help="miles_lantuejoul | excluded | all")
-    an.add_argument("--bootstrap", type=int, default=500, help="bootstrap resamples for the CIs")
-    an.add_argument("--seed", type=int, required=True, help="seed of the bootstrap")
+    defaults = VoronoiSettings()
+    an.add_argument("--config", help="study config: voronoi.edge_rule, bootstrap_samples, "
+                                     "composition_tolerance_pct and seeds.bootstrap (flags override)")
+    an.add_argument("--edge-rule", help="miles_lantuejoul | excluded | all "
+                                        f"(default {defaults.edge_rule})")
+    an.add_argument("--bootstrap", type=int,
+                    help=f"bootstrap resamples for the CIs (default {defaults.bootstrap_samples})")
+    an.add_argument("--seed", type=int, help="seed of the bootstrap (default seeds.bootstrap, or 0)")
     an.add_argument("--reference", default=None,
                     help="Table A2 row to check: 'quartz=64.75,kfeldspar=...' (percent)")
-    an.add_argument("--tolerance-pct", type=float, default=0.5, help="Table A2 check tolerance (points)")
+    an.add_argument("--tolerance-pct", type=float,
+                    help="Table A2 check tolerance (points, default "
+                         f"{defaults.composition_tolerance_pct})")
     an.add_argument("--truth", default=None, help="stand-in truth JSON: also compare the edge rules with it")
     an.add_argument("--name", default=None, help="section name in the tables (default the map's stem)")
     an.add_argument("--out-dir", required=True)
@@ -78,8 +89,17 @@ def _analyse(args) -> int:
                         unit_mm=args.unit_mm, mineral_field=args.mineral_field)
     reference = _percent_pairs(args.reference, "--reference") if args.reference else None
     truth = json.loads(Path(args.truth).read_text()) if args.truth else None
-    summary, crystals = analyse_grain_map(gm, edge_rule=args.edge_rule, bootstrap=args.bootstrap, seed=args.seed,
-                                          reference_pct=reference, tolerance_pct=args.tolerance_pct, truth=truth)
+    cfg = load_config(args.config) if args.config else {}
+    flags = {"edge_rule": args.edge_rule, "bootstrap_samples": args.bootstrap,
+             "composition_tolerance_pct": args.tolerance_pct}
+    settings = replace(VoronoiSettings.from_config(cfg),
+                       **{k: v for k, v in flags.items() if v is not None})
+    seed = args.seed if args.seed is not None else bootstrap_seed(cfg)
+    summary, crystals = analyse_grain_map(gm, edge_rule=settings.edge_rule,
+                                          bootstrap=settings.bootstrap_samples, seed=seed,
+                                          reference_pct=reference,
+                                          tolerance_pct=settings.composition_tolerance_pct,
+                                          truth=truth)
     name = args.name or Path(args.map).stem
     summary["name"] = name
     out = Path(args.out_dir)

@@ -19,6 +19,7 @@ import pandas as pd
 import shapely
 
 from egbm.diagnostics import check_pixel_size_plausible, warn
+from egbm.formats.grains import write_grains_npz
 from egbm.imaging.colour import srgb_to_lab
 from egbm.imaging.enhance import grey_image, remove_specks
 from egbm.imaging.grains import (
@@ -40,6 +41,7 @@ from egbm.imaging.vectorise import (
 )
 from egbm.io import provenance, save_figure
 from egbm.minerals import NAMES
+from egbm.settings import ImagingSettings
 
 logger = logging.getLogger(__name__)
 
@@ -125,8 +127,10 @@ def _check_composition(fractions: dict[str, float], source: str, warnings: list[
 
 
 def process_photo(rgb: np.ndarray, *, pixel_size_m: float, thresholds: Thresholds | None = None,
-                  auto: bool = False, median_radius_px: int = 5, min_speck_px: int = 400,
-                  simplify_px: float = 1.5, split_delta_e: float | None = None,
+                  auto: bool = False, median_radius_px: int = ImagingSettings.median_radius_px,
+                  min_speck_px: int = ImagingSettings.min_speck_area_px,
+                  simplify_px: float = ImagingSettings.simplify_tolerance_px,
+                  split_delta_e: float | None = None,
                   source: str = "<array>") -> SegmentationResult:
     """Segment, enhance and vectorise one photograph (all in memory, nothing written).
 
@@ -282,10 +286,9 @@ def _stage_outputs(result: SegmentationResult, stage: Path, figures: bool) -> li
     """Write every output into ``stage``; return the file names."""
     _write_png(stage / "labels.png", result.labels)
     _write_png(stage / "gray.png", grey_image(result.labels))
-    np.savez_compressed(stage / "grains.npz", grains=result.grains.astype(np.int32),
-                        labels=result.labels.astype(np.uint8),
-                        pixel_size_m=np.float64(result.summary["pixel_size_m"]),
-                        grain_mineral=result.grain_mineral)
+    write_grains_npz(stage / "grains.npz", grains=result.grains, labels=result.labels,
+                     pixel_size_m=result.summary["pixel_size_m"],
+                     grain_mineral=result.grain_mineral)
     (stage / "fabric.geojson").write_text(fabric_geojson(result.polygons, result.grain_mineral))
     pd.DataFrame(result.boundaries).to_csv(stage / "boundaries.csv", index=False)
     pd.DataFrame(result.table).to_csv(stage / "grains.csv", index=False)
@@ -368,8 +371,11 @@ def _sha256(path: Path) -> str:
 
 
 def segment_photo(*, photo: str | os.PathLike, out_dir: str | os.PathLike, pixel_size_m: float,
-                  thresholds: Thresholds | None = None, auto: bool = False, median_radius_px: int = 5,
-                  min_speck_px: int = 400, simplify_px: float = 1.5, split_delta_e: float | None = None,
+                  thresholds: Thresholds | None = None, auto: bool = False,
+                  median_radius_px: int = ImagingSettings.median_radius_px,
+                  min_speck_px: int = ImagingSettings.min_speck_area_px,
+                  simplify_px: float = ImagingSettings.simplify_tolerance_px,
+                  split_delta_e: float | None = None,
                   figures: bool = True) -> dict:
     """Run the whole imaging step on one photo file and write its outputs (the ``egbm segment`` step).
 

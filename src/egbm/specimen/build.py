@@ -4,13 +4,13 @@ DFN weakening, and the DFN / alpha_m variants (paper section 4.2)."""
 from __future__ import annotations
 
 import copy
-import json
 import logging
 import time
 from pathlib import Path
 
 import numpy as np
 
+from egbm.formats.model import read_model, write_model_npz
 from egbm.io import provenance, write_json
 from egbm.minerals import NAMES
 from egbm.specimen import fabric as fab
@@ -24,34 +24,19 @@ logger = logging.getLogger(__name__)
 
 
 # --------------------------------------------------------------------------------------------
-# model writing (the DEM stage owns the format and its validation)
+# model files (the format floor writes and reads them; the DEM stage validates a model against
+# its contact laws when it loads one)
 
 
 def write_model(path: str | Path, arrays: dict, meta: dict) -> Path:
-    """Validate and write a model NPZ via ``egbm.dem.model_file.save_model``."""
-    from egbm.dem.model_file import save_model
-
-    return save_model(path, **arrays, meta_json=json.dumps(meta, default=_json_default))
+    """Write a model NPZ atomically (``egbm.formats.write_model_npz``)."""
+    return write_model_npz(path, arrays, meta=meta)
 
 
 def read_model_arrays(path: str | Path) -> tuple[dict, dict]:
-    """Arrays and meta of a model file (validated by ``egbm.dem.model_file.load_model``)."""
-    from egbm.dem.model_file import load_model
-
-    model = load_model(path)
-    arrays = model.arrays()
-    arrays["thickness"] = np.array(model.thickness)
-    return arrays, model.meta
-
-
-def _json_default(obj):
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(type(obj).__name__)
+    """Arrays (``thickness`` [m] among them) and meta of a model file
+    (``egbm.formats.read_model``)."""
+    return read_model(path)
 
 
 # --------------------------------------------------------------------------------------------
@@ -114,11 +99,19 @@ def _set_weakening(arrays: dict, alpha: float) -> None:
     strengths, so a later variant with alpha > 0 restores the bond.
     """
     weak = np.asarray(arrays["dfn_weakened"], bool)
+    _intact_strengths(arrays)
     arrays["pb_ten"] = np.where(weak, alpha * arrays["pb_ten_intact"], arrays["pb_ten"])
     arrays["pb_coh"] = np.where(weak, alpha * arrays["pb_coh_intact"], arrays["pb_coh"])
     model = np.asarray(arrays["contact_model"]).copy()
     model[weak] = MODEL_PBOND if alpha > 0 else 0
     arrays["contact_model"] = model
+
+
+def _intact_strengths(arrays: dict) -> None:
+    """A model file may leave out ``pb_ten_intact``/``pb_coh_intact``; they then equal the
+    current strengths (docs/model-format.md)."""
+    for key in ("pb_ten", "pb_coh"):
+        arrays.setdefault(f"{key}_intact", np.asarray(arrays[key]).copy())
 
 
 def _check_span(span: float | None, packing: Packing) -> None:
@@ -368,7 +361,8 @@ def with_weakening(model_arrays: dict, alpha_m: float | None, meta: dict | None 
         Meta to update (``dfn.alpha_m``, ``dfn.enabled``, ``variant``).
     """
     arrays = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in model_arrays.items()}
-    weak = np.asarray(arrays["dfn_weakened"], bool)
+    weak = np.asarray(arrays.get("dfn_weakened", np.zeros(len(arrays["contact_i"]), bool)), bool)
+    _intact_strengths(arrays)
     ten0, coh0 = np.asarray(arrays["pb_ten_intact"]), np.asarray(arrays["pb_coh_intact"])
     new_meta = copy.deepcopy(meta) if meta is not None else {}
     dfn_meta = new_meta.setdefault("dfn", {})
@@ -397,7 +391,7 @@ def make_variant(out: str | Path, *, model: str | Path, alpha_m: float | None = 
     if dfn_off == (alpha_m is not None):
         raise ValueError("make_variant: give exactly one of alpha_m or dfn_off=True")
     arrays, meta = read_model_arrays(model)
-    if not np.any(arrays["dfn_weakened"]) and not dfn_off:
+    if not np.any(arrays.get("dfn_weakened", False)) and not dfn_off:
         logger.warning("make_variant: %s has no DFN-weakened bond; alpha_m changes nothing", model)
     new_arrays, new_meta = with_weakening(arrays, None if dfn_off else alpha_m, meta)
     new_meta["variant_of"] = str(model)

@@ -211,7 +211,7 @@ def _vgbm(args) -> int:
 
 
 def _calibrated(args) -> int:
-    from egbm.experiments.calibration import apply_calibration
+    from egbm.specimen.calibrated import apply_calibration
 
     f = apply_calibration(args.model, args.out, calibration=args.calibration)
     print(f"{args.out}: bond strengths x {f['strength']:.5g}, moduli x {f['modulus']:.5g} "

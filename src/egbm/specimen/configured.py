@@ -12,6 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from egbm.io import read_json
+from egbm.settings import DfnSettings, VoronoiSettings
 
 #: ``grading`` argument meaning "take ``particles.grading`` from the config"
 FROM_CONFIG = "from-config"
@@ -91,10 +92,10 @@ def dfn_from_config(cfg: dict, *, enabled: bool = True, alpha_m: float | None = 
                     minerals: list[str] | None = None) -> dict:
     """The DFN settings of a build: ``dfn.enabled`` (and ``enabled``), ``alpha_m`` (default
     ``dfn.weakening_factor``), ``minerals`` (default ``dfn.minerals``)."""
-    d = cfg.get("dfn", {})
-    minerals = minerals if minerals is not None else d.get("minerals", ["quartz"])
-    return {"enabled": bool(enabled) and bool(d.get("enabled", True)),
-            "alpha_m": float(alpha_m if alpha_m is not None else d.get("weakening_factor", 0.8)),
+    settings = DfnSettings.from_config(cfg)
+    minerals = minerals if minerals is not None else settings.minerals
+    return {"enabled": bool(enabled) and settings.enabled,
+            "alpha_m": float(alpha_m if alpha_m is not None else settings.weakening_factor),
             "minerals": [m.strip() for m in minerals]}
 
 
@@ -161,7 +162,7 @@ def vgbm_from_config(out, cfg: dict, *, packing, composition, grain_sizes, stats
             raise ValueError(f"{grain_sizes}: no composition_pct; expected the grain_sizes.json of "
                              "`egbm grains analyse` with --composition-from-grain-map")
     seed = seed if seed is not None else cfg["seeds"]["voronoi"]
-    tol = float(cfg.get("voronoi", {}).get("composition_tolerance_pct", 0.5))
+    tol = VoronoiSettings.from_config(cfg).composition_tolerance_pct
     return build_vgbm(out, packing=packing, composition=comp, grain_size_stats=sizes,
                       params=params, dfn_stats=stats_data, dfn=dfn, seed=int(seed),
                       specimen=specimen or Path(out).stem, tolerance_pct=tol, span=span,

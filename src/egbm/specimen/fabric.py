@@ -9,6 +9,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from egbm.formats.grains import read_grains_npz
 from egbm.tables import read_table
 
 
@@ -44,22 +45,9 @@ def photo_to_model(xy: np.ndarray, centre_m: tuple[float, float], rotation_deg: 
 
 
 def load_grains(path: str | Path) -> dict:
-    """Read ``grains.npz`` (int32 ``grains``, uint8/int ``labels``, ``pixel_size_m``)."""
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: grain raster not found")
-    with np.load(path, allow_pickle=False) as z:
-        for key in ("grains", "labels", "pixel_size_m"):
-            if key not in z:
-                raise ValueError(f"{path}: missing array {key!r}; expected grains, labels, pixel_size_m")
-        grains = z["grains"].astype(np.int32)
-        labels = z["labels"].astype(np.int8)
-        ps = float(z["pixel_size_m"])
-    if grains.shape != labels.shape or grains.ndim != 2:
-        raise ValueError(f"{path}: 'grains' {grains.shape} and 'labels' {labels.shape} must be equal 2-D shapes")
-    if not ps > 0:
-        raise ValueError(f"{path}: pixel_size_m must be > 0, got {ps}")
-    return {"grains": grains, "labels": labels, "pixel_size_m": ps, "source": str(path)}
+    """Read ``grains.npz`` (``egbm.formats.grains``: int32 ``grains``, ``labels``,
+    ``pixel_size_m``)."""
+    return read_grains_npz(path)
 
 
 def sample_raster(points_photo: np.ndarray, grains: dict, *, where: str = "grains") -> tuple[np.ndarray, np.ndarray, int]:

@@ -30,7 +30,6 @@ built before grading existed.
 
 from __future__ import annotations
 
-import json
 import logging
 import time
 from dataclasses import dataclass, field
@@ -39,13 +38,12 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from egbm.io import atomic_path, provenance
+from egbm.formats.packing import read_packing_npz, write_packing_npz
+from egbm.io import provenance
 from egbm.specimen._relax_kernel import fire_relax
 
 logger = logging.getLogger(__name__)
 
-PACKING_FORMAT = "egbm-packing"
-PACKING_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -617,32 +615,16 @@ def _notch_area(length: float, width: float, tip_r: float) -> float:
 
 
 def save_packing(path: str | Path, packing: Packing) -> None:
-    """Write a packing as NPZ (``format`` = "egbm-packing", version 1), atomically."""
+    """Write a packing as NPZ (``egbm.formats.packing``: "egbm-packing", version 1), atomically."""
     meta = dict(packing.meta)
     meta.setdefault("provenance", provenance(seed=meta.get("seed")))
-    with atomic_path(path, suffix=".npz") as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(
-                fh, format=np.array(PACKING_FORMAT), format_version=np.array(PACKING_VERSION),
-                particle_pos=packing.pos, particle_radius=packing.radius,
-                contact_i=packing.contact_i.astype(np.int32), contact_j=packing.contact_j.astype(np.int32),
-                geometry_json=np.array(json.dumps(packing.geometry)), meta_json=np.array(json.dumps(meta)))
+    write_packing_npz(path, particle_pos=packing.pos, particle_radius=packing.radius,
+                      contact_i=packing.contact_i, contact_j=packing.contact_j,
+                      geometry=packing.geometry, meta=meta)
 
 
 def load_packing(path: str | Path) -> Packing:
     """Read a packing written by :func:`save_packing`; refuse other files with a clear message."""
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: packing file not found")
-    with np.load(path, allow_pickle=False) as z:
-        fmt = str(z["format"]) if "format" in z else "<none>"
-        ver = int(z["format_version"]) if "format_version" in z else -1
-        if fmt != PACKING_FORMAT or ver != PACKING_VERSION:
-            raise ValueError(f"{path}: format {fmt!r} version {ver}; expected {PACKING_FORMAT!r} "
-                             f"version {PACKING_VERSION}")
-        for key in ("particle_pos", "particle_radius", "contact_i", "contact_j"):
-            if key not in z:
-                raise ValueError(f"{path}: missing array {key!r}")
-        return Packing(z["particle_pos"].astype(float), z["particle_radius"].astype(float),
-                       z["contact_i"].astype(np.int32), z["contact_j"].astype(np.int32),
-                       json.loads(str(z["geometry_json"])), json.loads(str(z["meta_json"])))
+    data = read_packing_npz(path)
+    return Packing(data["particle_pos"], data["particle_radius"], data["contact_i"],
+                   data["contact_j"], data["geometry"], data["meta"])

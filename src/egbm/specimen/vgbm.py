@@ -32,6 +32,7 @@ from egbm.grainmap.tessellate import (
     raster_points,
 )
 from egbm.minerals import NAMES, code_of
+from egbm.settings import VoronoiSettings
 
 logger = logging.getLogger(__name__)
 
@@ -57,7 +58,7 @@ def _inside_cells(seeds, geometry):
 
 
 def cell_size_check(labels: np.ndarray, cell_mineral: np.ndarray, pixel: float, grain_size_stats: dict, *,
-                    edge_rule: str = "miles_lantuejoul", size_tolerance: float = 0.05) -> dict:
+                    edge_rule: str = VoronoiSettings.edge_rule, size_tolerance: float = 0.05) -> dict:
     """Per mineral ln-mean and ln-sigma of the cells inside a window against the input law.
 
     ``labels``: (H, W) cell index + 1 inside the window, 0 outside; ``cell_mineral[k]``: the
@@ -98,7 +99,7 @@ def cell_size_check(labels: np.ndarray, cell_mineral: np.ndarray, pixel: float, 
 def voronoi_grains(*, pos: np.ndarray, radius: np.ndarray, geometry: dict, composition: dict,
                    grain_size_stats: dict, seed: int, tolerance_pct: float = 0.5,
                    cell_pixel_m: float | None = None, margin_m: float | None = None, passes: int = 30,
-                   retarget_rounds: int = 4, refit_passes: int = 10, max_repair: int = 200, edge_rule: str = "miles_lantuejoul",
+                   retarget_rounds: int = 4, refit_passes: int = 10, max_repair: int = 200, edge_rule: str = VoronoiSettings.edge_rule,
                    max_retarget_rounds: int = 12,
                    size_tolerance: float = 0.05) -> dict:
     """Grain and mineral of every particle from a power diagram matching a composition and sizes.

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
+
+from egbm.config import load_config
+from egbm.settings import ThinsectionSettings, bootstrap_seed
 
 logger = logging.getLogger(__name__)
 
@@ -17,7 +21,9 @@ def register(subparsers) -> None:
                         "LineStrings or a polyline shapefile")
     p.add_argument("--format", choices=["csv", "fracpaq", "geojson", "shapefile"], default=None,
                    help="traces format (default: from the suffix; .txt etc. = fracpaq)")
-    p.add_argument("--unit", choices=["mm", "m", "um", "px"], default="mm",
+    p.add_argument("--config", help="study config: its thinsection section and seeds.bootstrap "
+                                    "(flags override)")
+    p.add_argument("--unit", choices=["mm", "m", "um", "px"], default=None,
                    help="unit of trace (and polygon) coordinates (default mm; px needs "
                         "--pixel-size-mm)")
     p.add_argument("--areas", metavar="FILE", default=None,
@@ -40,10 +46,13 @@ def register(subparsers) -> None:
     p.add_argument("--skip-bad-lines", action="store_true",
                    help="skip unusable lines/features (corrupt, zero length, outside, unknown "
                         "mineral) and report how many, instead of stopping with the list")
-    p.add_argument("--bootstrap", type=int, default=200, help="bootstrap resamples (default 200)")
-    p.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
-    p.add_argument("--min-fit-count", type=int, default=10,
-                   help="fewest traces of a mineral for its distribution fits (default 10)")
+    defaults = ThinsectionSettings()
+    p.add_argument("--bootstrap", type=int,
+                   help=f"bootstrap resamples (default {defaults.bootstrap_samples})")
+    p.add_argument("--seed", type=int, help="bootstrap seed (default seeds.bootstrap, or 0)")
+    p.add_argument("--min-fit-count", type=int,
+                   help="fewest traces of a mineral for its distribution fits "
+                        f"(default {defaults.min_fit_count})")
     p.add_argument("--no-figures", action="store_true", help="skip Figure 7 and rose diagrams")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.set_defaults(func=run)
@@ -60,12 +69,18 @@ def run(args) -> int:
             raise ValueError(f"--mineral-map {args.mineral_map!r}: expected LABEL=MINERAL pairs "
                              "separated by commas") from exc
     pixel_size = None if args.pixel_size_mm is None else args.pixel_size_mm * 1e-3
+    cfg = load_config(args.config) if args.config else {}
+    flags = {"traces_format": args.format, "traces_unit": args.unit,
+             "bootstrap_samples": args.bootstrap, "min_fit_count": args.min_fit_count}
+    settings = replace(ThinsectionSettings.from_config(cfg),
+                       **{k: v for k, v in flags.items() if v is not None})
+    seed = args.seed if args.seed is not None else bootstrap_seed(cfg)
     doc = microcrack_statistics(
         traces_path=args.traces, out_dir=args.out, areas_path=args.areas,
-        areas_raster_path=args.areas_raster, pixel_size=pixel_size, trace_format=args.format,
-        unit=args.unit, mineral=args.mineral, section=args.section,
-        skip_bad_records=args.skip_bad_lines, polyline=args.polyline,
-        n_bootstrap=args.bootstrap, seed=args.seed, min_fit_count=args.min_fit_count,
+        areas_raster_path=args.areas_raster, pixel_size=pixel_size,
+        trace_format=settings.traces_format, unit=settings.traces_unit, mineral=args.mineral,
+        section=args.section, skip_bad_records=args.skip_bad_lines, polyline=args.polyline,
+        n_bootstrap=settings.bootstrap_samples, seed=seed, min_fit_count=settings.min_fit_count,
         figures=not args.no_figures, mineral_map=mineral_map)
     skipped = doc["input"]["skipped"]
     if skipped["total"]:

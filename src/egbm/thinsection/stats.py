@@ -17,6 +17,7 @@ import pandas as pd
 
 from egbm import io, minerals
 from egbm.diagnostics import check_pixel_size_plausible, warn
+from egbm.settings import ThinsectionSettings
 from egbm.thinsection.areas import AreaTable, areas_from_raster, read_areas_csv, read_areas_geojson
 from egbm.thinsection.fits import fit_lengths
 from egbm.thinsection.orientation import orientation_statistics
@@ -33,7 +34,7 @@ logger = logging.getLogger(__name__)
 STATS_FORMAT = "egbm.thinsection.stats"
 STATS_VERSION = 1
 #: minerals with fewer traces get counts and P21 but no distribution fits
-MIN_FIT_COUNT = 10
+MIN_FIT_COUNT = ThinsectionSettings.min_fit_count
 
 
 def _density_block(count: int, length_m: float, area_m2: float) -> dict:
@@ -208,9 +209,10 @@ def read_areas(*, areas_path=None, areas_raster_path=None, pixel_size: float | N
 
 def microcrack_statistics(*, traces_path, out_dir, areas_path=None, areas_raster_path=None,
                           pixel_size: float | None = None, trace_format: str | None = None,
-                          unit: str = "mm", mineral: str | None = None,
-                          section: str | None = None, skip_bad_records: bool = False,
-                          polyline: str = "trace", n_bootstrap: int = 200, seed: int = 0,
+                          unit: str = ThinsectionSettings.traces_unit,
+                          mineral: str | None = None, section: str | None = None,
+                          skip_bad_records: bool = False, polyline: str = "trace",
+                          n_bootstrap: int = ThinsectionSettings.bootstrap_samples, seed: int = 0,
                           min_fit_count: int = MIN_FIT_COUNT, figures: bool = True,
                           mineral_map: dict[str, str] | None = None) -> dict:
     """Thin-section microcrack statistics: read, check, fit, draw, then write everything.

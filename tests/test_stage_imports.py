@@ -1,0 +1,46 @@
+"""Data flows forward through files: no stage imports a later stage, and the format floor
+imports no stage at all (ARCHITECTURE.md). Checked on the import statements of src/egbm,
+lazy imports inside functions included."""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "egbm"
+STAGES = ("thinsection", "imaging", "grainmap", "specimen", "dem", "experiments", "analysis",
+          "plots", "synth")
+#: stage -> the stages it must never import
+FORBIDDEN = {
+    "formats": set(STAGES),
+    "thinsection": {"specimen", "dem", "experiments", "analysis"},
+    "imaging": {"specimen", "dem", "experiments", "analysis"},
+    "grainmap": {"specimen", "dem", "experiments", "analysis"},
+    "specimen": {"dem", "experiments", "analysis"},
+    "dem": {"thinsection", "imaging", "grainmap", "specimen", "experiments", "analysis", "plots",
+            "synth"},
+    "analysis": {"specimen", "dem", "experiments", "synth"},
+}
+
+
+def _egbm_imports(package: str) -> list[tuple[str, int, str]]:
+    found = []
+    for path in sorted((SRC / package).rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            for name in names:
+                parts = name.split(".")
+                if parts[0] == "egbm" and len(parts) > 1:
+                    found.append((str(path.relative_to(SRC)), node.lineno, parts[1]))
+    return found
+
+
+@pytest.mark.parametrize("package", sorted(FORBIDDEN))
+def test_no_stage_imports_a_later_stage(package):
+    bad = [f"{path}:{line} imports egbm.{target}" for path, line, target in
+           _egbm_imports(package) if target in FORBIDDEN[package]]
+    assert not bad, "\n".join(bad)
