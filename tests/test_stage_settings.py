@@ -12,20 +12,27 @@ import yaml
 
 from egbm.config import load_config
 from egbm.settings import (
+    CalibrationSettings,
     ClaimsSettings,
     ClassificationSettings,
     DfnSettings,
+    FidelitySettings,
     ImagingSettings,
+    ParticleSettings,
     PhotoSettings,
+    RunSettings,
+    ScbGeometry,
     ThinsectionSettings,
+    UcsSettings,
     VoronoiSettings,
     bootstrap_seed,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config" / "config.yaml"
-SLICES = (ImagingSettings, ThinsectionSettings, DfnSettings, VoronoiSettings,
-          ClassificationSettings, ClaimsSettings)
+SLICES = (ImagingSettings, ThinsectionSettings, ParticleSettings, ScbGeometry, DfnSettings,
+          VoronoiSettings, ClassificationSettings, ClaimsSettings, CalibrationSettings,
+          UcsSettings, FidelitySettings)
 
 
 def test_the_study_config_converts_to_si_slices():
@@ -49,6 +56,13 @@ def test_the_study_config_converts_to_si_slices():
     assert photo.pixel_size == cfg["photos"][name]["pixel_size_mm"] * 1e-3
     assert photo.thresholds[1] == cfg["photos"][name]["thresholds"]["L_quartz_feldspar"]
     assert bootstrap_seed(cfg) == cfg["seeds"]["bootstrap"]
+    scb = ScbGeometry.from_config(cfg)
+    assert scb.span == cfg["scb"]["span_mm"] * 1e-3 and scb.thickness == cfg["scb"]["thickness_m"]
+    assert ParticleSettings.from_config(cfg).r_min == cfg["particles"]["r_min_mm"] * 1e-3
+    cal = CalibrationSettings.from_config(cfg)
+    assert cal.k_ic_target == cfg["calibration"]["k_ic_target_mpa_sqrt_m"] * 1e6
+    assert cal.tolerance == cfg["calibration"]["tolerance"]
+    assert FidelitySettings.from_config(cfg).specimens == tuple(cfg["fidelity"]["specimens"])
     with pytest.raises(dataclasses.FrozenInstanceError):
         cls.cutoff_rule = "median"
 
@@ -57,6 +71,16 @@ def test_the_study_config_converts_to_si_slices():
 def test_an_empty_config_gives_the_types_defaults(kind):
     assert kind.from_config({}) == kind()
     assert kind.from_config({kind.SECTION: {}}) == kind()
+
+
+def test_the_ucs_run_takes_the_ucs_section():
+    run = RunSettings.for_ucs({"ucs": {"rate_m_s": 0.1, "max_displacement_mm": 2.0},
+                               "loading": {"stop_post_peak_fraction": 0.5}})
+    assert (run.rate, run.max_disp, run.stop_fraction) == (0.1, 2e-3, 0.5)
+    bare = RunSettings.for_ucs({})
+    ucs = UcsSettings()
+    assert (bare.rate, bare.ramp_transits, bare.max_disp, bare.min_cracks) == (
+        ucs.rate, ucs.ramp_transits, ucs.max_disp, ucs.min_cracks)
 
 
 def test_an_unknown_photo_names_the_key():

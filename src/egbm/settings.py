@@ -88,13 +88,9 @@ class RunSettings:
                                       "stop_post_peak_fraction", cls.stop_fraction)),
                                       record_every=int(cfg.get("loading", {}).get(
                                           "record_every_steps", cls.record_every))))
-        from egbm.experiments.ucs import UCSExperiment
-
-        ucs = cfg.get("ucs") or {}
-        return replace(general, rate=float(ucs.get("rate_m_s", UCSExperiment.rate)),
-                       ramp_transits=float(ucs.get("ramp_transits", 2.0)),
-                       max_disp=float(ucs.get("max_displacement_mm", 1.0)) * 1e-3,
-                       min_cracks=int(ucs.get("min_cracks", 10)))
+        ucs = UcsSettings.from_config(cfg)
+        return replace(general, rate=ucs.rate, ramp_transits=ucs.ramp_transits,
+                       max_disp=ucs.max_disp, min_cracks=ucs.min_cracks)
 
     def experiment(self, name: str):
         """The experiment object (``"scb"`` or ``"ucs"``) of these settings."""
@@ -172,7 +168,7 @@ def _converted(name: str, value, default, factor: float):
         return str(value)
     if isinstance(default, tuple):
         return tuple(value)
-    if isinstance(value, str):  # a text field without a default
+    if isinstance(value, (str, dict)):  # a text or mapping field without a default
         return value
     return float(value) * factor
 
@@ -247,6 +243,35 @@ class ThinsectionSettings(_ConfigSlice):
 
 
 @dataclass(frozen=True)
+class ParticleSettings(_ConfigSlice):
+    """[particles] the packing's radii (Table A1), SI; no defaults: the study states them."""
+
+    r_min: float | None = None          # [r_min_mm] m
+    size_ratio: float | None = None     # R_max / R_min
+    grading: dict | None = None         # graded packing zones (config units, see config/README)
+
+    SECTION = "particles"
+    KEYS = {"r_min": ("r_min_mm", 1e-3)}
+
+
+@dataclass(frozen=True)
+class ScbGeometry(_ConfigSlice):
+    """[scb] the SCB specimen's geometry (Table 3), SI; the rollers and the loading cap are run
+    settings (:class:`RunSettings`)."""
+
+    diameter: float | None = None       # [diameter_mm] m, D = 2R
+    notch_length: float | None = None   # [notch_length_mm] m, a
+    notch_width: float | None = None    # [notch_width_mm] m; None: two mean particle diameters
+    span: float | None = None           # [span_mm] m, s
+    thickness: float = 1.0              # [thickness_m] m, B
+
+    SECTION = "scb"
+    KEYS = {"diameter": ("diameter_mm", 1e-3), "notch_length": ("notch_length_mm", 1e-3),
+            "notch_width": ("notch_width_mm", 1e-3), "span": ("span_mm", 1e-3),
+            "thickness": ("thickness_m", 1.0)}
+
+
+@dataclass(frozen=True)
 class DfnSettings(_ConfigSlice):
     """[dfn] the DFN that weakens the bonds it crosses (paper section 4.2)."""
 
@@ -292,6 +317,57 @@ class ClaimsSettings(_ConfigSlice):
 
     SECTION = "claims"
     KEYS = {"fracture_zone_half_width": ("fracture_zone_half_width_mm", 1e-3)}
+
+
+@dataclass(frozen=True)
+class CalibrationSettings(_ConfigSlice):
+    """[calibration] the K_IC search of paper section 5.1 (docs/calibration.md), SI."""
+
+    enabled: bool = True
+    specimen: str | None = None               # the calibration specimen's id
+    k_ic_target: float | None = None          # [k_ic_target_mpa_sqrt_m] Pa m^0.5
+    youngs_modulus_target: float | None = None  # [youngs_modulus_target_gpa] Pa
+    ucs_target: float | None = None           # [ucs_target_mpa] Pa
+    tolerance: float = 0.02                   # |K_IC - target| / target that ends the search
+    max_runs: int = 6                         # SCB trials at most
+    trial_stop_fraction: float | None = None  # trials stop at this P_max fraction after the peak
+
+    SECTION = "calibration"
+    KEYS = {"k_ic_target": ("k_ic_target_mpa_sqrt_m", 1e6),
+            "youngs_modulus_target": ("youngs_modulus_target_gpa", 1e9),
+            "ucs_target": ("ucs_target_mpa", 1e6)}
+
+
+@dataclass(frozen=True)
+class UcsSettings(_ConfigSlice):
+    """[ucs] the UCS test of Figure 11 (docs/calibration.md), SI: its specimen and its loading
+    (the run's numerics and records are the study's, :meth:`RunSettings.for_ucs`)."""
+
+    r_min: float | None = None          # [r_min_mm] m; None: particles.r_min_mm
+    width: float = 50e-3                # [width_mm] m
+    height: float = 100e-3              # [height_mm] m
+    grain_diameter: float = 2e-3        # [grain_diameter_mm] m
+    composition: dict | None = None     # percent per mineral; None: the calibration photo's
+    rate: float = 0.2                   # [rate_m_s] platen velocity, m/s
+    ramp_transits: float = 2.0          # velocity ramp, wave transits
+    max_disp: float = 1e-3              # [max_displacement_mm] m
+    min_cracks: int = 10                # cracks before the post-peak stop rule applies
+
+    SECTION = "ucs"
+    KEYS = {"r_min": ("r_min_mm", 1e-3), "width": ("width_mm", 1e-3),
+            "height": ("height_mm", 1e-3), "grain_diameter": ("grain_diameter_mm", 1e-3),
+            "rate": ("rate_m_s", 1.0), "max_disp": ("max_displacement_mm", 1e-3)}
+
+
+@dataclass(frozen=True)
+class FidelitySettings(_ConfigSlice):
+    """[fidelity] the fidelity study's specimens and its coarser base model."""
+
+    specimens: tuple = ("EGBM-1", "VGBM-1")   # ids of the specimen sheet
+    base_r_min: float = 0.18e-3               # [base_r_min_mm] m
+
+    SECTION = "fidelity"
+    KEYS = {"base_r_min": ("base_r_min_mm", 1e-3)}
 
 
 def bootstrap_seed(cfg: Mapping) -> int:

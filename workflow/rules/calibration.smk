@@ -27,8 +27,8 @@ def calibration_threads():
 
 
 def _needs_ucs():
-    cal = config.get("calibration", {})
-    return cal.get("youngs_modulus_target_gpa") is not None or cal.get("ucs_target_mpa") is not None
+    cal = CalibrationSettings.from_config(config)
+    return cal.youngs_modulus_target is not None or cal.ucs_target is not None
 
 
 rule ucs_model:

@@ -9,7 +9,7 @@ from pathlib import Path
 from egbm import cluster
 from egbm.config import load_specimens, read_yaml, validate_config
 from egbm.config import specimen_seed as egbm_specimen_seed
-from egbm.settings import VoronoiSettings
+from egbm.settings import CalibrationSettings, FidelitySettings, VoronoiSettings
 
 # Snakemake's YAML loader keeps the last of a repeated key; read every config file again with
 # egbm's loader, which refuses one and names both lines.
@@ -142,6 +142,6 @@ for _name, _photo in config["photos"].items():
 
 def calibration_enabled():
     """Whether the study runs on the calibrated set (calibration.enabled, default true)."""
-    return bool(config.get("calibration", {}).get("enabled", True))
+    return CalibrationSettings.from_config(config).enabled
 
 

@@ -6,8 +6,7 @@ from egbm.experiments.fidelity import (DEFAULT_KNOBS, KNOB_UNITS, base_from_conf
                                       grading_flags, grading_zone_from_config)
 from egbm.experiments.fidelity import packing_tag as fidelity_packing_tag
 
-FIDELITY_SPECIMENS = [s for s in config.get("fidelity", {}).get("specimens", ["EGBM-1", "VGBM-1"])
-                      if s in ALL_IDS]
+FIDELITY_SPECIMENS = [s for s in FidelitySettings.from_config(config).specimens if s in ALL_IDS]
 # the base setting is the default profile's numerics (dem.*, loading.*) at fidelity.base_r_min_mm
 FIDELITY_GRID = {}  # run_id -> (knob, value in display units, packing tag)
 for _row in expand_grid(base_from_config(config), DEFAULT_KNOBS):

@@ -1,6 +1,6 @@
 # Figures (paper Figures 12-20 and beyond) and the list of final study outputs.
 
-CALIBRATION_ID = config.get("calibration", {}).get("specimen", IMAGE_IDS[0] if IMAGE_IDS else None)
+CALIBRATION_ID = CalibrationSettings.from_config(config).specimen or (IMAGE_IDS[0] if IMAGE_IDS else None)
 if CALIBRATION_ID not in ALL_IDS:
     CALIBRATION_ID = ALL_IDS[0]
 

@@ -38,7 +38,7 @@ import yaml
 
 from egbm.dem.model_file import Model
 from egbm.io import write_csv, write_json, write_text
-from egbm.settings import MAX_STEPS
+from egbm.settings import MAX_STEPS, CalibrationSettings
 from egbm.specimen.calibrated import (  # noqa: F401 - the calibration record's readers
     MODULUS_ARRAYS,
     STRENGTH_ARRAYS,
@@ -321,17 +321,14 @@ def calibrate_from_config(cfg: dict, *, model, out, experiment, run_kwargs: dict
     from egbm.dem.driver import run_simulation, write_run
     from egbm.dem.model_file import load_model
 
-    cal = cfg.get("calibration", {})
-    if "k_ic_target_mpa_sqrt_m" not in cal:
+    cal = CalibrationSettings.from_config(cfg)
+    if cal.k_ic_target is None:
         raise ValueError(f"{where}: calibration.k_ic_target_mpa_sqrt_m is required")
-    k_target = float(cal["k_ic_target_mpa_sqrt_m"]) * 1e6
-    e_target = cal.get("youngs_modulus_target_gpa")
-    e_target = None if e_target is None else float(e_target) * 1e9
-    u_target = cal.get("ucs_target_mpa")
-    u_target = None if u_target is None else float(u_target) * 1e6
-    tolerance = float(cal.get("tolerance", 0.01))
-    max_runs = int(max_runs if max_runs is not None else cal.get("max_runs", 6))
-    trial_stop = cal.get("trial_stop_fraction")
+    k_target = cal.k_ic_target
+    e_target, u_target = cal.youngs_modulus_target, cal.ucs_target
+    tolerance = cal.tolerance
+    max_runs = int(max_runs if max_runs is not None else cal.max_runs)
+    trial_stop = cal.trial_stop_fraction
     if trial_stop is not None and trial_stop > experiment.stop_fraction:
         # a trial needs only P_max: it may stop once the load has fallen past the peak, before
         # the main crack crosses the ligament (the study's runs go on to the study's fraction)

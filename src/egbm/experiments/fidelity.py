@@ -31,7 +31,7 @@ import pandas as pd
 
 from egbm.analysis import CRACK_TYPES, analyse_run, crack_path_distance
 from egbm.io import save_figure, write_csv, write_json
-from egbm.settings import MAX_STEPS, RunSettings
+from egbm.settings import MAX_STEPS, FidelitySettings, ParticleSettings, RunSettings
 
 logger = logging.getLogger(__name__)
 
@@ -151,14 +151,13 @@ def base_from_config(cfg: Mapping, *, r_min: float | None = None) -> dict:
     """The base setting of the config's default profile (SI): its DEM numerics and loading,
     at ``r_min`` [m] (default ``fidelity.base_r_min_mm``, else 0.18 mm: the study runs its
     many settings on a coarser model than the paper's and checks resolution as a knob)."""
-    fid = cfg.get("fidelity", {}) or {}
     if r_min is None:
-        r_min = float(fid.get("base_r_min_mm", 0.18)) * 1e-3
+        r_min = FidelitySettings.from_config(cfg).base_r_min
     run = RunSettings.from_config(cfg)
     if run.fast_rate is not None and run.switch_at != "crack":
         raise ValueError("fidelity: the study's fast_rate knob ends the fast phase at the first "
                          f"break; loading.switch_at is {run.switch_at!r}")
-    grading = cfg.get("particles", {}).get("grading") or {}
+    grading = ParticleSettings.from_config(cfg).grading or {}
     return {
         "r_min": float(r_min),
         "coarse_factor": float(grading.get("coarse_factor", 1.0)),
@@ -178,7 +177,7 @@ def base_from_config(cfg: Mapping, *, r_min: float | None = None) -> dict:
 
 def grading_zone_from_config(cfg: Mapping) -> dict:
     """The graded-packing zone (SI) of ``particles.grading``, else :data:`GRADING_ZONE`."""
-    grading = cfg.get("particles", {}).get("grading") or {}
+    grading = ParticleSettings.from_config(cfg).grading or {}
     if not grading:
         return dict(GRADING_ZONE)
     return {"fine_half_width": float(grading["fine_half_width_mm"]) * 1e-3,

@@ -29,7 +29,7 @@ from egbm.dem.engine import Simulation, Wall
 from egbm.dem.experiment import Experiment
 from egbm.dem.model_file import Model
 from egbm.experiments.scb import post_peak_stop, smooth_step, wave_transit_time
-from egbm.settings import RunSettings
+from egbm.settings import RunSettings, UcsSettings
 
 logger = logging.getLogger(__name__)
 
@@ -98,7 +98,7 @@ class UCSExperiment(Experiment):
         Accepted so that the ``simulate`` flags map onto both experiments.
     """
 
-    rate: float = 0.2
+    rate: float = UcsSettings.rate
     ramp_transits: float = _DEFAULT.ramp_transits
     stop_fraction: float = _DEFAULT.stop_fraction
     min_cracks: int = _DEFAULT.min_cracks

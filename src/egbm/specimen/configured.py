@@ -12,7 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from egbm.io import read_json
-from egbm.settings import DfnSettings, VoronoiSettings
+from egbm.settings import DfnSettings, ParticleSettings, ScbGeometry, VoronoiSettings
 
 #: ``grading`` argument meaning "take ``particles.grading`` from the config"
 FROM_CONFIG = "from-config"
@@ -61,31 +61,29 @@ def packing_from_config(out, cfg: dict, *, where: str = "config", r_min: float |
     """
     from egbm.specimen import make_packing
 
-    scb, parts = cfg.get("scb", {}), cfg.get("particles", {})
+    scb, parts = ScbGeometry.from_config(cfg), ParticleSettings.from_config(cfg)
 
-    def pick(value, section, key, scale, what):
-        value = value if value is not None else (
-            None if section.get(key) is None else float(section[key]) * scale)
+    def pick(value, setting, what):
+        value = value if value is not None else setting
         if value is None:
             raise ValueError(f"build packing: {what} not given (argument or config key)")
         return float(value)
 
-    r_min = pick(r_min, parts, "r_min_mm", 1e-3, "the minimum radius / particles.r_min_mm")
-    ratio = pick(size_ratio, parts, "size_ratio", 1.0, "the size ratio / particles.size_ratio")
-    diameter = pick(diameter, scb, "diameter_mm", 1e-3, "the diameter / scb.diameter_mm")
-    notch = pick(notch_length, scb, "notch_length_mm", 1e-3,
-                 "the notch length / scb.notch_length_mm")
+    r_min = pick(r_min, parts.r_min, "the minimum radius / particles.r_min_mm")
+    ratio = pick(size_ratio, parts.size_ratio, "the size ratio / particles.size_ratio")
+    diameter = pick(diameter, scb.diameter, "the diameter / scb.diameter_mm")
+    notch = pick(notch_length, scb.notch_length, "the notch length / scb.notch_length_mm")
     if notch_width is None:
-        notch_width = (float(scb["notch_width_mm"]) * 1e-3 if scb.get("notch_width_mm") is not None
+        notch_width = (scb.notch_width if scb.notch_width is not None
                        else 2 * (r_min + r_min * ratio))  # two mean diameters
     if seed is None:
         seed = cfg.get("seeds", {}).get("packing", 0)
     if isinstance(grading, str) and grading == FROM_CONFIG:
-        grading = grading_from_mapping(parts.get("grading"), source=f"{where}: particles.grading")
+        grading = grading_from_mapping(parts.grading, source=f"{where}: particles.grading")
     return make_packing(out, r_min=r_min, r_max=r_min * ratio, radius=diameter / 2,
                         notch_length=notch, notch_width=float(notch_width), seed=int(seed),
                         porosity=porosity, isotropic_stress=isotropic_stress,
-                        thickness=float(scb.get("thickness_m", 1.0)), grading=grading)
+                        thickness=scb.thickness, grading=grading)
 
 
 def dfn_from_config(cfg: dict, *, enabled: bool = True, alpha_m: float | None = None,
@@ -107,7 +105,7 @@ def _build_inputs(cfg, *, where, stats, dfn):
     stats_data = read_json(stats, "thin-section stats") if stats else None
     if dfn["enabled"] and stats_data is None:
         raise ValueError("build: thin-section stats (--stats) are required unless the DFN is off")
-    span = float(cfg["scb"]["span_mm"]) * 1e-3 if "scb" in cfg else None
+    span = ScbGeometry.from_config(cfg).span
     return params, stats_data, span
 
 

@@ -14,6 +14,7 @@ from scipy.spatial import cKDTree
 
 from egbm.io import provenance, write_json
 from egbm.minerals import code_of
+from egbm.settings import CalibrationSettings, UcsSettings
 from egbm.specimen.bonding import assign_contacts
 from egbm.specimen.build import _counts, write_model
 from egbm.specimen.genesis import _mean_stress, _Relaxer, contact_pairs
@@ -153,27 +154,27 @@ def build_ucs_model_from_config(cfg: dict, *, out, report=None, r_min=None, widt
                                 height=None, seed=None, where="config") -> dict:
     """:func:`build_ucs_model` with settings from the config (``ucs.*`` keys, see
     docs/calibration.md; microparameters as the config's ``parameter_set`` names)."""
-    ucs = cfg.get("ucs", {})
-    r_min = r_min if r_min is not None else float(
-        ucs.get("r_min_mm", cfg["particles"]["r_min_mm"])) * 1e-3
-    width = width if width is not None else float(ucs.get("width_mm", 50.0)) * 1e-3
-    height = height if height is not None else float(ucs.get("height_mm", 100.0)) * 1e-3
+    ucs = UcsSettings.from_config(cfg)
+    if r_min is None:
+        r_min = ucs.r_min if ucs.r_min is not None else float(cfg["particles"]["r_min_mm"]) * 1e-3
+    width = width if width is not None else ucs.width
+    height = height if height is not None else ucs.height
     seed = seed if seed is not None else int(cfg.get("seeds", {}).get("packing", 0))
-    comp = ucs.get("composition")
+    comp = ucs.composition
     if comp is None:
         comp = _calibration_composition(cfg, where)
     return build_ucs_model(out, params=params_for_config(cfg, where=where), width=width,
                            height=height, r_min=r_min,
                            size_ratio=float(cfg["particles"]["size_ratio"]),
-                           grain_diameter=float(ucs.get("grain_diameter_mm", 2.0)) * 1e-3,
-                           composition=comp, seed=seed, report=report)
+                           grain_diameter=ucs.grain_diameter, composition=comp, seed=seed,
+                           report=report)
 
 
 def _calibration_composition(cfg: dict, where: str) -> dict:
     """The composition of the calibration specimen's photo (its synthetic stand-in's)."""
     from egbm.config import load_specimens
 
-    spec = cfg.get("calibration", {}).get("specimen")
+    spec = CalibrationSettings.from_config(cfg).specimen
     try:
         sheet = load_specimens(cfg["specimens"], cfg)
         photo = sheet.loc[spec, "photo"]
