@@ -26,8 +26,8 @@ import numpy as np
 
 from egbm.dem import kernels as K
 from egbm.dem.engine import Roller, Simulation
-from egbm.dem.experiment import Experiment
 from egbm.dem.model_file import Model
+from egbm.experiments.loading import LoadingProtocol
 from egbm.settings import RunSettings
 
 
@@ -78,7 +78,7 @@ _DEFAULT = RunSettings()
 
 
 @dataclass
-class SCBExperiment(Experiment):
+class SCBExperiment(LoadingProtocol):
     """Semi-circular bend test (SI units).
 
     Parameters
@@ -132,17 +132,8 @@ class SCBExperiment(Experiment):
         Two more columns above the supports, from the flat edge up.
     """
 
-    rate: float = _DEFAULT.rate
-    fast_rate: float | None = None
-    switch_at: str = _DEFAULT.switch_at
-    switch_fraction: float = _DEFAULT.switch_fraction
-    peak_estimate: float | None = None
-    ramp_transits: float = _DEFAULT.ramp_transits
     cap_half_width: float = _DEFAULT.cap_half_width
     cap_depth: float | None = None
-    stop_fraction: float = _DEFAULT.stop_fraction
-    max_disp: float = _DEFAULT.max_disp
-    min_cracks: int = _DEFAULT.min_cracks
     post_peak_rate_factor: float = _DEFAULT.post_peak_rate_factor
     post_peak_switch_fraction: float = _DEFAULT.post_peak_switch_fraction
     roller_radius: float = _DEFAULT.roller_radius

@@ -26,8 +26,8 @@ import numpy as np
 import pandas as pd
 
 from egbm.dem.engine import Simulation, Wall
-from egbm.dem.experiment import Experiment
 from egbm.dem.model_file import Model
+from egbm.experiments.loading import LoadingProtocol
 from egbm.experiments.scb import post_peak_stop, smooth_step, wave_transit_time
 from egbm.settings import RunSettings, UcsSettings
 
@@ -81,7 +81,7 @@ _DEFAULT = RunSettings()
 
 
 @dataclass
-class UCSExperiment(Experiment):
+class UCSExperiment(LoadingProtocol):
     """Uniaxial compression between two platens (SI units).
 
     Parameters
@@ -99,17 +99,9 @@ class UCSExperiment(Experiment):
     """
 
     rate: float = UcsSettings.rate
-    ramp_transits: float = _DEFAULT.ramp_transits
-    stop_fraction: float = _DEFAULT.stop_fraction
-    min_cracks: int = _DEFAULT.min_cracks
-    max_disp: float = _DEFAULT.max_disp
     platen_emod: float = _DEFAULT.boundary_modulus
     platen_kratio: float = 1.0
     platen_mu: float = 0.0
-    fast_rate: float | None = None
-    switch_at: str = _DEFAULT.switch_at
-    switch_fraction: float = _DEFAULT.switch_fraction
-    peak_estimate: float | None = None
     name: str = "ucs"
 
     def __post_init__(self):
