@@ -210,3 +210,48 @@ def test_graded_packing_tags_and_flags():
     grid = expand_grid(BASE, [Knob("coarse_factor", (2.0,), 1.0)])
     assert [r["settings"]["coarse_factor"] for r in grid] == [2.0, 1.0]
     assert grid[0]["run_id"] != grid[1]["run_id"]
+
+
+def test_every_grid_row_runs_with_the_settings_its_run_id_names():
+    """A reference with overrides (the slow exact run: 0.0025 m/s, real masses, no static
+    phase) must run with them: `egbm fidelity run` gets one --base per override."""
+    import argparse
+
+    from egbm.experiments import fidelity_cli
+    from egbm.experiments.fidelity import DEFAULT_KNOBS, run_arguments, same_settings
+
+    parser = argparse.ArgumentParser()
+    fidelity_cli.register(parser.add_subparsers())
+    grid = expand_grid(BASE, DEFAULT_KNOBS)
+    overridden = 0
+    for row in grid:
+        argv = ["fidelity", "run", "--model", "m.npz", "--out", "o", *run_arguments(row, BASE)]
+        settings = fidelity_cli.run_settings_from_args(parser.parse_args(argv))
+        assert same_settings(settings, row["settings"]), (row["run_id"], argv)
+        overridden += "--base" in argv
+    slow = next(r for r in grid if r["knob"] == "rate" and r["is_reference"])
+    assert slow["settings"]["mass_quantile"] == 0.0 and slow["settings"]["static_start"] == 0.0
+    assert overridden >= 5  # rate, damping memory, density scaling, fast phase, static start
+
+
+def test_the_table_refuses_a_run_whose_settings_differ_from_its_id(tmp_path):
+    import argparse
+    import json
+
+    from egbm.experiments import fidelity_cli
+    from egbm.experiments.fidelity import DEFAULT_KNOBS
+
+    row = next(r for r in expand_grid(BASE, DEFAULT_KNOBS)
+               if r["knob"] == "static_start" and r["is_reference"])
+    run_dir = tmp_path / "EGBM-1" / row["run_id"]
+    run_dir.mkdir(parents=True)
+    wrong = dict(row["settings"], static_jump=0.9)  # the override lost
+    (run_dir / "fidelity_settings.json").write_text(json.dumps(
+        {"settings": wrong, "fixed": {}, "model": "m.npz"}))
+    (run_dir / "analysis.json").write_text(json.dumps({"specimen": "EGBM-1"}))
+    parser = argparse.ArgumentParser()
+    fidelity_cli.register(parser.add_subparsers())
+    args = parser.parse_args(["fidelity", "table", "--runs", str(run_dir), "--out",
+                              str(tmp_path / "t.csv")])
+    with pytest.raises(ValueError, match="static_jump"):
+        args.func(args)

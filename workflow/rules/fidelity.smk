@@ -2,16 +2,17 @@
 # Not part of the default run: `snakemake -c2 fidelity`. Everything lives under results/fidelity/
 # except the study table and figure. Specimens: config fidelity.specimens (default EGBM-1, VGBM-1).
 
-from egbm.experiments.fidelity import (DEFAULT_KNOBS, KNOB_UNITS, base_from_config, expand_grid,
-                                      grading_flags, grading_zone_from_config)
+from egbm.experiments.fidelity import (DEFAULT_KNOBS, base_from_config, expand_grid,
+                                      grading_flags, grading_zone_from_config, run_arguments)
 from egbm.experiments.fidelity import packing_tag as fidelity_packing_tag
 
 FIDELITY_SPECIMENS = [s for s in FidelitySettings.from_config(config).specimens if s in ALL_IDS]
 # the base setting is the default profile's numerics (dem.*, loading.*) at fidelity.base_r_min_mm
-FIDELITY_GRID = {}  # run_id -> (knob, value in display units, packing tag)
-for _row in expand_grid(base_from_config(config), DEFAULT_KNOBS):
+FIDELITY_BASE = base_from_config(config)
+FIDELITY_GRID = {}  # run_id -> (`egbm fidelity run` arguments of its settings, packing tag)
+for _row in expand_grid(FIDELITY_BASE, DEFAULT_KNOBS):
     FIDELITY_GRID.setdefault(_row["run_id"], (
-        _row["knob"], _row["value"] * KNOB_UNITS[_row["knob"]][1],
+        " ".join(run_arguments(_row, FIDELITY_BASE)),
         fidelity_packing_tag(_row["settings"]["r_min"], _row["settings"]["coarse_factor"])))
 FIDELITY_ZONE = grading_zone_from_config(config)
 
@@ -103,7 +104,7 @@ rule fidelity_run:
     conda:
         "../envs/egbm.yaml"
     input:
-        model=lambda w: f"results/fidelity/models/{w.specimen}/{FIDELITY_GRID[w.run_id][2]}.npz",
+        model=lambda w: f"results/fidelity/models/{w.specimen}/{FIDELITY_GRID[w.run_id][1]}.npz",
     output:
         "results/fidelity/runs/{specimen}/{run_id}/analysis.json",
     log:
@@ -113,12 +114,11 @@ rule fidelity_run:
     params:
         out="results/fidelity/runs/{specimen}/{run_id}",
         cfg=RESOLVED_CONFIG,
-        knob=lambda w: FIDELITY_GRID[w.run_id][0],
-        value=lambda w: FIDELITY_GRID[w.run_id][1],
+        setting=lambda w: FIDELITY_GRID[w.run_id][0],
     threads: 1
     shell:
-        "egbm fidelity run --config {params.cfg} --model {input.model} --knob {params.knob}"
-        " --value {params.value} --out {params.out} > {log} 2>&1"
+        "egbm fidelity run --config {params.cfg} --model {input.model} {params.setting}"
+        " --out {params.out} > {log} 2>&1"
 
 
 # Errors against each knob's reference, the table and the speed-against-error figure.

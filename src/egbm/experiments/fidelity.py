@@ -193,6 +193,25 @@ def fixed_from_config(cfg: Mapping) -> dict:
             "record_every": FIXED["record_every"]}
 
 
+def run_arguments(row: Mapping, base: Mapping) -> list[str]:
+    """The ``egbm fidelity run`` arguments that reproduce one grid row (:func:`expand_grid`)
+    on top of ``base``: ``--knob`` and ``--value``, and one ``--base KEY=VALUE`` for every other
+    setting in which the row differs from the base (a reference's ``reference_overrides``).
+    Values in the knobs' display units (:data:`KNOB_UNITS`)."""
+    knob = row["knob"]
+    args = ["--knob", knob, "--value", repr(row["value"] * KNOB_UNITS[knob][1])]
+    for key, value in row["settings"].items():
+        if key != knob and not math.isclose(value, base[key], rel_tol=1e-12, abs_tol=0.0):
+            args += ["--base", f"{key}={value * KNOB_UNITS[key][1]!r}"]
+    return args
+
+
+def same_settings(a: Mapping, b: Mapping) -> bool:
+    """Whether two settings dicts (SI) are equal up to the rounding of unit conversions."""
+    return set(a) == set(b) and all(
+        math.isclose(float(a[k]), float(b[k]), rel_tol=1e-9, abs_tol=0.0) for k in a)
+
+
 def expand_grid(base: Mapping, knobs: Iterable[Knob]) -> list[dict]:
     """One row per (knob, value): the base with that knob replaced.
 

@@ -12,6 +12,7 @@ Subcommands (units as in the config: mm, m/s):
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 from egbm.experiments.fidelity import (
@@ -24,6 +25,7 @@ from egbm.experiments.fidelity import (
     fixed_from_config,
     pareto_figure,
     run_setting,
+    same_settings,
     table_rows,
 )
 from egbm.io import write_csv
@@ -70,10 +72,16 @@ def _fixed_from(args) -> dict:
     return fixed
 
 
-def _cmd_run(args) -> int:
+def run_settings_from_args(args) -> dict:
+    """The settings (SI) of an ``egbm fidelity run`` call: the base (``--config``, then every
+    ``--base KEY=VALUE``) with ``--knob`` set to ``--value``."""
     if args.knob not in BASE:
         raise ValueError(f"--knob {args.knob!r}: expected one of {sorted(BASE)}")
-    settings = {**_base_from(args.base, args.config), args.knob: _si(args.knob, args.value)}
+    return {**_base_from(args.base, args.config), args.knob: _si(args.knob, args.value)}
+
+
+def _cmd_run(args) -> int:
+    settings = run_settings_from_args(args)
     if not Path(args.model).exists():
         raise ValueError(f"--model {args.model}: no such file")
     import numba
@@ -90,6 +98,7 @@ def _cmd_table(args) -> int:
     """Group the run directories by specimen; each must hold fidelity_settings.json."""
     base = _base_from(args.base, args.config)
     grid = expand_grid(base, DEFAULT_KNOBS)
+    expected = {row["run_id"]: row["settings"] for row in grid}
     by_spec: dict[str, dict[str, dict]] = {}
     for run_dir in args.runs:
         run_dir = Path(run_dir).parent if Path(run_dir).is_file() else Path(run_dir)
@@ -97,6 +106,7 @@ def _cmd_table(args) -> int:
         if not marker.exists():
             raise ValueError(f"{run_dir}: no fidelity_settings.json (not an `egbm fidelity run`)")
         record = json.loads(marker.read_text())
+        _check_settings(run_dir, record["settings"], expected.get(run_dir.name))
         res = run_setting(model=record["model"], settings=record["settings"], run_dir=run_dir,
                           fixed=record["fixed"])
         by_spec.setdefault(res.get("specimen") or run_dir.parent.name, {})[run_dir.name] = res
@@ -115,6 +125,18 @@ def _cmd_table(args) -> int:
         pareto_figure(frame, args.figure)
     write_csv(args.out, frame)
     return 0
+
+
+def _check_settings(run_dir: Path, ran: dict, expected: dict | None) -> None:
+    """A run whose recorded settings are not those its run id names is refused (a reference
+    run without its overrides would otherwise be compared as if it had them)."""
+    if expected is None or same_settings(ran, expected):
+        return
+    wrong = {k: (ran.get(k), v) for k, v in expected.items()
+             if not same_settings({k: ran.get(k, math.nan)}, {k: v})}
+    raise ValueError(f"{run_dir}: the run's settings differ from those of its run id "
+                     f"(setting: (ran, expected)) {wrong}; rerun it with the arguments of "
+                     "egbm.experiments.fidelity.run_arguments")
 
 
 def _cmd_grid(args) -> int:
