@@ -1,4 +1,4 @@
-"""The settings of one DEM run: typed, frozen, SI, with their defaults in one place.
+"""The study's settings: typed, frozen, SI, with their defaults in one place.
 
 :class:`RunSettings` is what ``egbm simulate`` and ``egbm calibrate`` run with: the loading
 protocol, the DEM numerics, the SCB rollers and loading cap, the measurement circles and the
@@ -8,6 +8,12 @@ records. Its field defaults are those of a bare ``egbm simulate`` (a fast explor
 :meth:`RunSettings.for_ucs` applies the ``ucs`` section on top. Command-line flags, the
 calibration trials and the fidelity knobs derive their variants from these objects with
 :func:`dataclasses.replace`.
+
+Every other stage reads its config section through one frozen type below
+(:class:`ImagingSettings`, :class:`PhotoSettings`, :class:`ThinsectionSettings`,
+:class:`ParticleSettings`, :class:`ScbGeometry`, :class:`DfnSettings`, :class:`VoronoiSettings`,
+:class:`ClassificationSettings`, :class:`ClaimsSettings`, :class:`CalibrationSettings`,
+:class:`UcsSettings`, :class:`FidelitySettings`); the schema holds no defaults.
 """
 
 from __future__ import annotations
