@@ -112,9 +112,10 @@ loading:
   static_start_fraction: 0.95    # solve the elastic phase statically, start the explicit run at 0.95 x the predicted first-break
                                  # load P1 (docs/decisions/dem.md); against 0.9: P_max +0.03 to +0.09 %, 6,000-8,000 fewer steps
                                  # per run at paper resolution (docs/fidelity.md); null/false: explicit from zero (the fidelity knob)
-  static_jump_fraction: 0.9      # after a break, once the run has been quiet for 3 wave transits with the load rising, solve
-                                 # statically again from the current state and jump to 0.9 x the predicted travel to the next
-                                 # break (docs/fidelity.md); null/false: explicit throughout (the fidelity knob)
+  static_jump_fraction: null     # e.g. 0.9: after a break, once the run has been quiet for 3 wave transits with the load
+                                 # rising, solve statically from the current state and jump to 0.9 x the predicted travel to the
+                                 # next break. Off: in the whole study (2026-12-18, 35 runs) 8 jumps saved 192,400 of 2.61 M
+                                 # explicit steps, and the 72 solves (64 declined) cost more time than that (docs/fidelity.md)
   post_peak_rate_factor: 1.0     # after the peak (load below 0.8 P_max) the roller speeds up to this multiple of the rate;
                                  # 1: one rate to the end (docs/fidelity.md measures 4: K_IC, CIT unchanged by construction)
   fast_rate_m_s: null            # optional fast elastic phase at this velocity until the first break (null: none)
