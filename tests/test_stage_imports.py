@@ -10,6 +10,10 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "egbm"
 STAGES = ("thinsection", "imaging", "grainmap", "specimen", "dem", "experiments", "analysis",
           "plots", "synth")
+#: (package, module) imports allowed against FORBIDDEN: a specimen command that takes a model file
+#: (variant, calibrated) validates it with the DEM's law registry, where the format's contact-law
+#: keys are defined; it writes through egbm.formats
+ALLOWED = {("specimen", "egbm.dem.model_file")}
 #: stage -> the stages it must never import
 FORBIDDEN = {
     "formats": set(STAGES),
@@ -34,7 +38,7 @@ def _egbm_imports(package: str) -> list[tuple[str, int, str]]:
                 names = [node.module]
             for name in names:
                 parts = name.split(".")
-                if parts[0] == "egbm" and len(parts) > 1:
+                if parts[0] == "egbm" and len(parts) > 1 and (package, name) not in ALLOWED:
                     found.append((str(path.relative_to(SRC)), node.lineno, parts[1]))
     return found
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from egbm.formats.model import read_model, write_model_npz
+from egbm.formats.model import write_model_npz
 from egbm.io import provenance, write_json
 from egbm.minerals import NAMES
 from egbm.specimen import fabric as fab
@@ -34,9 +34,16 @@ def write_model(path: str | Path, arrays: dict, meta: dict) -> Path:
 
 
 def read_model_arrays(path: str | Path) -> tuple[dict, dict]:
-    """Arrays (``thickness`` [m] among them) and meta of a model file
-    (``egbm.formats.read_model``)."""
-    return read_model(path)
+    """Arrays (``thickness`` [m] among them) and meta of a model file, validated against every
+    key and value rule of docs/model-format.md (``egbm.dem.model_file.load_model``: the contact
+    laws' keys belong to the DEM's law registry, so a model handed to a specimen command is
+    checked where the format is defined; optional keys are filled)."""
+    from egbm.dem.model_file import load_model
+
+    model = load_model(path)
+    arrays = model.arrays()
+    arrays["thickness"] = np.array(model.thickness)
+    return arrays, model.meta
 
 
 # --------------------------------------------------------------------------------------------

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from egbm.formats.model import read_model, write_model_npz
+from egbm.formats.model import write_model_npz
 
 STRENGTH_ARRAYS = ("pb_ten", "pb_coh", "pb_ten_intact", "pb_coh_intact", "sj_ten", "sj_coh")
 MODULUS_ARRAYS = ("contact_kn", "contact_ks", "pb_kn", "pb_ks", "sj_kn", "sj_ks", "mineral_emod")
@@ -64,7 +64,9 @@ def read_calibration(path) -> dict:
 def apply_calibration(model_path, out, *, calibration=None) -> dict:
     """Write ``model_path`` scaled by the factors of a ``calibration.json`` (or unchanged,
     ``calibration=None``) to ``out``, atomically. Returns the factors applied."""
-    arrays, meta = read_model(model_path)
+    from egbm.specimen.build import read_model_arrays
+
+    arrays, meta = read_model_arrays(model_path)
     if calibration is None:
         factors = {"strength": 1.0, "modulus": 1.0, "source": "none (Table A1 as configured)"}
         scaled, new_meta = arrays, copy.deepcopy(meta)
