@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from egbm.io import atomic_path
+from egbm.io import _json_default, atomic_path
 
 MODEL_FORMAT = "egbm-model"
 MODEL_FORMAT_VERSION = 1
@@ -95,16 +95,6 @@ def particle_count(path: str | os.PathLike) -> int:
                 return int(npz[key].shape[0])
     raise ValueError(f"{path}: no 'particle_radius' (or 'radius') array; not an egbm model or "
                      "packing file")
-
-
-def _json_default(obj):
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(f"meta value of type {type(obj).__name__} is not JSON serialisable")
 
 
 def _core_array(where, key: str, value, dtype, trailing: tuple, rows: int | None) -> np.ndarray:

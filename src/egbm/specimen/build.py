@@ -106,19 +106,11 @@ def _set_weakening(arrays: dict, alpha: float) -> None:
     strengths, so a later variant with alpha > 0 restores the bond.
     """
     weak = np.asarray(arrays["dfn_weakened"], bool)
-    _intact_strengths(arrays)
     arrays["pb_ten"] = np.where(weak, alpha * arrays["pb_ten_intact"], arrays["pb_ten"])
     arrays["pb_coh"] = np.where(weak, alpha * arrays["pb_coh_intact"], arrays["pb_coh"])
     model = np.asarray(arrays["contact_model"]).copy()
     model[weak] = MODEL_PBOND if alpha > 0 else 0
     arrays["contact_model"] = model
-
-
-def _intact_strengths(arrays: dict) -> None:
-    """A model file may leave out ``pb_ten_intact``/``pb_coh_intact``; they then equal the
-    current strengths (docs/model-format.md)."""
-    for key in ("pb_ten", "pb_coh"):
-        arrays.setdefault(f"{key}_intact", np.asarray(arrays[key]).copy())
 
 
 def _check_span(span: float | None, packing: Packing) -> None:
@@ -368,8 +360,7 @@ def with_weakening(model_arrays: dict, alpha_m: float | None, meta: dict | None 
         Meta to update (``dfn.alpha_m``, ``dfn.enabled``, ``variant``).
     """
     arrays = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in model_arrays.items()}
-    weak = np.asarray(arrays.get("dfn_weakened", np.zeros(len(arrays["contact_i"]), bool)), bool)
-    _intact_strengths(arrays)
+    weak = np.asarray(arrays["dfn_weakened"], bool)
     ten0, coh0 = np.asarray(arrays["pb_ten_intact"]), np.asarray(arrays["pb_coh_intact"])
     new_meta = copy.deepcopy(meta) if meta is not None else {}
     dfn_meta = new_meta.setdefault("dfn", {})
@@ -398,7 +389,7 @@ def make_variant(out: str | Path, *, model: str | Path, alpha_m: float | None = 
     if dfn_off == (alpha_m is not None):
         raise ValueError("make_variant: give exactly one of alpha_m or dfn_off=True")
     arrays, meta = read_model_arrays(model)
-    if not np.any(arrays.get("dfn_weakened", False)) and not dfn_off:
+    if not np.any(arrays["dfn_weakened"]) and not dfn_off:
         logger.warning("make_variant: %s has no DFN-weakened bond; alpha_m changes nothing", model)
     new_arrays, new_meta = with_weakening(arrays, None if dfn_off else alpha_m, meta)
     new_meta["variant_of"] = str(model)

@@ -25,15 +25,13 @@ MODULUS_ARRAYS = ("contact_kn", "contact_ks", "pb_kn", "pb_ks", "sj_kn", "sj_ks"
 def scale_arrays(arrays: dict, meta: dict, *, strength_factor: float = 1.0,
                  modulus_factor: float = 1.0) -> tuple[dict, dict]:
     """Copies of a model's arrays and meta with every strength x s and every modulus x m
-    (keys a model does not have are skipped); ``meta["calibration_factors"]`` records them."""
+    (of a validated model, whose optional keys are filled); ``meta["calibration_factors"]``
+    records them."""
     if not (strength_factor > 0 and modulus_factor > 0):
         raise ValueError(f"scale factors must be > 0, got strength {strength_factor}, "
                          f"modulus {modulus_factor}")
     out = {k: (np.array(v, copy=True) if isinstance(v, np.ndarray) else v)
            for k, v in arrays.items()}
-    for key in ("pb_ten", "pb_coh"):  # absent intact strengths equal the current ones
-        if key in out:
-            out.setdefault(f"{key}_intact", np.array(out[key], copy=True))
     for key in STRENGTH_ARRAYS:
         if key in out:
             out[key] = np.asarray(out[key]) * strength_factor
