@@ -9,7 +9,7 @@ export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
 export MPLBACKEND := Agg
 export PATH := $(CURDIR)/$(BIN):$(PATH)
 
-.PHONY: run test lint venv dry-run fidelity clean-results test-slurm bench report
+.PHONY: run test lint venv dry-run fidelity alpha-sweep clean-results test-slurm bench report
 
 venv: $(VENV)/.installed
 
@@ -38,6 +38,10 @@ lint: venv
 
 fidelity: venv
 	$(BIN)/snakemake -c$(CORES) fidelity
+
+# The weakening-factor sweep (ablation.alpha_sweep): its runs, table and figure only.
+alpha-sweep: venv
+	$(BIN)/snakemake -c$(CORES) alpha_sweep $(if $(PROFILE),--configfile config/profiles/$(PROFILE).yaml,)
 
 bench: venv
 	$(BIN)/python benchmarks/dem_throughput.py

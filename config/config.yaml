@@ -165,6 +165,9 @@ ablation:
   alpha_sweep:
     values: [0.0, 0.4, 0.8]
     specimens: [EGBM-4, EGBM-5, EGBM-14]
+    in_study: false    # the paper runs alpha_m = 0.8 only (section 6 argues lower values would matter); the sweep,
+                       # a third of the SCB job time (its alpha_m = 0 runs start explicitly, docs/fidelity.md), runs
+                       # with `make alpha-sweep` (snakemake alpha_sweep); true adds it to `make run`
 
 # Cracking-pattern classification (section 5.4, Figure 20).
 classification:

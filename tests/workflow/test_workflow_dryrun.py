@@ -21,17 +21,32 @@ def test_default_config_lists_the_whole_study(workdir):
     assert counts["build_vgbm"] == 3
     assert counts["packing"] == 1
     assert counts["segment_photo"] == 4
-    # 19 main runs + 10 DFN-off reruns + the alpha sweep (3 specimens x 2 alphas besides 0.8)
-    assert counts["simulate_scb"] == 19 + 10 + 6
-    assert counts["analyse_run"] == 35
-    assert counts["model_variant"] == 10 + 6
+    # 19 main runs + 10 DFN-off reruns; the alpha sweep is its own target (in_study: false)
+    assert counts["simulate_scb"] == 19 + 10
+    assert counts["analyse_run"] == 29
+    assert counts["model_variant"] == 10
     # calibration first: one search on the calibration specimen, then every study model
     assert counts["calibrate"] == 1
     assert counts["calibrated_model"] == 19
-    for rule in ("table_runs", "table_ablation", "table_alpha_sweep", "table_classification",
+    assert "table_alpha_sweep" not in counts
+    for rule in ("table_runs", "table_ablation", "table_classification",
                  "table_groups", "table_claims", "table_paper_comparison", "figure12", "figure13", "figure14", "figure15", "figure16",
                  "figure17", "figure18", "figure19", "figure20", "thinsection_stats"):
         assert counts[rule] == 1, rule
+
+
+def test_alpha_sweep_runs_by_itself_or_with_the_study(workdir):
+    counts = dry_run(workdir, "alpha_sweep")
+    # 3 specimens x the 2 alphas besides the configured 0.8, and the 3 dfn-on runs they compare to
+    assert counts["simulate_scb"] == 6 + 3
+    assert counts["model_variant"] == 6
+    assert counts["table_alpha_sweep"] == 1 and counts["figure_alpha_sweep"] == 1
+    assert "build_vgbm" not in counts and "table_classification" not in counts
+    overlay = workdir / "sweep_in_study.yaml"
+    overlay.write_text("ablation:\n  alpha_sweep:\n    in_study: true\n")
+    with_study = dry_run(workdir, "--configfile", str(overlay))
+    assert with_study["simulate_scb"] == 19 + 10 + 6
+    assert with_study["table_alpha_sweep"] == 1 and with_study["figure_alpha_sweep"] == 1
 
 
 def test_ablation_subset_reruns_only_chosen_dfn_off_runs(workdir):
@@ -55,8 +70,8 @@ def test_one_sheet_row_adds_a_specimen_to_every_stage(tmp_path):
     work = make_workdir(tmp_path / "extra", rows + ["EGBM-17\timage\tgranite-2\t60\t84\t180\t\t"])
     counts = dry_run(work)
     assert counts["build_egbm"] == 17
-    assert counts["simulate_scb"] == 36
-    assert counts["analyse_run"] == 36
+    assert counts["simulate_scb"] == 30
+    assert counts["analyse_run"] == 30
 
 
 def test_bad_config_stops_before_any_job(workdir):

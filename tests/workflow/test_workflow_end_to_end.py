@@ -24,7 +24,8 @@ def finished_study(tmp_path_factory):
     photo = cfg["photos"]["granite-1"]
     photo["synthetic"]["size_px"] = 1200  # 60 x 60 mm: room for two 50 mm windows
     cfg["photos"] = {"granite-1": photo}
-    cfg["ablation"] = {"dfn_off": ["EGBM-1"], "alpha_sweep": {"values": [0.0, 0.8], "specimens": ["EGBM-2"]}}
+    cfg["ablation"] = {"dfn_off": ["EGBM-1"], "alpha_sweep": {"values": [0.0, 0.8], "specimens": ["EGBM-2"],
+                                                                "in_study": True}}
     cfg["calibration"]["specimen"] = "EGBM-1"
     # the trials run to the study's stop rule here, so that the chosen trial and the study's
     # EGBM-1 run are the same run bit for bit (test_calibration_runs_first_...)

@@ -62,12 +62,17 @@ def alpha_variants(specimen):
     return [f"alpha-{a:g}" for a in sweep["values"] if abs(a - default) > 1e-12]
 
 
+def sweep_in_study():
+    """Whether the weakening-factor sweep is part of the whole study (else only of its target)."""
+    return bool(config["ablation"]["alpha_sweep"]["in_study"])
+
+
 def variants_of(specimen):
-    """Every model variant of a specimen that the study runs."""
+    """Every model variant of a specimen that the whole study runs."""
     out = ["dfn-on"]
     if specimen in config["ablation"]["dfn_off"]:
         out.append("dfn-off")
-    return out + alpha_variants(specimen)
+    return out + (alpha_variants(specimen) if sweep_in_study() else [])
 
 
 def all_runs():

@@ -240,7 +240,7 @@ def _final_figures_and_tables():
                  "results/figures/egbm_vs_vgbm.png"]
     if ablation_ids():
         outs += ["results/tables/dfn_ablation.csv", "results/figures/figure19_dfn_on_off.png"]
-    if any(alpha_variants(s) for s in ALL_IDS):
+    if sweep_in_study() and any(alpha_variants(s) for s in ALL_IDS):
         outs += ["results/tables/alpha_sweep.csv", "results/figures/alpha_sweep.png"]
     return outs
 
@@ -252,6 +252,13 @@ FIGURES_AND_TABLES = _final_figures_and_tables()
 rule ablation:
     input:
         lambda w: [f"results/runs/{s}/dfn-off/analysis.json" for s in ablation_ids()],
+
+
+# The weakening-factor sweep (ablation.alpha_sweep), by itself or beside the whole study.
+rule alpha_sweep:
+    input:
+        "results/tables/alpha_sweep.csv",
+        "results/figures/alpha_sweep.png",
 
 
 rule models:

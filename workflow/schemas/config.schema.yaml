@@ -259,10 +259,11 @@ properties:
       alpha_sweep:
         type: object
         additionalProperties: false
-        required: [values, specimens]
+        required: [values, specimens, in_study]
         properties:
           values: {type: array, items: {$ref: "#/$defs/fraction"}, uniqueItems: true}
           specimens: {type: array, items: {type: string}, uniqueItems: true}
+          in_study: {description: "true: the sweep's runs, table and figure are part of the whole study (`make run`); false: only of the `alpha_sweep` target (`make alpha-sweep`)", type: boolean}
   classification:
     type: object
     additionalProperties: false
