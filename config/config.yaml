@@ -162,6 +162,9 @@ voronoi:
 # DFN ablation and weakening-factor sweep (sections 5.3 and beyond).
 ablation:
   dfn_off: [EGBM-1, EGBM-2, EGBM-3, EGBM-4, EGBM-5, EGBM-7, EGBM-10, EGBM-12, EGBM-14, EGBM-15]
+  dfn_off_branch: true   # a DFN-off run continues from its DFN-on run's state before the first break of a weakened bond
+                         # (until then both compute the same steps); its files are those of a run from the start
+                         # (egbm.dem.branch, docs/fidelity.md); false: every DFN-off run from the start
   alpha_sweep:
     values: [0.0, 0.4, 0.8]
     specimens: [EGBM-4, EGBM-5, EGBM-14]

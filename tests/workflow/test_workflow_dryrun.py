@@ -51,9 +51,20 @@ def test_alpha_sweep_runs_by_itself_or_with_the_study(workdir):
 
 def test_ablation_subset_reruns_only_chosen_dfn_off_runs(workdir):
     override = json.dumps({"dfn_off": ["EGBM-5", "EGBM-14"]})
-    counts = dry_run(workdir, "ablation", "--config", f"ablation={override}")
+    from_start = workdir / "from_start.yaml"
+    from_start.write_text("ablation:\n  dfn_off_branch: false\n")
+    counts = dry_run(workdir, "ablation", "--configfile", str(from_start), "--config",
+                     f"ablation={override}")
     assert counts["simulate_scb"] == 2
     assert counts["model_variant"] == 2
+    # branched (the default), each DFN-off run continues from its own DFN-on run's branch
+    # point: those two runs (which the ablation compares with) come first, no other
+    result = snakemake(workdir, "-n", "-F", "-c2", "ablation", "--config", f"ablation={override}")
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    assert job_counts(result.stdout)["simulate_scb"] == 4
+    for spec in ("EGBM-5", "EGBM-14"):
+        for variant in ("dfn-on", "dfn-off"):
+            assert f"SCB test of {spec} ({variant})" in result.stdout
     assert "build_vgbm" not in counts
     # the two chosen EGBMs and the calibration specimen (EGBM-4), whose search sets their strengths
     assert counts["build_egbm"] == 3 and counts["calibrate"] == 1

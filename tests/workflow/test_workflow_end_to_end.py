@@ -24,8 +24,8 @@ def finished_study(tmp_path_factory):
     photo = cfg["photos"]["granite-1"]
     photo["synthetic"]["size_px"] = 1200  # 60 x 60 mm: room for two 50 mm windows
     cfg["photos"] = {"granite-1": photo}
-    cfg["ablation"] = {"dfn_off": ["EGBM-1"], "alpha_sweep": {"values": [0.0, 0.8], "specimens": ["EGBM-2"],
-                                                                "in_study": True}}
+    cfg["ablation"] = {"dfn_off": ["EGBM-1"], "dfn_off_branch": True,
+                       "alpha_sweep": {"values": [0.0, 0.8], "specimens": ["EGBM-2"], "in_study": True}}
     cfg["calibration"]["specimen"] = "EGBM-1"
     # the trials run to the study's stop rule here, so that the chosen trial and the study's
     # EGBM-1 run are the same run bit for bit (test_calibration_runs_first_...)
@@ -62,6 +62,10 @@ def test_ablation_sweep_and_classification_exist(finished_study):
     tables = finished_study / "results" / "tables"
     ablation = pd.read_csv(tables / "dfn_ablation.csv")
     assert list(ablation["specimen"]) == ["EGBM-1"]
+    # the DFN-off run was offered its DFN-on run's branch point (taken or declined, with why)
+    off = json.loads((finished_study / "results/runs/EGBM-1/dfn-off/summary.json").read_text())
+    assert off["branch"]["from"] == "results/runs/EGBM-1/dfn-on/branch_state.npz"
+    assert off["branch"]["taken"] or off["branch"]["reason"]
     sweep = pd.read_csv(tables / "alpha_sweep.csv")
     assert sorted(sweep["alpha_m"].unique()) == [0.0, 0.8]
     classes = pd.read_csv(tables / "classification.csv")

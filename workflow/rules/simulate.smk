@@ -7,6 +7,14 @@ def scb_threads(w):
     return config["dem"].get("threads", 1)
 
 
+def branch_parent(w):
+    """The DFN-on run's branch point that a DFN-off run continues from (egbm.dem.branch:
+    the same files as a run from the start, without computing the steps both share)."""
+    if w.variant == "dfn-off" and config["ablation"]["dfn_off_branch"]:
+        return [f"results/runs/{w.specimen}/dfn-on/branch_state.npz"]
+    return []
+
+
 # An SCB test (Table 3, Figure 10): support rollers at +-s/2, the loading roller moving down.
 # Checkpoints go to results/checkpoints/ (outside the declared outputs), so a killed run resumes.
 rule simulate_scb:
@@ -14,10 +22,12 @@ rule simulate_scb:
         "../envs/egbm.yaml"
     input:
         model="results/models/{specimen}/{variant}.npz",
+        parent=branch_parent,
     output:
         summary="results/runs/{specimen}/{variant}/summary.json",
         history="results/runs/{specimen}/{variant}/history.csv",
         cracks="results/runs/{specimen}/{variant}/cracks.csv",
+        branch_point="results/runs/{specimen}/{variant}/branch_state.npz",
     log:
         "logs/simulate/simulate_scb/{specimen}-{variant}.log",
     benchmark:
@@ -27,6 +37,7 @@ rule simulate_scb:
         checkpoints="results/checkpoints/{specimen}-{variant}",
         trigger=lambda w: config_slice(*SIMULATE_KEYS),
         cfg=RESOLVED_CONFIG,
+        branch=lambda w, input: f"--branch-from {input.parent}" if input.parent else "",
     threads: scb_threads
     resources:
         mem_mb=lambda w, input, threads, attempt: cluster.scb_resources(
@@ -37,4 +48,5 @@ rule simulate_scb:
         "SCB test of {wildcards.specimen} ({wildcards.variant})"
     shell:
         "egbm --threads {threads} simulate {input.model} --experiment scb --out {params.out}"
-        " --config {params.cfg} --checkpoint-dir {params.checkpoints} > {log} 2>&1"
+        " --config {params.cfg} --checkpoint-dir {params.checkpoints}"
+        " --branch-state-out {output.branch_point} {params.branch} > {log} 2>&1"

@@ -253,9 +253,10 @@ properties:
   ablation:
     type: object
     additionalProperties: false
-    required: [dfn_off, alpha_sweep]
+    required: [dfn_off, dfn_off_branch, alpha_sweep]
     properties:
       dfn_off: {type: array, items: {type: string}, uniqueItems: true}
+      dfn_off_branch: {description: "true: a DFN-off run continues from its DFN-on run's branch point (branch_state.npz), with the files of a run from the start; false: from the start", type: boolean}
       alpha_sweep:
         type: object
         additionalProperties: false

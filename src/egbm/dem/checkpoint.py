@@ -60,7 +60,10 @@ def write_checkpoint(path: str | os.PathLike, state: dict) -> Path:
     return path
 
 
-def _read_one(path: Path) -> dict:
+def read_checkpoint_file(path: str | os.PathLike) -> dict:
+    """The state in one checkpoint file (no fallback); CheckpointError if it is unreadable,
+    has no checksum or a wrong one."""
+    path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as npz:
             state = {k: npz[k] for k in npz.files}
@@ -92,7 +95,7 @@ def read_checkpoint(path: str | os.PathLike) -> tuple[dict, Path]:
         if not candidate.exists():
             continue
         try:
-            state = _read_one(candidate)
+            state = read_checkpoint_file(candidate)
         except CheckpointError as exc:
             errors.append(str(exc))
             logger.warning("checkpoint refused: %s", exc)

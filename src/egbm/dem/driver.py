@@ -133,7 +133,8 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
                    out_dir=None, specimen=None,
                    quasi_static_tolerance=_DEFAULT.quasi_static_tolerance, observers=(),
                    static_start_fraction=_DEFAULT.static_start_fraction,
-                   static_jump_fraction=_DEFAULT.static_jump_fraction) -> RunResult:
+                   static_jump_fraction=_DEFAULT.static_jump_fraction, branch_state_out=None,
+                   branch_from=None) -> RunResult:
     """Run ``experiment`` on ``model`` until its stop rule fires or ``max_steps``.
 
     Parameters
@@ -177,6 +178,14 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
         rising) along its static solution to this fraction of the predicted roller travel to
         the next break (:func:`egbm.dem.static.static_jump`), in (0, 1); None or 0: no jumps.
         The jumped steps count in the step and time columns, not in ``steps``.
+    branch_state_out : path, optional
+        Write this run's branch point there (:mod:`egbm.dem.branch`): its state at the last
+        record before the first break of a DFN-weakened contact, or at its end.
+    branch_from : path, optional
+        A parent run's branch file: where :func:`egbm.dem.branch.branch_check` allows it, the
+        run continues from the parent's state instead of computing the same steps again (the
+        run files are the same either way); otherwise it runs from the start and logs why.
+        The summary's ``branch`` says which. An own checkpoint is resumed from first.
 
     Returns
     -------
@@ -217,6 +226,17 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
     timing = {"setup_s": time.perf_counter() - t_start}
     ck_every = max(record_every, (checkpoint_every // record_every) * record_every)
     ck_path = _checkpoint_path(checkpoint_dir)
+    # everything that shapes the run's files: a branch must be taken with the same
+    run_settings = dict(experiment.settings, dt_safety=dt_safety, damping=damping,
+                        density_scale=density_scale,
+                        damping_memory_transits=damping_memory_transits,
+                        damping_memory_s=sim.damping_memory,
+                        mass_scaling_quantile=mass_scaling_quantile, record_every=record_every,
+                        max_steps=max_steps, static_start_fraction=static_start_fraction,
+                        static_jump_fraction=static_jump_fraction)
+    branch_settings = dict(run_settings, circles=bool(circle_list))
+    branch_info = None
+    resumed = False
     if ck_path is not None and (ck_path.exists() or previous_path(ck_path).exists()):
         try:
             state, used = read_checkpoint(ck_path)
@@ -226,14 +246,14 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
             # a state we cannot trust would not.
             logger.warning("cannot resume (%s); starting the run from step 0", exc)
         else:
-            sim.bdisp_total = state["bdisp_total"].copy()
-            tables = json.loads(str(state["tables_json"]))
-            history, cracks, circle_rows = tables["history"], tables["cracks"], tables["circles"]
-            static_info = tables.get("static_start")
-            jumps = tables.get("jumps") or []
-            if static_info and "error" not in static_info:
-                experiment.start_static()
+            history, cracks, circle_rows, static_info, jumps = _restored_tables(
+                sim, experiment, state)
+            resumed = True
             logger.info("resumed from %s at step %d", used, sim.step)
+    if branch_from is not None and not resumed:
+        branch_info = _take_branch(sim, experiment, model, branch_from, branch_settings)
+        if branch_info.get("taken"):
+            history, cracks, circle_rows, static_info, jumps = branch_info.pop("restored")
     if static_start_fraction and not history:
         from egbm.dem.static import StaticSolveError, static_start
 
@@ -258,6 +278,10 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
     t_explicit = time.perf_counter()
     row_wall = []  # wall clock at every explicit record (per-phase timing)
     jump_s = 0.0
+    branch_point = None
+    if branch_state_out is not None:
+        branch_point = _BranchPoint(Path(branch_state_out), model, branch_settings)
+        branch_point.hold(sim, history, cracks, circle_rows, static_info, jumps)
     while stop_reason is None and sim.step < step_limit:
         n = min(record_every, step_limit - sim.step)
         experiment.control(sim, history, n)
@@ -304,11 +328,15 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
             logger.info("step %d  t=%.4g s  load=%.4g N  broken=%d  %.0f steps/s", sim.step,
                         sim.time, row["load_N"], row["broken"], rate)
             last_progress = now
+        if branch_point is not None and not branch_point.written:
+            branch_point.record(sim, history, cracks, circle_rows, static_info, jumps)
         if ck_path is not None and (sim.step - step_origin) % ck_every == 0 \
                 and stop_reason is None:
             _write_checkpoint(ck_path, sim, history, cracks, circle_rows, static_info, jumps)
     if stop_reason is None:
         stop_reason = "max_steps"
+    if branch_point is not None and not branch_point.written:
+        branch_point.write("no DFN-weakened contact broke: the run's last record")
     wall = time.perf_counter() - t_start
     extra_columns = [k for k in (history[0] if history else {}) if k not in HISTORY_COLUMNS]
     hist = pd.DataFrame(history, columns=HISTORY_COLUMNS + extra_columns)
@@ -343,18 +371,16 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
         "disp_at_peak_m": float(peak["disp_m"]) if peak is not None else None,
         "stop_reason": stop_reason, "quasi_static": quasi, "broken": sim.broken_count(),
         "added_mass_fraction": sim.added_mass_fraction,
-        "settings": dict(experiment.settings, dt_safety=dt_safety, damping=damping,
-                         density_scale=density_scale,
-                         damping_memory_transits=damping_memory_transits,
-                         damping_memory_s=sim.damping_memory,
-                         mass_scaling_quantile=mass_scaling_quantile, record_every=record_every,
-                         max_steps=max_steps, static_start_fraction=static_start_fraction,
-                         static_jump_fraction=static_jump_fraction),
+        "settings": run_settings,
         "timing": timing,
         "provenance": provenance(None, model=model.source),
     }
     if static_info is not None:
         summary["static_start"] = static_info
+    if branch_info is not None:
+        summary["branch"] = branch_info
+    if branch_point is not None:
+        summary["branch_point"] = branch_point.summary()
     if static_jump_fraction:
         summary["static_jumps"] = {
             "fraction": float(static_jump_fraction),
@@ -465,6 +491,98 @@ def _try_jump(sim, experiment, history: list[dict], jumps: list[dict], fraction:
         logger.info("static jump at step %d declined: %s", record["step"],
                     record.get("reason", "")[:160])
     return rows
+
+
+def _restored_tables(sim: Simulation, experiment, state: dict):
+    """Set the driver's side of a restored state (a checkpoint or a parent's branch point):
+    the roller travel, the tables and the experiment's static start. Returns (history, cracks,
+    circle rows, static start, jumps)."""
+    sim.bdisp_total = np.asarray(state["bdisp_total"]).copy()
+    tables = json.loads(str(state["tables_json"]))
+    static_info = tables.get("static_start")
+    if static_info and "error" not in static_info:
+        experiment.start_static()
+    return (tables["history"], tables["cracks"], tables["circles"], static_info,
+            tables.get("jumps") or [])
+
+
+def _take_branch(sim: Simulation, experiment, model: Model, path, settings: dict) -> dict:
+    """Continue from a parent's branch point where :func:`egbm.dem.branch.branch_check`
+    allows it. Returns the summary's ``branch`` entry; when taken, ``restored`` holds the
+    tables (popped by the caller)."""
+    from egbm.dem.branch import branch_check, read_branch_state
+
+    entry = {"from": str(path), "taken": False}
+    try:
+        state, tables, info = read_branch_state(path)
+    except (CheckpointError, FileNotFoundError, ValueError, KeyError) as exc:
+        entry["reason"] = f"unreadable branch state: {exc}"
+    else:
+        ok, reason, n_differ = branch_check(info, tables, model=model, settings=settings)
+        entry.update(differing_contacts=n_differ, parent_reason=info.get("reason"))
+        if ok:
+            before = sim.get_state()
+            try:
+                sim.set_state(state)
+            except ValueError as exc:
+                sim.set_state(before)
+                ok, reason = False, str(exc)
+        if ok:
+            entry.update(taken=True, step=int(sim.step),
+                         restored=_restored_tables(sim, experiment, state))
+            logger.info("continuing from the branch point of %s at step %d (%d contacts "
+                        "differ only in strength)", path, sim.step, n_differ)
+            return entry
+        entry["reason"] = reason
+    logger.warning("not branching from %s: %s; running from the start", path, entry["reason"])
+    return entry
+
+
+class _BranchPoint:
+    """Holds the run's state at every record until a DFN-weakened contact breaks, then writes
+    the state of the record before (:mod:`egbm.dem.branch`)."""
+
+    def __init__(self, path: Path, model: Model, settings: dict):
+        from egbm.dem.branch import weakened_contacts
+
+        self.path, self.model, self.settings = path, model, settings
+        weak = weakened_contacts(model)
+        self.weak_pairs = {(int(i), int(j)) for i, j in zip(model.contact_i[weak],
+                                                            model.contact_j[weak])}
+        self.held = None
+        self.written = False
+        self.step = None
+        self.reason = None
+
+    def hold(self, sim, history, cracks, circle_rows, static_info, jumps):
+        state = sim.get_state()
+        state["bdisp_total"] = np.array(sim.bdisp_total, copy=True)
+        self.held = (state, len(history), len(cracks), len(circle_rows), static_info,
+                     len(jumps), history, cracks, circle_rows, jumps)
+
+    def record(self, sim, history, cracks, circle_rows, static_info, jumps):
+        """After a record: write the held state if this record broke a weakened contact,
+        else hold this record's state."""
+        weak = [int(c["step"]) for c in cracks[self.held[2]:]
+                if (int(c["particle_i"]), int(c["particle_j"])) in self.weak_pairs]
+        if weak:
+            self.write(f"the record before the first break of a DFN-weakened contact (step "
+                       f"{min(weak)})")
+        else:
+            self.hold(sim, history, cracks, circle_rows, static_info, jumps)
+
+    def write(self, reason: str) -> None:
+        from egbm.dem.branch import write_branch_state
+
+        state, nh, nc, nr, static_info, nj, history, cracks, circle_rows, jumps = self.held
+        tables = {"history": history[:nh], "cracks": cracks[:nc], "circles": circle_rows[:nr],
+                  "static_start": static_info, "jumps": list(jumps[:nj])}
+        write_branch_state(self.path, state, tables, model=self.model, settings=self.settings,
+                           reason=reason)
+        self.step, self.reason, self.written, self.held = int(state["step_int"]), reason, True, None
+
+    def summary(self) -> dict:
+        return {"file": self.path.name, "step": self.step, "reason": self.reason}
 
 
 def _write_checkpoint(path: Path, sim: Simulation, history, cracks, circle_rows,

@@ -947,6 +947,17 @@ def static_start(sim, experiment, fraction: float, *, record_every: int) -> tupl
     if not early["d_m"] > d_start:
         raise StaticSolveError(f"static solve: a bond breaks at {early['load_N']:.4g} N, before "
                                f"the start load {target:.4g} N (start fraction {fraction})")
+    # the solve is a linearisation about the packing: a start at which some particle has
+    # moved by more than its radius (a near-singular stiffness, e.g. a cluster held only by
+    # the roller, or a first break far beyond any strain a bond survives) is outside it
+    move = np.linalg.norm(sol.unit[:sim.n, :2], axis=1) * abs(d_start)
+    worst = int(np.argmax(move)) if move.size else 0
+    if move.size and not move[worst] <= sim._radius[worst]:  # NaN fails too
+        raise StaticSolveError(
+            f"static solve: at the start load {target:.4g} N (roller travel {d_start:.4g} m) "
+            f"particle {int(sim._perm[worst])} would move {move[worst]:.4g} m, more than its "
+            f"radius {sim._radius[worst]:.4g} m: the linear solution does not hold there (a "
+            "near-singular stiffness, or a first break beyond any bond strain)")
     solve_s = time.perf_counter() - t0
     t1 = time.perf_counter()
     before = sim.get_state()

@@ -38,6 +38,13 @@ def _register_simulate(subparsers) -> None:
                         "(for `egbm export-vtk`; 0, the default: none)")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar even on a terminal (periodic log lines instead)")
+    p.add_argument("--branch-state-out", default=None, metavar="NPZ",
+                   help="write the run's branch point there: its state before the first break "
+                        "of a DFN-weakened contact (egbm.dem.branch)")
+    p.add_argument("--branch-from", default=None, metavar="NPZ",
+                   help="a parent run's branch point (--branch-state-out): continue from it "
+                        "where the model differs only by larger strengths (a DFN-off variant), "
+                        "with the same files as a run from the start; else run from the start")
     p.set_defaults(func=simulate_main)
 
 
@@ -186,13 +193,19 @@ def simulate_main(args: argparse.Namespace) -> int:
     bar = not args.no_progress and wants_progress_bar()
     if bar:
         observers.append(ProgressBar(args.max_steps, label=Path(args.out).name))
+    branch_from = getattr(args, "branch_from", None)
+    if branch_from and args.snapshot_every:
+        logger.warning("--branch-from ignored: --snapshot-every needs every record of the run")
+        branch_from = None
     ck = args.checkpoint_dir or str(Path(args.out).with_name(Path(args.out).name + ".checkpoint"))
     try:
         result = run_simulation(model, experiment, **settings.run_kwargs(max_steps=args.max_steps),
                                 circles=not args.no_circles, checkpoint_dir=ck,
                                 checkpoint_every=settings.checkpoint_every, out_dir=args.out,
                                 observers=observers,
-                                progress_every_s=math.inf if bar else 10.0)
+                                progress_every_s=math.inf if bar else 10.0,
+                                branch_state_out=getattr(args, "branch_state_out", None),
+                                branch_from=branch_from)
     except SimulationError as exc:
         # a blow-up mid-run: one line naming the model, the step and the particles (the
         # traceback only with --debug); no run files are written, a checkpoint stays

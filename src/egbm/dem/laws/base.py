@@ -138,6 +138,12 @@ class ContactLaw:
     history_names
         Name -> ``kh`` column of the law's own history ("bond_fn", "joint_un", ...), for
         :meth:`egbm.dem.engine.Simulation.contact_history`.
+    strength_fields
+        Model keys that enter only the law's break checks, in such a way that a larger value
+        never breaks a contact sooner (tensile strength, cohesion), each mapped to the key of
+        its value before DFN weakening (an audit copy the run never reads) or ``None``. A model
+        that differs from another only in these keys, by larger values, follows the other's
+        trajectory exactly until one of the differing contacts breaks (:mod:`egbm.dem.branch`).
     jit_cache
         Whether numba may cache the compiled loop (a law defined outside the package, e.g. in
         a test, is compiled fresh so that its edits are never served stale).
@@ -162,6 +168,7 @@ class ContactLaw:
     static_history: Callable | None = None
     normal_force_column: int = -1
     history_names: Mapping[str, int] = field(default_factory=dict)
+    strength_fields: Mapping[str, str | None] = field(default_factory=dict)
     jit_cache: bool = True
     doc: str = field(default="", compare=False)
 

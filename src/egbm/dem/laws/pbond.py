@@ -237,4 +237,7 @@ LAW = ContactLaw(
     timestep_stiffness=timestep_stiffness, static_rows=static_rows, break_factor=break_factor,
     history_names={"bond_fn": KH_PFN, "bond_fs": KH_PFS, "bond_moment": KH_PM},
     normal_force_column=KH_PFN,
+    # a stronger bond breaks no sooner: tension -F_n + cm |M| >= sigma_c A; shear |F_s| >=
+    # c A - min(sigma, sigma_c) A tan(phi), where sigma < sigma_c once tension has not fired
+    strength_fields={"pb_ten": "pb_ten_intact", "pb_coh": "pb_coh_intact"},
     doc="parallel bond (pb_*) on a linear contact")

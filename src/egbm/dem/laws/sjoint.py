@@ -221,4 +221,6 @@ LAW = ContactLaw(
     history_names={"joint_fn": KH_SFN, "joint_fs": KH_SFS, "joint_un": KH_SUN,
                    "friction_work": KH_FRIC},
     normal_force_column=KH_SFN,
+    # tension F_n <= -sigma_c A; shear |F_s| >= c A + F_n tan(phi): both later for larger values
+    strength_fields={"sj_ten": None, "sj_coh": None},
     static_history=static_history, doc="smooth joint (sj_*) along a grain boundary")

@@ -1,0 +1,145 @@
+"""A DFN-off run branched from its DFN-on run's branch point ends bit-identical to the same run
+from the start; where a branch would not be exact (a weaker variant, another stiffness, other
+settings) the run declines it and still ends identical.
+
+The runs are `egbm simulate` (in-process, single thread) on a 100-particle reduced SCB whose
+quartz bonds the DFN weakened (alpha_m 0.4, so that weakened bonds break in the run).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from reliability_helpers import egbm, vgbm_model
+
+from egbm.dem.branch import BRANCH_FILE, read_branch_state, weakened_contacts
+from egbm.dem.model_file import load_model, write_model
+
+RUN_FILES = ("history.csv", "cracks.csv", "circles.csv", "circles.json")
+#: summary.json entries that measure the machine or say how the run was computed
+VOLATILE = ("wall_s", "particle_steps_per_s", "timing", "provenance", "branch", "branch_point")
+
+
+def _simulate(model, out, *extra):
+    code, _, err = egbm(["simulate", str(model), "--experiment", "scb", "--out", str(out),
+                         "--rate-m-s", "0.05", "--roller-radius-mm", "1.0", "--record-every", "50",
+                         "--min-cracks", "3", "--stop-fraction", "0.5", "--static-start-fraction", "0.95",
+                         "--no-progress",
+                         "--checkpoint-dir", str(out) + ".ck", *extra])
+    assert code == 0, err
+    return json.loads((out / "summary.json").read_text()), err
+
+
+def _summary(doc):
+    return {k: v for k, v in doc.items() if k not in VOLATILE}
+
+
+def _assert_same_run(run, reference):
+    for name in RUN_FILES:
+        assert (run / name).read_bytes() == (reference / name).read_bytes(), name
+    with np.load(run / "final_state.npz") as a, np.load(reference / "final_state.npz") as b:
+        assert sorted(a.files) == sorted(b.files)
+        for key in a.files:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("branch_models")
+    parent = folder / "dfn-on.npz"
+    write_model(parent, vgbm_model(dfn={"enabled": True, "alpha_m": 0.4, "minerals": ["quartz"]}))
+    paths = {"dfn-on": parent}
+    for name, flag in (("dfn-off", ["--dfn-off"]), ("alpha-0.2", ["--alpha-m", "0.2"])):
+        paths[name] = folder / f"{name}.npz"
+        code, _, err = egbm(["build", "variant", "--model", str(parent), *flag,
+                             "--out", str(paths[name])])
+        assert code == 0, err
+    stiffer = load_model(parent)
+    stiffer.pb_kn = stiffer.pb_kn * 1.01
+    paths["stiffer"] = folder / "stiffer.npz"
+    write_model(paths["stiffer"], stiffer)
+    return paths
+
+
+@pytest.fixture(scope="module")
+def parent_run(models, tmp_path_factory):
+    out = tmp_path_factory.mktemp("parent") / "run"
+    summary, _ = _simulate(models["dfn-on"], out, "--branch-state-out", str(out / BRANCH_FILE))
+    return out, summary
+
+
+@pytest.fixture(scope="module")
+def reference_dfn_off(models, tmp_path_factory):
+    out = tmp_path_factory.mktemp("reference") / "run"
+    summary, _ = _simulate(models["dfn-off"], out)
+    return out, summary
+
+
+def test_the_parent_writes_its_state_before_the_first_weakened_break(models, parent_run):
+    out, summary = parent_run
+    model = load_model(models["dfn-on"])
+    weak = weakened_contacts(model)
+    assert weak.any()
+    state, tables, info = read_branch_state(out / BRANCH_FILE)
+    step = int(state["step_int"])
+    assert summary["branch_point"]["step"] == step
+    cracks = pd.read_csv(out / "cracks.csv")
+    weak_breaks = cracks.loc[cracks["dfn_weakened"], "step"]
+    assert weak_breaks.size, "the parent must break a weakened bond for this test"
+    assert step < weak_breaks.min()
+    assert all(not c["dfn_weakened"] for c in tables["cracks"])
+    assert tables["history"][-1]["step"] == step
+    assert "DFN-weakened" in info["reason"]
+
+
+def test_a_branched_dfn_off_run_ends_identical_to_one_from_the_start(models, parent_run,
+                                                                      reference_dfn_off,
+                                                                      tmp_path):
+    parent_out, _ = parent_run
+    ref_out, ref_summary = reference_dfn_off
+    out = tmp_path / "run"
+    summary, err = _simulate(models["dfn-off"], out, "--branch-from",
+                             str(parent_out / BRANCH_FILE))
+    assert summary["branch"]["taken"], summary["branch"]
+    start = (ref_summary.get("static_start") or {}).get("start_step", 0)
+    assert summary["branch"]["step"] > start  # steps the branched run did not compute
+    assert summary["branch"]["differing_contacts"] == int(
+        weakened_contacts(load_model(models["dfn-on"])).sum())
+    _assert_same_run(out, ref_out)
+    assert _summary(summary) == _summary(ref_summary)
+
+
+@pytest.mark.parametrize("variant, extra, reason", [
+    ("alpha-0.2", [], "lower `pb_ten`"),
+    ("stiffer", [], "differ in more than strengths"),
+    ("dfn-off", ["--stop-fraction", "0.6"], "run settings differ"),
+])
+def test_a_branch_that_would_not_be_exact_is_declined(models, parent_run, tmp_path, caplog,
+                                                      variant, extra, reason):
+    parent_out, _ = parent_run
+    out = tmp_path / "run"
+    summary, err = _simulate(models[variant], out, "--branch-from",
+                             str(parent_out / BRANCH_FILE), *extra)
+    assert not summary["branch"]["taken"]
+    assert reason in summary["branch"]["reason"]
+    assert any("running from the start" in r.getMessage() for r in caplog.records)
+    ref = tmp_path / "ref"
+    ref_summary, _ = _simulate(models[variant], ref, *extra)
+    _assert_same_run(out, ref)
+    assert _summary(summary) == _summary(ref_summary)
+
+
+def test_a_corrupt_branch_file_is_declined_not_used(models, parent_run, reference_dfn_off,
+                                                    tmp_path):
+    parent_out, _ = parent_run
+    bad = tmp_path / BRANCH_FILE
+    data = (parent_out / BRANCH_FILE).read_bytes()
+    bad.write_bytes(data[: len(data) // 2])
+    out = tmp_path / "run"
+    summary, _ = _simulate(models["dfn-off"], out, "--branch-from", str(bad))
+    assert not summary["branch"]["taken"]
+    assert "unreadable" in summary["branch"]["reason"]
+    _assert_same_run(out, reference_dfn_off[0])
