@@ -3,7 +3,10 @@ from the start; where a branch would not be exact (a weaker variant, another sti
 settings) the run declines it and still ends identical.
 
 The runs are `egbm simulate` (in-process, single thread) on a 100-particle reduced SCB whose
-quartz bonds the DFN weakened (alpha_m 0.4, so that weakened bonds break in the run).
+quartz bonds the DFN weakened (alpha_m 0.4, so that weakened bonds break in the run),
+explicitly from zero: this model's static start fails (a bond would break before the start
+load), which is itself a case a branch must decline. The static-start path is checked at paper
+resolution against the study's DFN-off runs (docs/fidelity.md).
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ VOLATILE = ("wall_s", "particle_steps_per_s", "timing", "provenance", "branch", 
 def _simulate(model, out, *extra):
     code, _, err = egbm(["simulate", str(model), "--experiment", "scb", "--out", str(out),
                          "--rate-m-s", "0.05", "--roller-radius-mm", "1.0", "--record-every", "50",
-                         "--min-cracks", "3", "--stop-fraction", "0.5", "--static-start-fraction", "0.95",
+                         "--min-cracks", "3", "--stop-fraction", "0.5", "--static-start-fraction", "0",
                          "--no-progress",
                          "--checkpoint-dir", str(out) + ".ck", *extra])
     assert code == 0, err
@@ -74,8 +77,18 @@ def parent_run(models, tmp_path_factory):
 @pytest.fixture(scope="module")
 def reference_dfn_off(models, tmp_path_factory):
     out = tmp_path_factory.mktemp("reference") / "run"
-    summary, _ = _simulate(models["dfn-off"], out)
+    summary, _ = _simulate(models["dfn-off"], out, "--branch-state-out", str(out / BRANCH_FILE))
     return out, summary
+
+
+def test_a_model_without_weakened_contacts_writes_its_last_record(models, reference_dfn_off):
+    out, summary = reference_dfn_off
+    assert not weakened_contacts(load_model(models["dfn-off"])).any()
+    state, tables, info = read_branch_state(out / BRANCH_FILE)
+    last = int(pd.read_csv(out / "history.csv")["step"].iloc[-1])
+    assert int(state["step_int"]) == last == summary["branch_point"]["step"]
+    assert len(tables["cracks"]) == len(pd.read_csv(out / "cracks.csv"))
+    assert "last record" in info["reason"]
 
 
 def test_the_parent_writes_its_state_before_the_first_weakened_break(models, parent_run):
@@ -143,3 +156,26 @@ def test_a_corrupt_branch_file_is_declined_not_used(models, parent_run, referenc
     assert not summary["branch"]["taken"]
     assert "unreadable" in summary["branch"]["reason"]
     _assert_same_run(out, reference_dfn_off[0])
+
+
+def test_a_parent_whose_static_start_failed_is_not_branched_from(models, tmp_path):
+    # the static start's success can depend on the strengths, so the variant's might not fail
+    start = ["--static-start-fraction", "0.5"]
+    parent = tmp_path / "parent"
+    parent_summary, _ = _simulate(models["dfn-on"], parent, "--branch-state-out",
+                                  str(parent / BRANCH_FILE), *start)
+    assert "error" in parent_summary["static_start"]
+    summary, _ = _simulate(models["dfn-off"], tmp_path / "run", "--branch-from",
+                           str(parent / BRANCH_FILE), *start)
+    assert not summary["branch"]["taken"]
+    assert "static start failed" in summary["branch"]["reason"]
+
+
+def test_a_static_start_beyond_the_linear_range_falls_back_to_the_explicit_start(models, tmp_path,
+                                                                                 caplog):
+    # this model with 1 % stiffer bonds: the solve predicted the first break at 6.5 km of roller
+    # travel, and the hand-off's neighbour search failed with a MemoryError (2026-12-19)
+    summary, _ = _simulate(models["stiffer"], tmp_path / "run", "--static-start-fraction", "0.95")
+    assert "more than its radius" in summary["static_start"]["error"]
+    assert any("running explicitly from zero" in r.getMessage() for r in caplog.records)
+    assert summary["stop_reason"] == "post_peak"

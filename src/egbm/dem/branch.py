@@ -88,8 +88,9 @@ def write_branch_state(path: str | os.PathLike, state: dict, tables: dict, *, mo
     the history, crack and circle rows up to that state, its static start and jumps;
     ``settings``: the run's settings (a child must have the same); ``reason``: why here."""
     payload = dict(state)
-    payload["tables_json"] = np.array(json.dumps(
-        tables, default=lambda o: o.item() if hasattr(o, "item") else str(o)))
+    # UTF-8 bytes, not a numpy str (4 bytes a character): the circle rows make most of it
+    payload["tables_json"] = np.frombuffer(json.dumps(
+        tables, default=lambda o: o.item() if hasattr(o, "item") else str(o)).encode(), np.uint8)
     payload["branch_json"] = np.array(json.dumps({
         "settings": settings, "reason": reason, "model_digest": model_digest(model),
         "model": str(model.source)}, sort_keys=True, default=str))
@@ -99,7 +100,7 @@ def write_branch_state(path: str | os.PathLike, state: dict, tables: dict, *, mo
             payload[_PREFIX + key] = np.asarray(arrays[key])
     path = Path(path)
     path.unlink(missing_ok=True)  # no `.prev` copy: a branch point is rewritten whole or not at all
-    return write_checkpoint(path, payload)
+    return write_checkpoint(path, payload, compress=True)
 
 
 def read_branch_state(path: str | os.PathLike) -> tuple[dict, dict, dict]:
@@ -113,8 +114,15 @@ def read_branch_state(path: str | os.PathLike) -> tuple[dict, dict, dict]:
         raise ValueError(f"{path}: not a branch state (no branch_json; a checkpoint?)")
     info = json.loads(str(state.pop("branch_json")))
     info["arrays"] = {k[len(_PREFIX):]: state.pop(k) for k in list(state) if k.startswith(_PREFIX)}
-    tables = json.loads(str(state["tables_json"]))
+    tables = json.loads(tables_text(state["tables_json"]))
     return state, tables, info
+
+
+def tables_text(stored: np.ndarray) -> str:
+    """The JSON text of a state's ``tables_json`` (a numpy str in checkpoints, UTF-8 bytes in
+    branch files)."""
+    stored = np.asarray(stored)
+    return stored.tobytes().decode() if stored.dtype == np.uint8 else str(stored)
 
 
 def branch_check(info: dict, tables: dict, *, model, settings: dict) -> tuple[bool, str, int]:
@@ -157,7 +165,13 @@ def branch_check(info: dict, tables: dict, *, model, settings: dict) -> tuple[bo
     def differs(i, j):
         return (int(i), int(j)) in pairs or (int(j), int(i)) in pairs
 
-    first = (tables.get("static_start") or {}).get("first_break")
+    static = tables.get("static_start") or {}
+    if "error" in static:
+        # whether a static start succeeds can depend on the first-break load, and so on the
+        # strengths: the child might start statically where the parent could not
+        return False, ("the parent's static start failed (" + str(static["error"])[:80]
+                       + "...); the variant's may not"), int(differ.sum())
+    first = static.get("first_break")
     if first and differs(first["particle_i"], first["particle_j"]):
         return False, ("the parent's static start is set by the first break of a contact whose "
                        "strength differs"), int(differ.sum())

@@ -45,16 +45,17 @@ def previous_path(path: str | os.PathLike) -> Path:
     return path.with_name(path.name + ".prev")
 
 
-def write_checkpoint(path: str | os.PathLike, state: dict) -> Path:
+def write_checkpoint(path: str | os.PathLike, state: dict, *, compress: bool = False) -> Path:
     """Write ``state`` (dict of arrays) atomically to ``path``; the old file becomes
-    ``path.prev``. Returns the path."""
+    ``path.prev``. ``compress``: zip-deflate the arrays (slower to write, smaller). Returns the
+    path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     payload = {k: np.asarray(v) for k, v in state.items()}
     payload[_CHECKSUM_KEY] = np.array(_digest(payload))
     with atomic_path(path, suffix=".npz") as tmp:
         with open(tmp, "wb") as fh:
-            np.savez(fh, **payload)
+            (np.savez_compressed if compress else np.savez)(fh, **payload)
         if path.exists():
             os.replace(path, previous_path(path))
     return path

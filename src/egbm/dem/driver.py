@@ -328,7 +328,7 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
             logger.info("step %d  t=%.4g s  load=%.4g N  broken=%d  %.0f steps/s", sim.step,
                         sim.time, row["load_N"], row["broken"], rate)
             last_progress = now
-        if branch_point is not None and not branch_point.written:
+        if branch_point is not None and not branch_point.written and branch_point.weak_pairs:
             branch_point.record(sim, history, cracks, circle_rows, static_info, jumps)
         if ck_path is not None and (sim.step - step_origin) % ck_every == 0 \
                 and stop_reason is None:
@@ -336,6 +336,8 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
     if stop_reason is None:
         stop_reason = "max_steps"
     if branch_point is not None and not branch_point.written:
+        if not branch_point.weak_pairs:  # nothing held per record: the end is the branch point
+            branch_point.hold(sim, history, cracks, circle_rows, static_info, jumps)
         branch_point.write("no DFN-weakened contact broke: the run's last record")
     wall = time.perf_counter() - t_start
     extra_columns = [k for k in (history[0] if history else {}) if k not in HISTORY_COLUMNS]
@@ -497,8 +499,10 @@ def _restored_tables(sim: Simulation, experiment, state: dict):
     """Set the driver's side of a restored state (a checkpoint or a parent's branch point):
     the roller travel, the tables and the experiment's static start. Returns (history, cracks,
     circle rows, static start, jumps)."""
+    from egbm.dem.branch import tables_text
+
     sim.bdisp_total = np.asarray(state["bdisp_total"]).copy()
-    tables = json.loads(str(state["tables_json"]))
+    tables = json.loads(tables_text(state["tables_json"]))
     static_info = tables.get("static_start")
     if static_info and "error" not in static_info:
         experiment.start_static()
@@ -540,7 +544,9 @@ def _take_branch(sim: Simulation, experiment, model: Model, path, settings: dict
 
 class _BranchPoint:
     """Holds the run's state at every record until a DFN-weakened contact breaks, then writes
-    the state of the record before (:mod:`egbm.dem.branch`)."""
+    the state of the record before (:mod:`egbm.dem.branch`); a model without weakened contacts
+    holds nothing and writes its last record. Holding costs a state copy per record (about 2 %
+    of a paper-resolution run's time, 2026-12-19)."""
 
     def __init__(self, path: Path, model: Model, settings: dict):
         from egbm.dem.branch import weakened_contacts
