@@ -179,3 +179,27 @@ def test_a_static_start_beyond_the_linear_range_falls_back_to_the_explicit_start
     assert "more than its radius" in summary["static_start"]["error"]
     assert any("running explicitly from zero" in r.getMessage() for r in caplog.records)
     assert summary["stop_reason"] == "post_peak"
+
+
+def test_a_run_with_a_later_stop_is_a_prefix_and_the_replay_finds_its_end(models, tmp_path):
+    # the premise of benchmarks/fidelity/stop_rule_replay.py: with one loading rate to the end,
+    # a higher stop fraction only cuts the run short, at the record the replayed rule names
+    import importlib.util
+
+    from reliability_helpers import ROOT
+
+    spec = importlib.util.spec_from_file_location(
+        "stop_rule_replay", ROOT / "benchmarks" / "fidelity" / "stop_rule_replay.py")
+    replay = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(replay)
+    long_run, short_run = tmp_path / "long", tmp_path / "short"
+    _simulate(models["dfn-on"], long_run, "--stop-fraction", "0.3")
+    short_summary, _ = _simulate(models["dfn-on"], short_run, "--stop-fraction", "0.8")
+    long_h = pd.read_csv(long_run / "history.csv")
+    short_h = pd.read_csv(short_run / "history.csv")
+    assert len(short_h) < len(long_h)
+    pd.testing.assert_frame_equal(short_h, long_h.iloc[: len(short_h)])
+    cut = replay.cut_run(long_run, tmp_path / "cut", stop_fraction=0.8, min_cracks=3)
+    assert cut["explicit_steps"] == short_summary["steps"]
+    for name in ("history.csv", "cracks.csv", "circles.csv"):
+        assert (tmp_path / "cut" / name).read_text() == (short_run / name).read_text(), name
