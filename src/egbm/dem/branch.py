@@ -16,8 +16,8 @@ its settings, a digest of its model's arrays that must match and the strengths t
 differ. A variant's run started with that file checks every condition above
 (:func:`branch_check`); where they hold it continues from the parent's state as from its own
 checkpoint, otherwise it runs from the start and says why. Either way its files are those of
-a run from the start (tests/dem/test_dem_branch.py; docs/fidelity.md measures it at paper
-resolution).
+a run from the start (tests/reliability/test_reliability_branch.py; docs/fidelity.md
+measures it at paper resolution).
 """
 
 from __future__ import annotations
@@ -30,7 +30,12 @@ from pathlib import Path
 import numpy as np
 
 from egbm.dem import laws as law_registry
-from egbm.dem.checkpoint import read_checkpoint_file, write_checkpoint
+from egbm.dem.checkpoint import (
+    decode_tables,
+    encode_tables,
+    read_checkpoint_file,
+    write_checkpoint,
+)
 
 #: the parent's branch point, in its run directory
 BRANCH_FILE = "branch_state.npz"
@@ -87,10 +92,7 @@ def write_branch_state(path: str | os.PathLike, state: dict, tables: dict, *, mo
     ``state``: :meth:`egbm.dem.engine.Simulation.get_state` plus ``bdisp_total``; ``tables``:
     the history, crack and circle rows up to that state, its static start and jumps;
     ``settings``: the run's settings (a child must have the same); ``reason``: why here."""
-    payload = dict(state)
-    # UTF-8 bytes, not a numpy str (4 bytes a character): the circle rows make most of it
-    payload["tables_json"] = np.frombuffer(json.dumps(
-        tables, default=lambda o: o.item() if hasattr(o, "item") else str(o)).encode(), np.uint8)
+    payload = dict(state, tables_json=encode_tables(tables))
     payload["branch_json"] = np.array(json.dumps({
         "settings": settings, "reason": reason, "model_digest": model_digest(model),
         "model": str(model.source)}, sort_keys=True, default=str))
@@ -114,15 +116,7 @@ def read_branch_state(path: str | os.PathLike) -> tuple[dict, dict, dict]:
         raise ValueError(f"{path}: not a branch state (no branch_json; a checkpoint?)")
     info = json.loads(str(state.pop("branch_json")))
     info["arrays"] = {k[len(_PREFIX):]: state.pop(k) for k in list(state) if k.startswith(_PREFIX)}
-    tables = json.loads(tables_text(state["tables_json"]))
-    return state, tables, info
-
-
-def tables_text(stored: np.ndarray) -> str:
-    """The JSON text of a state's ``tables_json`` (a numpy str in checkpoints, UTF-8 bytes in
-    branch files)."""
-    stored = np.asarray(stored)
-    return stored.tobytes().decode() if stored.dtype == np.uint8 else str(stored)
+    return state, decode_tables(state["tables_json"]), info
 
 
 def branch_check(info: dict, tables: dict, *, model, settings: dict) -> tuple[bool, str, int]:

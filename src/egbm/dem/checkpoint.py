@@ -11,6 +11,7 @@ never used silently: the previous generation is tried, and if that fails too a
 from __future__ import annotations
 
 import hashlib
+import json
 import logging
 import os
 import zipfile
@@ -43,6 +44,20 @@ def _digest(state: dict) -> str:
 def previous_path(path: str | os.PathLike) -> Path:
     path = Path(path)
     return path.with_name(path.name + ".prev")
+
+
+def encode_tables(tables: dict) -> np.ndarray:
+    """A run's tables (history, crack and circle rows, ...) as the UTF-8 bytes of their JSON, a
+    uint8 array (a numpy str would take 4 bytes a character; the circle rows make most of it)."""
+    text = json.dumps(tables, default=lambda o: o.item() if hasattr(o, "item") else str(o))
+    return np.frombuffer(text.encode(), np.uint8)
+
+
+def decode_tables(stored) -> dict:
+    """The tables of :func:`encode_tables` (or of a numpy str, as checkpoints stored them before
+    2026-12-19)."""
+    stored = np.asarray(stored)
+    return json.loads(stored.tobytes().decode() if stored.dtype == np.uint8 else str(stored))
 
 
 def write_checkpoint(path: str | os.PathLike, state: dict, *, compress: bool = False) -> Path:

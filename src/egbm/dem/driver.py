@@ -7,7 +7,6 @@ its boundaries, its measurements, its stop rule and its loading protocol.
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import time
@@ -18,7 +17,14 @@ import numpy as np
 import pandas as pd
 
 from egbm.dem import kernels as K
-from egbm.dem.checkpoint import CheckpointError, previous_path, read_checkpoint, write_checkpoint
+from egbm.dem.checkpoint import (
+    CheckpointError,
+    decode_tables,
+    encode_tables,
+    previous_path,
+    read_checkpoint,
+    write_checkpoint,
+)
 from egbm.dem.engine import Simulation
 from egbm.dem.model_file import Model
 from egbm.io import atomic_path, provenance, write_csv, write_json
@@ -499,10 +505,8 @@ def _restored_tables(sim: Simulation, experiment, state: dict):
     """Set the driver's side of a restored state (a checkpoint or a parent's branch point):
     the roller travel, the tables and the experiment's static start. Returns (history, cracks,
     circle rows, static start, jumps)."""
-    from egbm.dem.branch import tables_text
-
     sim.bdisp_total = np.asarray(state["bdisp_total"]).copy()
-    tables = json.loads(tables_text(state["tables_json"]))
+    tables = decode_tables(state["tables_json"])
     static_info = tables.get("static_start")
     if static_info and "error" not in static_info:
         experiment.start_static()
@@ -525,11 +529,9 @@ def _take_branch(sim: Simulation, experiment, model: Model, path, settings: dict
         ok, reason, n_differ = branch_check(info, tables, model=model, settings=settings)
         entry.update(differing_contacts=n_differ, parent_reason=info.get("reason"))
         if ok:
-            before = sim.get_state()
             try:
-                sim.set_state(state)
+                sim.set_state(state)  # leaves the simulation unchanged when it refuses
             except ValueError as exc:
-                sim.set_state(before)
                 ok, reason = False, str(exc)
         if ok:
             entry.update(taken=True, step=int(sim.step),
@@ -545,8 +547,9 @@ def _take_branch(sim: Simulation, experiment, model: Model, path, settings: dict
 class _BranchPoint:
     """Holds the run's state at every record until a DFN-weakened contact breaks, then writes
     the state of the record before (:mod:`egbm.dem.branch`); a model without weakened contacts
-    holds nothing and writes its last record. Holding costs a state copy per record (about 2 %
-    of a paper-resolution run's time, 2026-12-19)."""
+    holds nothing and writes its last record. Holding costs a state copy per record: the 19
+    paper-resolution DFN-on runs took +1.9 % and -1.6 % of job time in two studies against runs
+    without it (2026-12-19), within the machine's scatter."""
 
     def __init__(self, path: Path, model: Model, settings: dict):
         from egbm.dem.branch import weakened_contacts
@@ -595,10 +598,9 @@ def _write_checkpoint(path: Path, sim: Simulation, history, cracks, circle_rows,
                       static_info=None, jumps=()) -> None:
     state = sim.get_state()
     state["bdisp_total"] = sim.bdisp_total
-    state["tables_json"] = np.array(json.dumps(
-        {"history": history, "cracks": cracks, "circles": circle_rows,
-         "static_start": static_info, "jumps": list(jumps)},
-        default=lambda o: o.item() if hasattr(o, "item") else str(o)))
+    state["tables_json"] = encode_tables({"history": history, "cracks": cracks,
+                                          "circles": circle_rows, "static_start": static_info,
+                                          "jumps": list(jumps)})
     write_checkpoint(path, state)
 
 
