@@ -51,6 +51,7 @@ def stop_index(history: pd.DataFrame, *, stop_fraction: float, min_cracks: int,
 def cut_run(src: Path, dst: Path, *, stop_fraction: float, min_cracks: int) -> dict:
     """Write ``src`` cut at the replayed stop into ``dst``; returns the cut's bookkeeping."""
     summary = json.loads((src / "summary.json").read_text())
+    study_steps = int(summary["steps"])
     history = pd.read_csv(src / "history.csv")
     settings = summary["settings"]
     start = (summary.get("static_start") or {}).get("start_step", 0) or 0
@@ -76,8 +77,8 @@ def cut_run(src: Path, dst: Path, *, stop_fraction: float, min_cracks: int) -> d
                    broken=int(history["broken"].iloc[k]))
     summary["settings"] = dict(settings, stop_fraction=stop_fraction)
     (dst / "summary.json").write_text(json.dumps(summary, indent=2))
-    return {"explicit_steps": last_step - start, "study_explicit_steps": int(json.loads(
-        (src / "summary.json").read_text())["steps"]), "stop_reason": summary["stop_reason"]}
+    return {"explicit_steps": last_step - start, "study_explicit_steps": study_steps,
+            "stop_reason": summary["stop_reason"]}
 
 
 def _analyse(args) -> None:
