@@ -262,3 +262,29 @@ def scb_resources(config: Mapping, *, model_path: str | os.PathLike | None = Non
 def packing_resources(config: Mapping, *, attempt: int = 1) -> dict[str, int]:
     """Job size of the packing genesis for the configured particle size (paper units)."""
     return genesis_resources(n_particles=scb_particle_count(config), attempt=attempt)
+
+
+# ------------------------------------------------------------------ job priorities
+# Scheduling only: no job's output depends on them (docs/decisions/workflow.md). On two cores a
+# study ends when its last long run ends, so the runs go first and the longest chains first; the
+# cheap jobs that unlock runs go before the runs, and the analyses, movies, tables and figures
+# (seconds each) fill the cores whenever no run is ready.
+
+#: the calibration and the jobs it waits for (its photo, segmentation, model build, the packing and
+#: the thin-section statistics): every study model waits for the calibration
+PRIORITY_CALIBRATION_PATH = 40
+#: calibrated study models and their variants (about 1.5 s each): every run waits for one
+PRIORITY_UNLOCKS_RUN = 30
+#: a run with more work behind it: a DFN-on run whose DFN-off run waits for its branch point,
+#: that DFN-off run, and the alpha_m variants (explicit runs from zero)
+PRIORITY_RUN_CHAIN = 20
+#: a DFN-on run with nothing after it
+PRIORITY_RUN = 10
+
+
+def run_priority(variant: str, specimen_variants) -> int:
+    """Snakemake priority of the run of ``variant``, given every variant the study runs of the
+    same specimen (``specimen_variants``, e.g. ["dfn-on", "dfn-off"])."""
+    if variant != "dfn-on" or len(list(specimen_variants)) > 1:
+        return PRIORITY_RUN_CHAIN
+    return PRIORITY_RUN

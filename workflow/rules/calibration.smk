@@ -19,9 +19,12 @@ def calibration_trigger():
 
 
 def calibration_threads():
-    """All the cores of a local run (--cores); 1 where none is set (e.g. --report)."""
+    """All the cores of a local run (--cores) but one, at least one (1 where none is set, e.g.
+    --report). The jobs that do not wait for the calibration (the other photos, segmentations and
+    model builds) go on beside it on the spare core: the SCB trials' second thread adds only about
+    a third (docs/decisions/workflow.md). `--set-threads calibrate=N` overrides it."""
     try:
-        return max(1, int(workflow.cores))
+        return max(1, int(workflow.cores) - 1)
     except Exception:  # no --cores given: the rule is not going to run
         return 1
 
@@ -102,8 +105,9 @@ rule calibrate:
         trigger=lambda w: calibration_trigger(),
         ucs=lambda w, input: f"--ucs-model {input.ucs[0]}" if input.ucs else "",
         specimen=config["calibration"]["specimen"],
-    # every study job waits for the calibration: it takes all the cores it is given
+    # every study job waits for the calibration: it goes first, on all the cores but one
     threads: lambda w: calibration_threads()
+    priority: cluster.PRIORITY_CALIBRATION_PATH
     message:
         "Calibration search on {config[calibration][specimen]}"
     shell:

@@ -79,6 +79,24 @@ def all_runs():
     return [(s, v) for s in ALL_IDS for v in variants_of(s)]
 
 
+def calibration_path_priority(photo=None, specimen=None):
+    """Scheduling priority of a job the calibration waits for (egbm.cluster): of the packing and
+    the thin-section statistics (no argument), of the calibration specimen's photo or model."""
+    if not calibration_enabled():
+        return 0
+    cal = config["calibration"]["specimen"]
+    if specimen is not None and specimen != cal:
+        return 0
+    if photo is not None and (cal not in IMAGE_IDS or SPECIMENS.loc[cal, "photo"] != photo):
+        return 0
+    return cluster.PRIORITY_CALIBRATION_PATH
+
+
+def run_priority(w):
+    """Scheduling priority of one run (egbm.cluster.run_priority: longest chains first)."""
+    return cluster.run_priority(w.variant, variants_of(w.specimen))
+
+
 def json_arg(obj):
     """A config slice as one shell-quoted JSON argument."""
     return shlex.quote(json.dumps(obj, sort_keys=True))

@@ -39,6 +39,7 @@ rule simulate_scb:
         cfg=RESOLVED_CONFIG,
         branch=lambda w, input: f"--branch-from {input.parent}" if input.parent else "",
     threads: scb_threads
+    priority: run_priority
     resources:
         mem_mb=lambda w, input, threads, attempt: cluster.scb_resources(
             config, model_path=input.model, threads=threads, attempt=attempt)["mem_mb"],

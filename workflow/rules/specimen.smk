@@ -21,6 +21,7 @@ rule packing:
         cfg=RESOLVED_CONFIG,
         trigger=lambda w: config_slice("particles", "scb", "seeds"),
     threads: 1
+    priority: calibration_path_priority()
     resources:
         mem_mb=lambda w, attempt: cluster.packing_resources(config, attempt=attempt)["mem_mb"],
         runtime=lambda w, attempt: cluster.packing_resources(config, attempt=attempt)["runtime"],
@@ -61,6 +62,7 @@ rule build_egbm:
         rot=lambda w: image_row(w)["rotation_deg"],
         seed=lambda w: specimen_seed("dfn", w.specimen),
     threads: 1
+    priority: lambda w: calibration_path_priority(specimen=w.specimen)
     resources:
         mem_mb=lambda w, attempt: cluster.packing_resources(config, attempt=attempt)["mem_mb"],
         runtime=lambda w, attempt: cluster.packing_resources(config, attempt=attempt)["runtime"],
@@ -106,6 +108,7 @@ rule build_vgbm:
         from_map="--composition-from-grain-map" if GRAIN_SIZES_FROM == "thinsections" else "",
         seed=lambda w: specimen_seed("voronoi", w.specimen),
     threads: 1
+    priority: lambda w: calibration_path_priority(specimen=w.specimen)
     resources:
         mem_mb=lambda w, attempt: cluster.packing_resources(config, attempt=attempt)["mem_mb"],
         runtime=lambda w, attempt: cluster.packing_resources(config, attempt=attempt)["runtime"],
@@ -134,6 +137,7 @@ rule calibrated_model:
     params:
         calibration=lambda w, input: f"--calibration {input.calibration[0]}" if input.calibration else "",
     threads: 1
+    priority: cluster.PRIORITY_UNLOCKS_RUN
     message:
         "Study model of {wildcards.specimen} (calibrated: {params.calibration})"
     conda:
@@ -159,6 +163,7 @@ rule model_variant:
     params:
         flag=lambda w: "--dfn-off" if w.variant == "dfn-off" else f"--alpha-m {w.variant.split('-', 1)[1]}",
     threads: 1
+    priority: cluster.PRIORITY_UNLOCKS_RUN
     message:
         "Model variant {wildcards.variant} of {wildcards.specimen}"
     shell:

@@ -62,7 +62,7 @@ def read_calibration(path) -> dict:
 def apply_calibration(model_path, out, *, calibration=None) -> dict:
     """Write ``model_path`` scaled by the factors of a ``calibration.json`` (or unchanged,
     ``calibration=None``) to ``out``, atomically. Returns the factors applied."""
-    from egbm.specimen.build import read_model_arrays
+    from egbm.specimen.variants import read_model_arrays
 
     arrays, meta = read_model_arrays(model_path)
     if calibration is None:
