@@ -22,7 +22,7 @@ def calibration_threads():
     """All the cores of a local run (--cores) but one, at least one (1 where none is set, e.g.
     --report). The jobs that do not wait for the calibration (the other photos, segmentations and
     model builds) go on beside it on the spare core: the SCB trials' second thread adds only about
-    a third (docs/decisions/workflow.md). `--set-threads calibrate=N` overrides it."""
+    a third (docs/decisions/workflow.md). `--set-threads calibrate=N` after the targets overrides it."""
     try:
         return max(1, int(workflow.cores) - 1)
     except Exception:  # no --cores given: the rule is not going to run
