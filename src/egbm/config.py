@@ -31,7 +31,7 @@ def _schema(name: str) -> dict:
     path = SCHEMA_DIR / name
     if not path.exists():  # installed without the workflow folder
         raise FileNotFoundError(f"schema {path} not found")
-    return yaml.safe_load(path.read_text())
+    return safe_load(path.read_text())
 
 
 def deep_merge(base: dict, overlay: dict) -> dict:
@@ -49,7 +49,17 @@ def _key_path(parts) -> str:
     return ".".join(str(p) for p in parts) or "<top level>"
 
 
-class UniqueKeyLoader(yaml.SafeLoader):
+#: libyaml's parser where PyYAML was built with it (about 10x faster on config.yaml: every
+#: workflow job reads the config and its schema), else the pure-Python one; both safe
+SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def safe_load(text: str):
+    """``yaml.safe_load`` with :data:`SAFE_LOADER`."""
+    return yaml.load(text, Loader=SAFE_LOADER)
+
+
+class UniqueKeyLoader(SAFE_LOADER):
     """PyYAML's safe loader, refusing a mapping that repeats a key (PyYAML keeps the last)."""
 
     def construct_mapping(self, node, deep=False):

@@ -178,7 +178,8 @@ def record_provenance(output: str | os.PathLike, *, command: list[str],
     if config_path is not None and Path(config_path).is_file():
         import yaml
 
-        config = yaml.safe_load(Path(config_path).read_text()) or {}
+        loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml where available
+        config = yaml.load(Path(config_path).read_text(), Loader=loader) or {}
         entry["config"] = str(config_path)
     path = directory / "provenance.json"
     directory.mkdir(parents=True, exist_ok=True)

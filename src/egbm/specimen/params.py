@@ -130,7 +130,7 @@ def params_for_config(cfg: dict, *, where: str = "config") -> dict:
     if not path.exists():
         raise FileNotFoundError(f"{where}: microparameters.parameter_set: {path} not found "
                                 "(expected 'table_a1' or a calibrated parameters.yaml)")
-    data = yaml.safe_load(path.read_text()) or {}
+    data = yaml.load(path.read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)) or {}
     if "microparameters" not in data:
         raise ValueError(f"{path}: expected a top-level 'microparameters' block")
     return params_from_config(data["microparameters"], where=f"{path}: microparameters")
