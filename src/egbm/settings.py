@@ -300,6 +300,10 @@ class VoronoiSettings(_ConfigSlice):
     SECTION = "voronoi"
 
 
+#: the rules that cut the K_IC and CIT axes of the classification (egbm.analysis.study)
+CUTOFF_RULES = ("jenks", "largest_gap", "median", "fixed")
+
+
 @dataclass(frozen=True)
 class ClassificationSettings(_ConfigSlice):
     """[classification] cracking-pattern types (paper section 5.4), SI."""

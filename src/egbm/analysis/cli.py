@@ -13,9 +13,8 @@ import pandas as pd
 
 from egbm.config import load_config
 from egbm.io import write_csv, write_json
-from egbm.settings import ClaimsSettings, ClassificationSettings, bootstrap_seed
+from egbm.settings import CUTOFF_RULES, ClaimsSettings, ClassificationSettings, bootstrap_seed
 
-from . import study
 from .cracks import crack_path_distance
 from .run import analyse_run
 from .runio import ScbGeometry, load_model_info, load_run, resolve_geometry
@@ -37,6 +36,8 @@ def _tags(items: list[str] | None) -> dict:
 
 def runs_frame(paths: list[str]) -> pd.DataFrame:
     """Runs table from result JSON files, or from one CSV written by ``egbm analyse table``."""
+    from . import study  # here: scipy.stats, which `egbm analyse run` does not need
+
     if len(paths) == 1 and str(paths[0]).endswith(".csv"):
         path = Path(paths[0])
         if not path.is_file():
@@ -80,11 +81,15 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_table(args) -> int:
+    from . import study
+
     write_csv(args.out, study.runs_table(study.read_results(args.runs)))
     return 0
 
 
 def _cmd_ablation(args) -> int:
+    from . import study
+
     on = runs_frame(args.with_dfn)
     off = runs_frame(args.without_dfn)
     table = study.ablation_table(on, off)
@@ -98,6 +103,8 @@ def _cmd_ablation(args) -> int:
 
 
 def _cmd_alpha(args) -> int:
+    from . import study
+
     table = study.alpha_sweep_table(runs_frame(args.runs), alpha_column=args.alpha_column)
     write_csv(args.out, table)
     return 0
@@ -119,6 +126,8 @@ def classification_settings(args) -> tuple[ClassificationSettings, int]:
 
 
 def _cmd_classify(args) -> int:
+    from . import study
+
     runs = runs_frame(args.runs)
     kind = None if args.kind == "all" else args.kind
     settings, seed = classification_settings(args)
@@ -147,6 +156,8 @@ def _cmd_classify(args) -> int:
 
 
 def _cmd_compare(args) -> int:
+    from . import study
+
     table = study.compare_groups(
         runs_frame(args.runs),
         metrics=args.metrics,
@@ -241,6 +252,8 @@ def _cmd_compare_studies(args) -> int:
 
 
 def _cmd_path_distance(args) -> int:
+    from . import study
+
     paths = []
     for name in (args.a, args.b):
         data = study.read_results([name])[0]
@@ -356,7 +369,7 @@ def register(subparsers) -> None:
     p.add_argument("--step", type=float, help="relative cut-off move for the sensitivity "
                                               f"(default {defaults.sensitivity:g})")
     p.add_argument("--cuts-out", help="JSON with the cut-offs used")
-    p.add_argument("--rule", choices=study.CUTOFF_RULES,
+    p.add_argument("--rule", choices=CUTOFF_RULES,
                    help="cut-off rule where --k-cut/--cit-cut are not given "
                         f"(default {defaults.cutoff_rule})")
     p.add_argument("--bootstrap", type=int,

@@ -13,6 +13,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from egbm.settings import CUTOFF_RULES  # noqa: F401 (the rule names, re-exported)
+
 from .cracks import CRACK_TYPES
 from .toughness import LAB_K_IC
 
@@ -294,7 +296,6 @@ def pattern_type(k_norm: float, cit: float, *, k_cut: float, cit_cut: float) -> 
 
 
 #: cut-off rules: data-driven natural splits, the median, or fixed numbers
-CUTOFF_RULES = ("jenks", "largest_gap", "median", "fixed")
 
 
 def natural_split(values, rule: str = "jenks") -> float:

@@ -15,7 +15,6 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
-import seaborn as sns
 from matplotlib.colors import TwoSlopeNorm
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
@@ -29,7 +28,6 @@ from egbm.analysis.cracks import (
 )
 from egbm.analysis.runio import load_model_info, load_run, resolve_geometry
 from egbm.analysis.stress import circle_stress_profiles
-from egbm.analysis.study import TYPE_NAMES
 from egbm.analysis.toughness import LAB_K_IC, scb_fracture_toughness
 from egbm.io import save_figure
 
@@ -493,6 +491,8 @@ def fig17_toughness(
     paper_vgbm=(0.73e6, 0.78e6, 0.81e6),
 ) -> None:
     """Figure 17: K_IC of every EGBM and VGBM, with the paper's ranges and the laboratory value."""
+    import seaborn as sns  # imported here: about 1.4 s, which the movies do not need
+
     apply_style()
     frame = _specimen_order(_table(runs, "runs table"))
     x = np.arange(len(frame))
@@ -557,6 +557,8 @@ def fig20_classification(classes, out, *, cuts=None) -> None:
     medians of the table).
     """
     import seaborn as sns
+
+    from egbm.analysis.study import TYPE_NAMES
 
     apply_style()
     frame = _table(classes, "classification table").copy()
@@ -665,6 +667,8 @@ def fig_alpha_sweep(sweep, out) -> None:
 
 def fig_group_comparison(runs, stats_table, out) -> None:
     """EGBM against VGBM: values per specimen, group means with bootstrap CIs, Mann-Whitney p."""
+    import seaborn as sns  # imported here: about 1.4 s, which the movies do not need
+
     apply_style()
     frame = _table(runs, "runs table")
     st = _table(stats_table, "group statistics table").set_index("metric")
