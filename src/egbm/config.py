@@ -17,6 +17,7 @@ import jsonschema
 import pandas as pd
 import yaml
 
+from egbm.io import yaml_safe_load, yaml_safe_loader
 from egbm.tables import read_table
 
 SCHEMA_DIR = Path(__file__).resolve().parents[2] / "workflow" / "schemas"
@@ -31,7 +32,7 @@ def _schema(name: str) -> dict:
     path = SCHEMA_DIR / name
     if not path.exists():  # installed without the workflow folder
         raise FileNotFoundError(f"schema {path} not found")
-    return safe_load(path.read_text())
+    return yaml_safe_load(path.read_text())
 
 
 def deep_merge(base: dict, overlay: dict) -> dict:
@@ -49,17 +50,7 @@ def _key_path(parts) -> str:
     return ".".join(str(p) for p in parts) or "<top level>"
 
 
-#: libyaml's parser where PyYAML was built with it (about 10x faster on config.yaml: every
-#: workflow job reads the config and its schema), else the pure-Python one; both safe
-SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-
-
-def safe_load(text: str):
-    """``yaml.safe_load`` with :data:`SAFE_LOADER`."""
-    return yaml.load(text, Loader=SAFE_LOADER)
-
-
-class UniqueKeyLoader(SAFE_LOADER):
+class UniqueKeyLoader(yaml_safe_loader()):
     """PyYAML's safe loader, refusing a mapping that repeats a key (PyYAML keeps the last)."""
 
     def construct_mapping(self, node, deep=False):

@@ -151,6 +151,21 @@ def _file_record(path: Path) -> dict:
     return rec
 
 
+def yaml_safe_loader():
+    """PyYAML's safe loader class: libyaml's where PyYAML was built with it (about 10x faster
+    on the config schema, which every workflow job reads), else the pure-Python one."""
+    import yaml
+
+    return getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def yaml_safe_load(text: str):
+    """``yaml.safe_load`` with :func:`yaml_safe_loader`."""
+    import yaml
+
+    return yaml.load(text, Loader=yaml_safe_loader())
+
+
 def record_provenance(output: str | os.PathLike, *, command: list[str],
                       inputs: list[str | os.PathLike] = (), config_path: str | os.PathLike | None = None,
                       seed: int | None = None) -> Path:
@@ -176,10 +191,7 @@ def record_provenance(output: str | os.PathLike, *, command: list[str],
         entry["seed"] = int(seed)
     config = None
     if config_path is not None and Path(config_path).is_file():
-        import yaml
-
-        loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml where available
-        config = yaml.load(Path(config_path).read_text(), Loader=loader) or {}
+        config = yaml_safe_load(Path(config_path).read_text()) or {}
         entry["config"] = str(config_path)
     path = directory / "provenance.json"
     directory.mkdir(parents=True, exist_ok=True)

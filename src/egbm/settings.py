@@ -300,7 +300,8 @@ class VoronoiSettings(_ConfigSlice):
     SECTION = "voronoi"
 
 
-#: the rules that cut the K_IC and CIT axes of the classification (egbm.analysis.study)
+#: the rules that cut the K_IC and CIT axes of the classification (egbm.analysis.study):
+#: data-driven natural splits, the median, or fixed numbers
 CUTOFF_RULES = ("jenks", "largest_gap", "median", "fixed")
 
 

@@ -295,9 +295,6 @@ def pattern_type(k_norm: float, cit: float, *, k_cut: float, cit_cut: float) -> 
     ]
 
 
-#: cut-off rules: data-driven natural splits, the median, or fixed numbers
-
-
 def natural_split(values, rule: str = "jenks") -> float:
     """A cut-off between two groups of 1-D ``values``.
 

@@ -1,5 +1,6 @@
 """Specimen builders: EGBM from a photo's grain raster and fabric, VGBM from a power diagram,
-DFN weakening, and the DFN / alpha_m variants (paper section 4.2)."""
+DFN weakening (paper section 4.2); the DFN-off and alpha_m variants are in
+:mod:`egbm.specimen.variants`."""
 
 from __future__ import annotations
 
@@ -16,13 +17,7 @@ from egbm.specimen.bonding import MODEL_PBOND, MODEL_SJOINT, assign_contacts
 from egbm.specimen.dfn import generate_dfn, weaken_bonds
 from egbm.specimen.genesis import Packing, inside_scb, load_packing
 from egbm.specimen.params import validate_params
-from egbm.specimen.variants import (  # noqa: F401 (re-exported: egbm.specimen.build's API)
-    _set_weakening,
-    make_variant,
-    read_model_arrays,
-    with_weakening,
-    write_model,
-)
+from egbm.specimen.variants import _set_weakening, write_model
 from egbm.specimen.vgbm import power_normals, voronoi_grains
 
 logger = logging.getLogger(__name__)

@@ -18,7 +18,7 @@ MODEL_SJOINT = 2
 def _arrays(model):
     if isinstance(model, dict):
         return model, model.get("meta", {})
-    from egbm.specimen.build import read_model_arrays
+    from egbm.specimen.variants import read_model_arrays
 
     return read_model_arrays(model)
 

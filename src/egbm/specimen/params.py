@@ -34,8 +34,7 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
-import yaml
-
+from egbm.io import yaml_safe_load
 from egbm.minerals import NAMES, code_of
 
 MINERAL_KEYS = ("density", "friction", "contact_modulus", "contact_kratio", "pb_modulus", "pb_kratio",
@@ -130,7 +129,7 @@ def params_for_config(cfg: dict, *, where: str = "config") -> dict:
     if not path.exists():
         raise FileNotFoundError(f"{where}: microparameters.parameter_set: {path} not found "
                                 "(expected 'table_a1' or a calibrated parameters.yaml)")
-    data = yaml.load(path.read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)) or {}
+    data = yaml_safe_load(path.read_text()) or {}
     if "microparameters" not in data:
         raise ValueError(f"{path}: expected a top-level 'microparameters' block")
     return params_from_config(data["microparameters"], where=f"{path}: microparameters")

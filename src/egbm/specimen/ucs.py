@@ -16,9 +16,10 @@ from egbm.io import provenance, write_json
 from egbm.minerals import code_of
 from egbm.settings import CalibrationSettings, UcsSettings
 from egbm.specimen.bonding import assign_contacts
-from egbm.specimen.build import _counts, write_model
+from egbm.specimen.build import _counts
 from egbm.specimen.genesis import _mean_stress, _Relaxer, contact_pairs
 from egbm.specimen.params import params_for_config, validate_params
+from egbm.specimen.variants import write_model
 
 __all__ = ["build_ucs_model", "build_ucs_model_from_config", "make_rect_packing",
            "random_voronoi_grains"]
