@@ -584,8 +584,7 @@ class _BranchPoint:
         from egbm.dem.branch import write_branch_state
 
         state, nh, nc, nr, static_info, nj, history, cracks, circle_rows, jumps = self.held
-        tables = {"history": history[:nh], "cracks": cracks[:nc], "circles": circle_rows[:nr],
-                  "static_start": static_info, "jumps": list(jumps[:nj])}
+        tables = _tables(history[:nh], cracks[:nc], circle_rows[:nr], static_info, jumps[:nj])
         write_branch_state(self.path, state, tables, model=self.model, settings=self.settings,
                            reason=reason)
         self.step, self.reason, self.written, self.held = int(state["step_int"]), reason, True, None
@@ -598,10 +597,16 @@ def _write_checkpoint(path: Path, sim: Simulation, history, cracks, circle_rows,
                       static_info=None, jumps=()) -> None:
     state = sim.get_state()
     state["bdisp_total"] = sim.bdisp_total
-    state["tables_json"] = encode_tables({"history": history, "cracks": cracks,
-                                          "circles": circle_rows, "static_start": static_info,
-                                          "jumps": list(jumps)})
+    state["tables_json"] = encode_tables(_tables(history, cracks, circle_rows, static_info,
+                                                 jumps))
     write_checkpoint(path, state)
+
+
+def _tables(history, cracks, circle_rows, static_info, jumps) -> dict:
+    """The driver's tables as a checkpoint or a branch point stores them
+    (:func:`_restored_tables` reads them back)."""
+    return {"history": history, "cracks": cracks, "circles": circle_rows,
+            "static_start": static_info, "jumps": list(jumps)}
 
 
 def write_run(out_dir, result: RunResult, circle_list: list[dict]) -> None:
