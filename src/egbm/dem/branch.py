@@ -122,9 +122,10 @@ def read_branch_state(path: str | os.PathLike) -> tuple[dict, dict, dict]:
 def branch_check(info: dict, tables: dict, *, model, settings: dict) -> tuple[bool, str, int]:
     """Whether a run of ``model`` with ``settings`` may continue from the parent's branch
     point: (ok, reason, number of contacts whose strengths differ)."""
-    if json.loads(json.dumps(settings, sort_keys=True, default=str)) != \
-            json.loads(json.dumps(info["settings"], sort_keys=True, default=str)):
-        theirs, ours = info["settings"], json.loads(json.dumps(settings, default=str))
+    # as the parent's file stores them (JSON): tuples as lists, other objects as strings
+    ours = json.loads(json.dumps(settings, default=str))
+    theirs = info["settings"]
+    if ours != theirs:
         diff = sorted(k for k in set(theirs) | set(ours) if theirs.get(k) != ours.get(k))
         return False, f"the run settings differ ({', '.join(diff[:6])})", 0
     if model_digest(model) != info["model_digest"]:
