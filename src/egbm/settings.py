@@ -86,9 +86,9 @@ class RunSettings:
 
     @classmethod
     def for_ucs(cls, cfg: Mapping) -> RunSettings:
-        """The UCS run of the config: its ``dem`` and ``loading`` records and stop rule, with
-        the ``ucs`` section's rate [m/s], ramp, travel [mm] and crack count (defaults the UCS
-        experiment's rate, 2 transits, 1 mm, 10)."""
+        """The UCS run of the config: its ``dem`` numerics, the ``loading`` records and stop
+        rule, with the ``ucs`` section's rate [m/s], ramp, travel [mm], crack count and static
+        start (defaults the UCS experiment's rate, 2 transits, 1 mm, 10, explicit from zero)."""
         general = cls.from_config({k: cfg.get(k) for k in ("dem",)},
                                   cls(stop_fraction=float(cfg.get("loading", {}).get(
                                       "stop_post_peak_fraction", cls.stop_fraction)),
@@ -96,7 +96,8 @@ class RunSettings:
                                           "record_every_steps", cls.record_every))))
         ucs = UcsSettings.from_config(cfg)
         return replace(general, rate=ucs.rate, ramp_transits=ucs.ramp_transits,
-                       max_disp=ucs.max_disp, min_cracks=ucs.min_cracks)
+                       max_disp=ucs.max_disp, min_cracks=ucs.min_cracks,
+                       static_start_fraction=ucs.static_start_fraction or None)
 
     def experiment(self, name: str):
         """The experiment object (``"scb"`` or ``"ucs"``) of these settings."""
@@ -363,6 +364,7 @@ class UcsSettings(_ConfigSlice):
     ramp_transits: float = 2.0          # velocity ramp, wave transits
     max_disp: float = 1e-3              # [max_displacement_mm] m
     min_cracks: int = 10                # cracks before the post-peak stop rule applies
+    static_start_fraction: float | None = None  # of P1; None/0: explicit from zero
 
     SECTION = "ucs"
     KEYS = {"r_min": ("r_min_mm", 1e-3), "width": ("width_mm", 1e-3),

@@ -171,12 +171,14 @@ def test_a_parent_whose_static_start_failed_is_not_branched_from(models, tmp_pat
     assert "static start failed" in summary["branch"]["reason"]
 
 
-def test_a_static_start_beyond_the_linear_range_falls_back_to_the_explicit_start(models, tmp_path,
-                                                                                 caplog):
-    # this model with 1 % stiffer bonds: the solve predicted the first break at 6.5 km of roller
-    # travel, and the hand-off's neighbour search failed with a MemoryError (2026-12-19)
+def test_a_static_start_that_cannot_hold_falls_back_to_the_explicit_start(models, tmp_path,
+                                                                          caplog):
+    # this model with 1 % stiffer bonds: the first solve's active set predicts the first break
+    # at 1.4 kN (6.5 km of roller travel; the hand-off's neighbour search once failed there with
+    # a MemoryError), the start's set at 66.7 kN (2026-12-20), where a geometrically corrected
+    # break comes before the start load; the explicit run from zero breaks first at 79 kN
     summary, _ = _simulate(models["stiffer"], tmp_path / "run", "--static-start-fraction", "0.95")
-    assert "more than its radius" in summary["static_start"]["error"]
+    assert "static solve" in summary["static_start"]["error"]
     assert any("running explicitly from zero" in r.getMessage() for r in caplog.records)
     assert summary["stop_reason"] == "post_peak"
 

@@ -309,6 +309,7 @@ properties:
       ramp_transits: {$ref: "#/$defs/nonneg"}
       max_displacement_mm: {$ref: "#/$defs/positive"}
       min_cracks: {type: integer, minimum: 1}
+      static_start_fraction: {description: "solve the UCS test's elastic phase statically and start the explicit run at this fraction of the predicted first-break load (null/false: explicit from zero)", type: ["number", "null", "boolean"], exclusiveMinimum: 0, exclusiveMaximum: 1, not: {const: true}}
   fidelity:
     description: the speed-against-error study (a separate target; docs/fidelity.md)
     type: object

@@ -273,7 +273,7 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
             logger.warning("static start not possible, running explicitly from zero: %s", exc)
             static_info = {"fraction": float(static_start_fraction), "error": str(exc)}
         else:
-            experiment.start_static()
+            experiment.start_static(static_info)
         timing["static_s"] = time.perf_counter() - t_static
     stop_reason = None if not history else experiment.stop(history)
     last_progress = time.perf_counter()
@@ -509,7 +509,7 @@ def _restored_tables(sim: Simulation, experiment, state: dict):
     tables = decode_tables(state["tables_json"])
     static_info = tables.get("static_start")
     if static_info and "error" not in static_info:
-        experiment.start_static()
+        experiment.start_static(static_info)
     return (tables["history"], tables["cracks"], tables["circles"], static_info,
             tables.get("jumps") or [])
 

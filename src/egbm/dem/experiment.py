@@ -78,7 +78,8 @@ class Experiment:
     def static_loading(self, sim):
         """The prescribed motion per metre of loading travel (static elastic phase)."""
         raise ValueError(f"experiment {self.name!r} has no static_loading(); a static start "
-                         "(static_start_fraction) is available for SCB only")
+                         "(static_start_fraction) is available for SCB and UCS only")
 
-    def start_static(self) -> None:
-        """The run continues from a static solution."""
+    def start_static(self, info: dict | None = None) -> None:
+        """The run continues from a static solution; ``info`` is its summary entry
+        (:func:`egbm.dem.static.static_start`)."""

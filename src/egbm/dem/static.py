@@ -59,6 +59,11 @@ ACTIVE_SET_TOLERANCE = 1e-4
 #: not an equilibrium (expected about 1e-2; a near-mechanism the Newton corrections followed gave
 #: 3.7e3 before MAX_CORRECTION): the run starts explicitly from zero instead
 MAX_HANDOFF_UNBALANCE = 10.0
+#: the first-break load of the start's active set must be within this fraction of P1, else
+#: P1 is taken from it and the start solved again, at most P1_ROUNDS times (the study's SCB
+#: models agree within 1e-4 at once, 2026-12-20)
+P1_CONSISTENCY = 1e-2
+P1_ROUNDS = 3
 #: largest Newton correction of the hand-off per particle, as a fraction of its radius
 MAX_CORRECTION = 0.01
 #: an active set that cycles is kept when its largest violation (strain of a contact that should
@@ -294,6 +299,7 @@ class StaticSolution:
     lu: object = None
     free: np.ndarray = None
     lu_option: int = 0  # the factorisation that worked (index into _LU_OPTIONS)
+    local_springs: bool = False  # the rolling modes needed springs (_pin_local_modes)
     cycle_violation: float = 0.0  # largest violation [m] of a cycling active set that was kept
 
     def strains(self, d: float) -> np.ndarray:
@@ -384,6 +390,99 @@ def _components_pinned(rows, active, nnodes, n, grounded_nodes):
     return floating
 
 
+#: a rigid translation of a cluster is a mechanism when its stiffness energy is below this
+#: fraction of the diagonal's (exact zero modes give rounding, about 1e-16)
+SLIDING_MODE_TOLERANCE = 1e-10
+#: the loading may push a pinned sliding cluster along its slide by at most this fraction of
+#: the sum of the load's magnitudes on its dofs (symmetric platens: rounding)
+SLIDING_NET_LOAD_TOLERANCE = 1e-3
+
+
+def _sliding_modes(rows, active, kmat, fixed_dof, n) -> list[np.ndarray]:
+    """Rigid translations (x or y) of the clusters of free particles (connected through
+    active rows between particles) that the stiffness does not resist: for each, the dofs it
+    moves. Such a cluster touches the rest only through contacts without shear stiffness, e.g.
+    a specimen between frictionless platens."""
+    sel = np.flatnonzero(active & (rows.k > 0) & (rows.node_i < n) & (rows.node_j < n))
+    g = sp.coo_matrix((np.ones(sel.size), (rows.node_i[sel], rows.node_j[sel])), shape=(n, n))
+    ncomp, label = connected_components(g, directed=False)
+    coo = kmat.tocoo()
+    inside = (coo.row < 3 * n) & (coo.col < 3 * n)
+    node_r = np.minimum(coo.row // 3, n - 1)
+    node_c = np.minimum(coo.col // 3, n - 1)
+    same = inside & (label[node_r] == label[node_c])
+    out = []
+    for axis in (0, 1):
+        dofs = 3 * np.arange(n) + axis
+        on = same & (coo.row % 3 == axis) & (coo.col % 3 == axis)
+        # the energy of each cluster's unit translation along the axis, against its diagonal
+        energy = np.bincount(label[node_r[on]], coo.data[on], ncomp)
+        scale = np.bincount(label, kmat.diagonal()[dofs], ncomp)
+        held = np.bincount(label, fixed_dof[dofs], ncomp) > 0  # a prescribed or pinned dof
+        slide = ~held & (scale > 0) & (np.abs(energy) <= SLIDING_MODE_TOLERANCE * scale)
+        out.extend(dofs[label == c] for c in np.flatnonzero(slide))
+    return out
+
+
+def _check_sliding_unloaded(sim, slides, free, rhs, ndof):
+    """A pinned sliding cluster must carry (almost) no net load along its slide, else it would
+    move off as a rigid body: a mechanism the load drives."""
+    where = np.full(ndof, -1)
+    where[free] = np.arange(free.size)
+    for dofs in slides:
+        k = where[dofs]
+        part = rhs[k[k >= 0]]
+        net = np.abs(part.sum(axis=0))
+        total = np.abs(part).sum(axis=0)
+        logger.debug("sliding cluster of %d dofs: net loads %s of %s", dofs.size, net, total)
+        # the load's own column must not drive the slide; the packing's locked-in forces
+        # (the offset column) may not balance exactly: the pin takes their net, and the
+        # hand-off's unbalanced-force check judges the state
+        if net[0] > SLIDING_NET_LOAD_TOLERANCE * total[0]:
+            worst = [int(sim._perm[p]) for p in (dofs // 3)[:10]]
+            raise StaticSolveError(
+                f"static solve: a cluster of {dofs.size} particles held only by contacts "
+                f"without shear stiffness is pushed along its free slide by the loading (net "
+                f"{float(net[0] / max(total[0], 1e-300)):.3g} of the load on it); "
+                f"particles (model ids) {worst}: a mechanism. Give the platens or supports "
+                "friction, or run without a static start (static_start_fraction)")
+
+
+#: a particle's 3 x 3 stiffness block has a local zero mode where its smallest eigenvalue is
+#: below this fraction of its largest
+LOCAL_MODE_TOLERANCE = 1e-9
+
+
+def _pin_local_modes(kmat, fixed_dof, n):
+    """(kmat with a spring of the block's largest eigenvalue on every zero mode of a free
+    particle's own 3 x 3 block, the particles that had one). Such a mode moves one particle
+    against neighbours that stay, at no energy: the particle's stiffness does not resist it,
+    and no other particle's load reaches it (K_qp v = 0 for a PSD K)."""
+    coo = kmat.tocoo()
+    own = (coo.row < 3 * n) & (coo.row // 3 == coo.col // 3)
+    blocks = np.zeros((n, 3, 3))
+    np.add.at(blocks, (coo.row[own] // 3, coo.row[own] % 3, coo.col[own] % 3), coo.data[own])
+    fixed = fixed_dof[:3 * n].reshape(n, 3)
+    # a fixed dof takes no part: a unit diagonal there, scaled to the block
+    scale = np.maximum(np.abs(blocks).max(axis=(1, 2)), 1e-300)
+    blocks[fixed[:, :, None] | fixed[:, None, :]] = 0.0
+    ii = np.arange(3)
+    blocks[:, ii, ii] = np.where(fixed, scale[:, None], blocks[:, ii, ii])
+    w, v = np.linalg.eigh(blocks)
+    null = (w <= LOCAL_MODE_TOLERANCE * scale[:, None]) & ~np.all(fixed, axis=1)[:, None]
+    if not null.any():
+        return kmat, np.zeros(0, int)
+    part, mode = np.nonzero(null)
+    vec = v[part, :, mode]  # (M, 3) unit null vectors
+    add = scale[part][:, None, None] * vec[:, :, None] * vec[:, None, :]
+    r = 3 * part[:, None, None] + ii[None, :, None]
+    c = 3 * part[:, None, None] + ii[None, None, :]
+    spring = sp.coo_matrix((add.ravel(), (np.broadcast_to(r, add.shape).ravel(),
+                                          np.broadcast_to(c, add.shape).ravel())),
+                           shape=kmat.shape)
+    return (kmat + spring).tocsc(), np.unique(part)
+
+
 def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None,
                  warm=None, equilibrate=True, pin_rattlers=False,
                  max_iterations=MAX_ACTIVE_SET_ITERATIONS) -> StaticSolution:
@@ -465,11 +564,14 @@ def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None,
     # regularised matrix stays from one active set to the next, and each failed LU of a
     # paper-resolution model costs about 0.5 s
     lu_option = warm.lu_option if warm is not None else 0
+    local_springs = warm.local_springs if warm is not None else False
     for it in range(1, max_iterations + 1):
         sol = _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof, it,
                             lu_option, equilibrate, pin_rattlers,
-                            RESIDUAL_TOLERANCE if not pin_rattlers else JUMP_RESIDUAL_TOLERANCE)
+                            RESIDUAL_TOLERANCE if not pin_rattlers else JUMP_RESIDUAL_TOLERANCE,
+                            local_springs)
         lu_option = sol.lu_option
+        local_springs = sol.local_springs
         d = target(sol)
         if not math.isfinite(d):
             d = 0.0
@@ -581,8 +683,38 @@ def _rattlers(rows, active, prescribed, n):
         rattler = new
 
 
+class _NoLocalModes(Exception):
+    pass
+
+
 def _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof, iteration,
-                  lu_option=0, equilibrate=True, pin_rattlers=False, residual_tolerance=1e-6):
+                  lu_option=0, equilibrate=True, pin_rattlers=False, residual_tolerance=1e-6,
+                  local_springs=False):
+    """One solve on one active set. A mechanism error is retried with springs on the
+    particles' own rolling modes (:func:`_pin_local_modes`), and a solve that needed them
+    passes that on (``local_springs``) to the next set. The springs are a fallback, not the
+    rule: they leave the solution unchanged up to rounding, but the active-set iteration of
+    a model whose frictional contact problem has several solutions can follow that rounding
+    to another one (docs/decisions/dem.md)."""
+    args = (sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof, iteration,
+            lu_option, equilibrate, pin_rattlers, residual_tolerance)
+    if local_springs:
+        try:
+            return _solve_active_once(*args, local_springs=True)
+        except _NoLocalModes:
+            return _solve_active_once(*args)
+    try:
+        return _solve_active_once(*args)
+    except StaticSolveError as exc:
+        try:
+            return _solve_active_once(*args, local_springs=True)
+        except _NoLocalModes:
+            raise exc from None
+
+
+def _solve_active_once(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof,
+                       iteration, lu_option=0, equilibrate=True, pin_rattlers=False,
+                       residual_tolerance=1e-6, local_springs=False):
     coef, partner = _terms(rows, active, slip)
     kmat = _stiffness(rows, coef, partner, ndof)
     grounded = np.flatnonzero(prescribed)
@@ -593,6 +725,20 @@ def _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof,
     # a dof that no active row touches carries no force: pin it as well
     diag = kmat.diagonal()
     fixed_dof |= diag <= 0.0
+    # a cluster held only by frictionless contacts (a specimen between frictionless platens)
+    # can slide as a rigid body: pin one dof of each such translation; the load must not drive
+    # it (checked below)
+    slides = _sliding_modes(rows, active, kmat, fixed_dof, n)
+    for dofs in slides:
+        fixed_dof[dofs[np.argmax(diag[dofs])]] = True
+    # a particle whose own 3 x 3 block is singular (held by one smooth joint or one linear
+    # contact: it can roll about the contact point) is a zero-energy mode of the whole matrix;
+    # a spring on that mode alone makes the matrix regular and leaves the solution unchanged
+    # (the mode carries no force), as the explicit run leaves such a particle where it is
+    if local_springs:
+        kmat, rolling = _pin_local_modes(kmat, fixed_dof, n)
+        if rolling.size == 0:
+            raise _NoLocalModes
     free = np.flatnonzero(~fixed_dof)
     fixd = np.flatnonzero(fixed_dof)
     q_pres = pu.ravel().copy()
@@ -605,6 +751,8 @@ def _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof,
     kff = kmat[free][:, free].tocsc()
     kfp = kmat[free][:, fixd]
     rhs = np.column_stack([-(kfp @ q_pres[fixd]), -gvec[free]])
+    if slides:
+        _check_sliding_unloaded(sim, slides, free, rhs, ndof)
     if not equilibrate:
         rhs = rhs[:, :1]
     unit = q_pres.copy()
@@ -657,6 +805,7 @@ def _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof,
     sol.lu = lu if free.size else None
     sol.free = free
     sol.lu_option = lu_option
+    sol.local_springs = local_springs
     fu = _node_forces(rows, coef, partner, _row_strain(rows, unit, False), nnodes)
     fo = _node_forces(rows, coef, partner, _row_strain(rows, offset, True), nnodes)
     # P = -sum over prescribed nodes of Q . U (the force the specimen exerts against the motion)
@@ -936,6 +1085,29 @@ def static_start(sim, experiment, fraction: float, *, record_every: int) -> tupl
     target = fraction * p1
     sol = solve_static(sim, particle_unit=pu, boundary_unit=bu, warm=first_sol,
                        target=lambda s: s.displacement_at_load(target))
+    # the start's active set must predict the same first break: where it does not, the first
+    # solve's set settled with contacts sliding that a wayward iteration marked (sliding only
+    # grows: a spuriously soft set), and the start set, whose slides are found again from
+    # none, is the one to trust; P1 is taken from it and the start solved again
+    p1_rounds = [float(p1)]
+    for _ in range(P1_ROUNDS):
+        again = sol.first_break()
+        if not (math.isfinite(again["d_m"]) and again["load_N"] > 0):
+            break
+        if abs(again["load_N"] - p1) <= P1_CONSISTENCY * p1:
+            break
+        brk, p1 = again, again["load_N"]
+        p1_rounds.append(float(p1))
+        target = fraction * p1
+        sol = solve_static(sim, particle_unit=pu, boundary_unit=bu, warm=sol,
+                           target=lambda s, load=target: s.displacement_at_load(load))
+    else:
+        again = sol.first_break()
+        if not abs(again["load_N"] - p1) <= P1_CONSISTENCY * p1:
+            raise StaticSolveError(
+                f"static solve: the first-break load does not settle between the active sets "
+                f"of the first break and of the start (P1 estimates {p1_rounds} N, then "
+                f"{again['load_N']:.6g} N)")
     # the start displacement at which the corrected load is the target (secant steps)
     d_start = sol.displacement_at_load(target)
     for _ in range(3):
@@ -1004,7 +1176,7 @@ def static_start(sim, experiment, fraction: float, *, record_every: int) -> tupl
         "fraction": float(fraction), "p1_N": float(p1), "d1_m": float(brk["d_m"]),
         "first_break": first, "start_load_N": float(target), "start_disp_m": float(d_start),
         "start_step": int(step_start), "stiffness_N_m": float(sol.load_unit),
-        "offset_load_N": float(sol.load_offset),
+        "offset_load_N": float(sol.load_offset), "p1_estimates_N": p1_rounds,
         "active_set_iterations": {"first_break": int(first_sol.iterations),
                                   "start": int(sol.iterations)},
         "active_set_cycle_violation_m": {"first_break": float(first_sol.cycle_violation),

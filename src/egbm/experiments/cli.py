@@ -98,7 +98,7 @@ def add_run_arguments(p) -> None:
          "(0: steps)", type=float)
     flag("--cap-half-width-mm", "SCB: rigid loading cap of this half width under the roller "
          "[mm] (0: bare roller)", type=float, factor=1e-3)
-    flag("--static-start-fraction", "SCB: solve the elastic phase statically and start the "
+    flag("--static-start-fraction", "SCB, UCS: solve the elastic phase statically and start the "
          "explicit run at this fraction of the predicted first-break load (None or 0: "
          "explicit from zero)", type=float)
     flag("--static-jump-fraction", "SCB: jump quiet stretches of the explicit run (no break, "

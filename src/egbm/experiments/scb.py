@@ -320,7 +320,7 @@ class SCBExperiment(LoadingProtocol):
             self._cap_velocity = v
 
     # ------------------------------------------------------------------ static start
-    def start_static(self) -> None:
+    def start_static(self, info: dict | None = None) -> None:
         """The run starts from a static solution (:func:`egbm.dem.static.static_start`): the
         roller moves at the first-phase rate from the first explicit step on (no start
         ramp; the hand-off gives every particle its quasi-static velocity)."""

@@ -103,6 +103,7 @@ class UCSExperiment(LoadingProtocol):
     platen_kratio: float = 1.0
     platen_mu: float = 0.0
     name: str = "ucs"
+    supports_static_start = True  # class attribute, not a setting
 
     def __post_init__(self):
         if not self.rate > 0:
@@ -111,6 +112,8 @@ class UCSExperiment(LoadingProtocol):
             raise ValueError("ucs: no fast loading phase (fast_rate must be None)")
         self._t_wave = None
         self._box = None
+        self._static_start = False
+        self._static_stiffness = None
 
     @property
     def settings(self) -> dict:
@@ -144,9 +147,48 @@ class UCSExperiment(LoadingProtocol):
     def control(self, sim: Simulation, history: list[dict], nsteps: int) -> None:
         ramp = self.ramp_transits * (self._t_wave or 0.0)
         t_mid = sim.time + 0.5 * sim.dt * nsteps
-        v = 0.5 * self.rate * (smooth_step(t_mid / ramp) if ramp > 0 else 1.0)
+        # a static start hands over a state already closing at the full rate: no start ramp
+        ramped = ramp > 0 and not self._static_start
+        v = 0.5 * self.rate * (smooth_step(t_mid / ramp) if ramped else 1.0)
         sim.set_boundary_velocity("top", (0.0, -v))
         sim.set_boundary_velocity("bottom", (0.0, v))
+
+    # ------------------------------------------------------------------ static start
+    def start_static(self, info: dict | None = None) -> None:
+        """The run starts from a static solution (:func:`egbm.dem.static.static_start`): the
+        platens close at the full rate from the first explicit step on (no start ramp; the
+        hand-off gives every particle its quasi-static velocity). ``info``'s stiffness [N/m
+        of closure] gives the summary's quasi-static modulus."""
+        self._static_start = True
+        self._static_stiffness = (info or {}).get("stiffness_N_m")
+
+    def static_rate(self) -> float:
+        """Platen closing speed the explicit run continues with after a static start [m/s]
+        (the loading displacement of the static solve is the closure)."""
+        return self.rate
+
+    def static_loading(self, sim: Simulation):
+        """The prescribed motion per metre of platen closure: the top platen moves down and
+        the bottom one up by half a metre each. Returns (particle_unit (N, 3), boundary_unit
+        (B, 2)), model order."""
+        bu = np.zeros((len(sim.boundaries), 2))
+        bu[sim.boundary_index("top"), 1] = -0.5
+        bu[sim.boundary_index("bottom"), 1] = 0.5
+        return np.zeros((sim.n, 3)), bu
+
+    def static_rows(self, sol, d: float) -> dict:
+        """History columns of the static state at platen closure ``d`` [m] (those of
+        :meth:`measure`): each platen's compressive reaction, their mean, stress and strain."""
+        sim = sol.sim
+        f = sol.reactions(d)  # the force on each boundary node, after the particles
+        n = sim.n
+        top = float(f[n + sim.boundary_index("top"), 1])
+        bottom = float(-f[n + sim.boundary_index("bottom"), 1])
+        load = float(sol.load(d))
+        width, height, thick = self.geometry(sim.model)
+        return {"disp_m": float(d), "load_N": load, "platen_top_N": top,
+                "platen_bottom_N": bottom, "stress_Pa": load / (width * thick),
+                "strain": float(d) / height}
 
     def geometry(self, model: Model) -> tuple[float, float, float]:
         """(W, H, B) [m]: the specimen's declared ``meta_json.geometry`` width and height
@@ -190,6 +232,11 @@ class UCSExperiment(LoadingProtocol):
         res.update(width_m=width, height_m=height, thickness_m=thick,
                    platen_balance_rel_diff=abs(top - bot) / max(abs(0.5 * (top + bot)), 1e-300),
                    wave_transit_s=self._t_wave)
+        if self._static_stiffness:
+            # the elastic modulus of the static solve: the quasi-static limit of the initial
+            # slope, free of the explicit run's rate lag (docs/decisions/dem.md)
+            res["static_youngs_modulus_Pa"] = float(self._static_stiffness * height
+                                                    / (width * thick))
         return {"ucs": res}
 
 

@@ -17,7 +17,13 @@ from egbm.minerals import code_of
 from egbm.settings import CalibrationSettings, UcsSettings
 from egbm.specimen.bonding import assign_contacts
 from egbm.specimen.build import _counts
-from egbm.specimen.genesis import _mean_stress, _Relaxer, contact_pairs
+from egbm.specimen.genesis import (
+    _independent,
+    _mean_stress,
+    _Relaxer,
+    _seat_floaters,
+    contact_pairs,
+)
 from egbm.specimen.params import params_for_config, validate_params
 from egbm.specimen.variants import write_model
 
@@ -28,12 +34,16 @@ __all__ = ["build_ucs_model", "build_ucs_model_from_config", "make_rect_packing"
 def make_rect_packing(*, width: float, height: float, r_min: float, r_max: float, seed: int,
                       porosity: float = 0.16, isotropic_stress: float = 1e5,
                       reference_modulus: float = 64e9, thickness: float = 1.0,
-                      max_steps: int = 200_000) -> dict:
+                      max_steps: int = 200_000, min_contacts: int = 3,
+                      max_floater_fraction: float = 0.01, max_floater_rounds: int = 4,
+                      floater_growth: float = 0.25) -> dict:
     """A W x H rectangular disk packing centred on x = 0 with its base on y = 0.
 
     Radii uniform in [r_min, r_max] fill the box at ``porosity``; FIRE (the relaxation of
     :mod:`egbm.specimen.genesis`) removes the overlaps; a uniform radius scaling then brings
-    the mean stress (with ``reference_modulus``) to ``isotropic_stress`` within 25 %.
+    the mean stress (with ``reference_modulus``) to ``isotropic_stress`` within 25 %; floaters
+    (fewer than ``min_contacts`` contacts) are then seated in their cages and rattlers removed,
+    with the settings of :func:`egbm.specimen.genesis.make_packing`.
     Returns ``pos``, ``radius`` [m], ``contact_i``, ``contact_j`` and ``meta``.
     """
     if not (0 < r_min <= r_max and r_max < min(width, height) / 10):
@@ -72,6 +82,23 @@ def make_rect_packing(*, width: float, height: float, r_min: float, r_max: float
         rel.radius *= float(np.clip(factor, 0.99, 1.01))
         steps += rel.relax(ftol=max(0.1 * target_overlap, 1e-10), max_steps=max_steps)
         sigma = stress()
+    # floaters (fewer than three contacts) seated in their cages, rattlers that no growth
+    # seats removed, as in the SCB genesis (egbm.specimen.genesis): a disk held by one or two
+    # unbonded contacts is a mechanism of the static solve (and carries no load)
+    floater_rounds = 0
+    for _ in range(max_floater_rounds):
+        floaters = np.flatnonzero(rel.contact_counts() < min_contacts)
+        if floaters.size <= max_floater_fraction * rel.pos.shape[0]:
+            break
+        floater_rounds += 1
+        _seat_floaters(rel, _independent(rel, floaters), min_contacts=min_contacts,
+                       overlap=target_overlap, max_growth=floater_growth)
+        steps += rel.relax(ftol=max(0.1 * target_overlap, 1e-10), max_steps=max_steps)
+    loose = rel.contact_counts() == 0
+    if loose.any():
+        rel = _Relaxer(rel.pos[~loose], rel.radius[~loose], rel.box)
+    floater_fraction = float(np.mean(rel.contact_counts() < min_contacts))
+    sigma = stress()
     pos_m, rad_m = rel.pos * unit, rel.radius * unit
     ci, cj = contact_pairs(pos_m, rad_m, gap=0.0)
     counts = np.bincount(ci, minlength=rad_m.size) + np.bincount(cj, minlength=rad_m.size)
@@ -80,6 +107,8 @@ def make_rect_packing(*, width: float, height: float, r_min: float, r_max: float
             "isotropic_stress_pa": float(sigma), "fire_steps": int(steps),
             "porosity": 1 - float(np.sum(math.pi * rad_m**2)) / area,
             "unconnected_particles": int(np.sum(counts == 0)),
+            "floater_rounds": floater_rounds, "floater_fraction": floater_fraction,
+            "removed_rattlers": int(loose.sum()),
             "genesis_seconds": time.perf_counter() - t0}
     return {"pos": pos_m, "radius": rad_m, "contact_i": ci, "contact_j": cj, "meta": meta}
 
