@@ -366,7 +366,7 @@ def calibrate_from_config(cfg: dict, *, model, out, experiment, run_kwargs: dict
         from egbm.settings import RunSettings
 
         # the study's UCS run (`egbm simulate --experiment ucs --config`): the ucs section on
-        # the dem and loading records; it runs explicitly from zero
+        # the dem and loading records, its start as ucs.static_start_fraction says
         ucs = RunSettings.for_ucs(cfg)
         res = run_simulation(scale_model(ucs_base, strength_factor=s, modulus_factor=m),
                              ucs.experiment("ucs"), circles=False,
