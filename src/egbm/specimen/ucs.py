@@ -42,8 +42,9 @@ def make_rect_packing(*, width: float, height: float, r_min: float, r_max: float
     Radii uniform in [r_min, r_max] fill the box at ``porosity``; FIRE (the relaxation of
     :mod:`egbm.specimen.genesis`) removes the overlaps; a uniform radius scaling then brings
     the mean stress (with ``reference_modulus``) to ``isotropic_stress`` within 25 %; floaters
-    (fewer than ``min_contacts`` contacts) are then seated in their cages and rattlers removed,
-    with the settings of :func:`egbm.specimen.genesis.make_packing`.
+    (fewer than ``min_contacts`` contacts) are then seated in their cages, the stress brought
+    back after each round, and rattlers removed, with the settings of
+    :func:`egbm.specimen.genesis.make_packing`.
     Returns ``pos``, ``radius`` [m], ``contact_i``, ``contact_j`` and ``meta``.
     """
     if not (0 < r_min <= r_max and r_max < min(width, height) / 10):
@@ -70,18 +71,24 @@ def make_rect_packing(*, width: float, height: float, r_min: float, r_max: float
         return _mean_stress(rel.pos, rel.radius, ci, cj, ov, unit, area, reference_modulus,
                             thickness)
 
-    sigma = stress()
-    for _ in range(30):
-        if abs(sigma - isotropic_stress) <= 0.25 * isotropic_stress:
-            break
-        if sigma > isotropic_stress:
-            _, _, ov = rel.overlaps()
-            factor = 1 - 0.5 * float(ov.mean()) * (1 - isotropic_stress / sigma)
-        else:
-            factor = 1 + max(4 * target_overlap, 2e-4)
-        rel.radius *= float(np.clip(factor, 0.99, 1.01))
-        steps += rel.relax(ftol=max(0.1 * target_overlap, 1e-10), max_steps=max_steps)
+    def servo() -> int:
+        """Uniform radius scaling until the mean stress is within 25 % of the target."""
+        done = 0
         sigma = stress()
+        for _ in range(30):
+            if abs(sigma - isotropic_stress) <= 0.25 * isotropic_stress:
+                break
+            if sigma > isotropic_stress:
+                _, _, ov = rel.overlaps()
+                factor = 1 - 0.5 * float(ov.mean()) * (1 - isotropic_stress / sigma)
+            else:
+                factor = 1 + max(4 * target_overlap, 2e-4)
+            rel.radius *= float(np.clip(factor, 0.99, 1.01))
+            done += rel.relax(ftol=max(0.1 * target_overlap, 1e-10), max_steps=max_steps)
+            sigma = stress()
+        return done
+
+    steps += servo()
     # floaters (fewer than three contacts) seated in their cages, rattlers that no growth
     # seats removed, as in the SCB genesis (egbm.specimen.genesis): a disk held by one or two
     # unbonded contacts is a mechanism of the static solve (and carries no load)
@@ -94,6 +101,8 @@ def make_rect_packing(*, width: float, height: float, r_min: float, r_max: float
         _seat_floaters(rel, _independent(rel, floaters), min_contacts=min_contacts,
                        overlap=target_overlap, max_growth=floater_growth)
         steps += rel.relax(ftol=max(0.1 * target_overlap, 1e-10), max_steps=max_steps)
+        # seated floaters add contacts: back to the target stress (as the SCB genesis does)
+        steps += servo()
     loose = rel.contact_counts() == 0
     if loose.any():
         rel = _Relaxer(rel.pos[~loose], rel.radius[~loose], rel.box)
@@ -102,13 +111,20 @@ def make_rect_packing(*, width: float, height: float, r_min: float, r_max: float
     pos_m, rad_m = rel.pos * unit, rel.radius * unit
     ci, cj = contact_pairs(pos_m, rad_m, gap=0.0)
     counts = np.bincount(ci, minlength=rad_m.size) + np.bincount(cj, minlength=rad_m.size)
+    # the relaxation's contact test and the model's (gap < 0) can differ for a disk that
+    # only just touches: one without a model contact carries no load either
+    alone = counts == 0
+    if alone.any():
+        pos_m, rad_m = pos_m[~alone], rad_m[~alone]
+        ci, cj = contact_pairs(pos_m, rad_m, gap=0.0)
+        counts = np.bincount(ci, minlength=rad_m.size) + np.bincount(cj, minlength=rad_m.size)
     meta = {"seed": int(seed), "width_m": width, "height_m": height, "r_min_m": r_min,
             "r_max_m": r_max, "n_particles": int(rad_m.size), "n_contacts": int(ci.size),
             "isotropic_stress_pa": float(sigma), "fire_steps": int(steps),
             "porosity": 1 - float(np.sum(math.pi * rad_m**2)) / area,
             "unconnected_particles": int(np.sum(counts == 0)),
             "floater_rounds": floater_rounds, "floater_fraction": floater_fraction,
-            "removed_rattlers": int(loose.sum()),
+            "removed_rattlers": int(loose.sum() + alone.sum()),
             "genesis_seconds": time.perf_counter() - t0}
     return {"pos": pos_m, "radius": rad_m, "contact_i": ci, "contact_j": cj, "meta": meta}
 
