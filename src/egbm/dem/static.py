@@ -454,7 +454,7 @@ LOCAL_MODE_TOLERANCE = 1e-9
 
 
 def _pin_local_modes(kmat, fixed_dof, n):
-    """(kmat with a spring of the block's largest eigenvalue on every zero mode of a free
+    """(kmat with a spring of the block's largest entry on every zero mode of a free
     particle's own 3 x 3 block, the particles that had one). Such a mode moves one particle
     against neighbours that stay, at no energy: the particle's stiffness does not resist it,
     and no other particle's load reaches it (K_qp v = 0 for a PSD K)."""
