@@ -3,7 +3,8 @@
 the explicit run of the same specimen from zero.
 
 The specimen: 12 x 24 mm, radii 0.25-0.5 mm (527 particles), random Voronoi grains of 2 mm,
-Table A1, between frictionless platens closing at 0.0125 m/s: both runs take about 3 s.
+Table A1, between frictionless platens closing at 0.0125 m/s: both runs take about 3 s. The
+first-break check of the start's active set has its own 923-particle specimen (about 6 s).
 """
 
 from __future__ import annotations
@@ -102,6 +103,35 @@ def test_the_static_start_saves_explicit_steps(ucs_runs):
     assert ucs_runs["static"][0]["steps"] < ucs_runs["zero"][0]["steps"]
 
 
+def test_p1_comes_from_the_start_set_where_the_first_solve_settles_too_soft(tmp_path):
+    # 16 x 32 mm, 923 particles: the first solve keeps slides an iteration far from the answer
+    # marked and predicts P1 = 118.7 kN; the start's active set gives 165.2 kN, and the
+    # explicit run from zero breaks first at 164.7 kN (2026-12-20)
+    model = tmp_path / "ucs.npz"
+    build_ucs_model(model, params=table_a1(), width=16e-3, height=32e-3, r_min=0.25e-3,
+                    grain_diameter=2e-3, seed=11,
+                    composition={"quartz": 44, "kfeldspar": 27, "plagioclase": 19,
+                                 "biotite": 10})
+    runs = {}
+    for name, fraction, steps in (("zero", "0", "21000"), ("static", "0.95", "400")):
+        out = tmp_path / name
+        rc = main(["simulate", str(model), "--experiment", "ucs", "--out", str(out),
+                   "--rate-m-s", str(RATE), "--static-start-fraction", fraction,
+                   "--max-steps", steps, "--checkpoint-dir", str(tmp_path / f"{name}.ck"),
+                   *NUMERICS])
+        assert rc == 0
+        runs[name] = out
+    start = json.loads((runs["static"] / "summary.json").read_text())["static_start"]
+    cracks = pd.read_csv(runs["zero"] / "cracks.csv")
+    first = float(cracks.load_N.iloc[0])
+    assert start["p1_N"] == pytest.approx(first, rel=0.01)
+    # the predicted contact breaks in the run from zero within that 1 % of the first break
+    predicted = {start["first_break"]["particle_i"], start["first_break"]["particle_j"]}
+    early = cracks[cracks.load_N <= 1.01 * first]
+    assert any({int(i), int(j)} == predicted for i, j in zip(early.particle_i,
+                                                              early.particle_j))
+
+
 def test_the_ucs_static_start_is_its_own_setting():
     assert RunSettings.for_ucs({}).static_start_fraction is None
     cfg = {"loading": {"static_start_fraction": 0.95}, "ucs": {"static_start_fraction": 0.8}}
@@ -114,19 +144,15 @@ def test_the_ucs_static_start_is_its_own_setting():
 
 # ------------------------------------------------------------------ the solver's mechanisms
 def _rows(node_i, node_j, k):
-    """Springs between particle x dofs only (b picks u_x of i and j)."""
-    m = len(k)
-    b = np.zeros((m, 6))
-    b[:, 0], b[:, 3] = -1.0, 1.0
+    """The rows' graph as _sliding_modes reads it: end nodes and stiffness."""
     return SimpleNamespace(node_i=np.asarray(node_i), node_j=np.asarray(node_j),
-                           k=np.asarray(k, float), b=b)
+                           k=np.asarray(k, float))
 
 
 def test_a_cluster_between_frictionless_walls_slides_and_a_wall_spring_holds_it():
     # particles 0-1-2 in a chain of x springs: a free x translation (energy 0); a spring
     # from particle 2 to a boundary node (3) holds it
     rows = _rows([0, 1], [1, 2], [1e9, 1e9])
-    rows.kind = np.zeros(2, np.int8)
     active = np.ones(2, bool)
     k = np.zeros((12, 12))
     for i, j in ((0, 1), (1, 2)):

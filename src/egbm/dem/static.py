@@ -699,22 +699,19 @@ def _solve_active(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof,
     args = (sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof, iteration,
             lu_option, equilibrate, pin_rattlers, residual_tolerance)
     if local_springs:
-        try:
-            return _solve_active_once(*args, local_springs=True)
-        except _NoLocalModes:
-            return _solve_active_once(*args)
+        return _solve_active_once(*args, local_springs=True)
     try:
         return _solve_active_once(*args)
     except StaticSolveError as exc:
         try:
-            return _solve_active_once(*args, local_springs=True)
-        except _NoLocalModes:
+            return _solve_active_once(*args, local_springs=True, retry=True)
+        except _NoLocalModes:  # the same solve again would fail the same way
             raise exc from None
 
 
 def _solve_active_once(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, ndof,
                        iteration, lu_option=0, equilibrate=True, pin_rattlers=False,
-                       residual_tolerance=1e-6, local_springs=False):
+                       residual_tolerance=1e-6, local_springs=False, retry=False):
     coef, partner = _terms(rows, active, slip)
     kmat = _stiffness(rows, coef, partner, ndof)
     grounded = np.flatnonzero(prescribed)
@@ -737,7 +734,7 @@ def _solve_active_once(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, 
     # (the mode carries no force), as the explicit run leaves such a particle where it is
     if local_springs:
         kmat, rolling = _pin_local_modes(kmat, fixed_dof, n)
-        if rolling.size == 0:
+        if retry and rolling.size == 0:
             raise _NoLocalModes
     free = np.flatnonzero(~fixed_dof)
     fixd = np.flatnonzero(fixed_dof)
@@ -1059,7 +1056,8 @@ def static_start(sim, experiment, fraction: float, *, record_every: int) -> tupl
     The experiment provides ``static_loading(sim) -> (particle_unit (N, 3), boundary_unit
     (B, 2))`` (the prescribed motion per metre of loading displacement, model order),
     ``static_rate()`` (the loading velocity the explicit run continues with [m/s]) and
-    ``static_rows(sol, d) -> dict`` (the history columns of a static state). Sets ``sim.step``
+    ``static_rows(sol, d, scale) -> dict`` (the history columns of a static state, its forces
+    times ``scale``). Sets ``sim.step``
     to the steps the explicit protocol would have taken to reach the start at that rate, so
     that step, time and displacement stay consistent.
 
@@ -1156,10 +1154,8 @@ def static_start(sim, experiment, fraction: float, *, record_every: int) -> tupl
     for step in list(range(0, step_start, record_every)) + [step_start]:
         d = d_start if step == step_start else step * rate * sim.dt
         row = {"step": step, "time_s": step * sim.dt}
-        row.update(experiment.static_rows(sol, d))
-        for key in ("load_N", "support_left_N", "support_right_N"):
-            if key in row:  # the linear branch, scaled to the corrected start load
-                row[key] *= scale
+        # the linear branch, its forces scaled to the corrected start load
+        row.update(experiment.static_rows(sol, d, scale))
         work = 0.5 * (sol.load(0.0) + sol.load(d)) * d
         row.update(broken=0, kinetic_J=0.0, strain_J=quad[0] * d * d + quad[1] * d + quad[2],
                    friction_J=0.0, damping_J=0.0, boundary_work_J=work, bond_break_J=0.0)

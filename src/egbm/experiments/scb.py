@@ -341,16 +341,17 @@ class SCBExperiment(LoadingProtocol):
         bu[sim.boundary_index("load"), 1] = -1.0
         return pu, bu
 
-    def static_rows(self, sol, d: float) -> dict:
+    def static_rows(self, sol, d: float, scale: float = 1.0) -> dict:
         """History columns of the static state at roller travel ``d`` [m]: the load is the
         reaction against the prescribed motion (cap and roller), the supports' vertical
-        reactions on the specimen (positive upward)."""
+        reactions on the specimen (positive upward); the forces times ``scale``."""
         sim = sol.sim
         f = sol.reactions(d)
         n = sim.n
-        return {"disp_m": float(d), "load_N": float(sol.load(d)),
-                "support_left_N": float(-f[n + sim.boundary_index("support_left"), 1]),
-                "support_right_N": float(-f[n + sim.boundary_index("support_right"), 1]),
+        return {"disp_m": float(d), "load_N": float(sol.load(d)) * scale,
+                "support_left_N": float(-f[n + sim.boundary_index("support_left"), 1]) * scale,
+                "support_right_N": float(-f[n + sim.boundary_index("support_right"), 1])
+                * scale,
                 "velocity_m_s": self.static_rate()}
 
     # ------------------------------------------------------------------ records

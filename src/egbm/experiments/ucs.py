@@ -176,15 +176,16 @@ class UCSExperiment(LoadingProtocol):
         bu[sim.boundary_index("bottom"), 1] = 0.5
         return np.zeros((sim.n, 3)), bu
 
-    def static_rows(self, sol, d: float) -> dict:
+    def static_rows(self, sol, d: float, scale: float = 1.0) -> dict:
         """History columns of the static state at platen closure ``d`` [m] (those of
-        :meth:`measure`): each platen's compressive reaction, their mean, stress and strain."""
+        :meth:`measure`): each platen's compressive reaction, their mean, stress and strain;
+        the forces (and so the stress) times ``scale``."""
         sim = sol.sim
         f = sol.reactions(d)  # the force on each boundary node, after the particles
         n = sim.n
-        top = float(f[n + sim.boundary_index("top"), 1])
-        bottom = float(-f[n + sim.boundary_index("bottom"), 1])
-        load = float(sol.load(d))
+        top = float(f[n + sim.boundary_index("top"), 1]) * scale
+        bottom = float(-f[n + sim.boundary_index("bottom"), 1]) * scale
+        load = float(sol.load(d)) * scale
         width, height, thick = self.geometry(sim.model)
         return {"disp_m": float(d), "load_N": load, "platen_top_N": top,
                 "platen_bottom_N": bottom, "stress_Pa": load / (width * thick),
