@@ -205,3 +205,69 @@ def test_a_run_with_a_later_stop_is_a_prefix_and_the_replay_finds_its_end(models
     assert cut["explicit_steps"] == short_summary["steps"]
     for name in ("history.csv", "cracks.csv", "circles.csv"):
         assert (tmp_path / "cut" / name).read_text() == (short_run / name).read_text(), name
+
+
+@pytest.mark.parametrize("variant, pause", [("dfn-on", "0.95"), ("dfn-on", "0.7"),
+                                            ("dfn-off", "0.95")])
+def test_a_run_continued_from_a_paused_run_ends_identical_to_one_from_the_start(
+        models, parent_run, reference_dfn_off, tmp_path, variant, pause):
+    # a calibration trial pauses once P_max is known; the study run of the same model goes on
+    # from its end state, and takes the trial's branch point where the trial had passed it
+    full_out, full_summary = parent_run if variant == "dfn-on" else reference_dfn_off
+    paused = tmp_path / "paused"
+    paused_summary, _ = _simulate(models[variant], paused, "--pause-fraction", pause,
+                                  "--continuation-out", str(paused / "continuation.npz"),
+                                  "--branch-state-out", str(paused / BRANCH_FILE))
+    assert paused_summary["stop_reason"] == "paused"
+    assert paused_summary["steps"] < full_summary["steps"]
+    assert paused_summary["peak_load_N"] == full_summary["peak_load_N"]
+    paused_h = pd.read_csv(paused / "history.csv")
+    pd.testing.assert_frame_equal(paused_h, pd.read_csv(full_out / "history.csv")
+                                  .iloc[: len(paused_h)])
+    out = tmp_path / "continued"
+    summary, _ = _simulate(models[variant], out, "--branch-from",
+                           str(paused / "continuation.npz"),
+                           "--branch-state-out", str(out / BRANCH_FILE))
+    assert summary["branch"]["taken"], summary["branch"]
+    assert summary["branch"]["step"] == int(paused_h["step"].iloc[-1])
+    _assert_same_run(out, full_out)
+    assert _summary(summary) == _summary(full_summary)
+    # its branch point is the full run's: the trial's where the trial passed it (a weakened
+    # bond broke before the pause), else its own
+    ours, _, ours_info = read_branch_state(out / BRANCH_FILE)
+    theirs, _, theirs_info = read_branch_state(full_out / BRANCH_FILE)
+    assert int(ours["step_int"]) == int(theirs["step_int"]) == summary["branch_point"]["step"]
+    assert ours_info["reason"] == theirs_info["reason"]
+    weak_broke = bool(pd.read_csv(paused / "cracks.csv")["dfn_weakened"].any())
+    assert ("from" in summary["branch_point"]) == weak_broke == (variant == "dfn-on")
+    if variant == "dfn-on":  # and the DFN-off run branches from it as from the full run's
+        child = tmp_path / "dfn-off"
+        child_summary, _ = _simulate(models["dfn-off"], child, "--branch-from",
+                                     str(out / BRANCH_FILE))
+        assert child_summary["branch"]["taken"]
+        _assert_same_run(child, reference_dfn_off[0])
+
+
+def test_a_resumed_run_past_its_branch_point_keeps_the_one_it_wrote(models, parent_run,
+                                                                   tmp_path, caplog):
+    # killed after a weakened bond broke: the resumed run can not hold its branch point again,
+    # and must not write a later one (a DFN-off run would decline it)
+    import shutil
+    from pathlib import Path
+
+    parent_out, parent_summary = parent_run
+    out = tmp_path / "run"
+    ck = str(out) + ".ck"
+    paused_summary, _ = _simulate(models["dfn-on"], out, "--pause-fraction", "0.95",
+                                  "--branch-state-out", str(out / BRANCH_FILE),
+                                  "--continuation-out", str(tmp_path / "end.npz"))
+    assert paused_summary["stop_reason"] == "paused"
+    # the end state as the run's own checkpoint (the same format): the run resumes from it
+    Path(ck).mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(tmp_path / "end.npz", Path(ck) / "checkpoint.npz")
+    before = (out / BRANCH_FILE).read_bytes()
+    caplog.set_level("INFO", logger="egbm.dem.driver")
+    summary, err = _simulate(models["dfn-on"], out, "--branch-state-out", str(out / BRANCH_FILE))
+    assert any("resumed from" in r.getMessage() for r in caplog.records)
+    assert (out / BRANCH_FILE).read_bytes() == before
+    _assert_same_run(out, parent_out)

@@ -7,6 +7,7 @@ its boundaries, its measurements, its stop rule and its loading protocol.
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import time
@@ -140,7 +141,7 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
                    quasi_static_tolerance=_DEFAULT.quasi_static_tolerance, observers=(),
                    static_start_fraction=_DEFAULT.static_start_fraction,
                    static_jump_fraction=_DEFAULT.static_jump_fraction, branch_state_out=None,
-                   branch_from=None) -> RunResult:
+                   branch_from=None, pause_fraction=None, continuation_out=None) -> RunResult:
     """Run ``experiment`` on ``model`` until its stop rule fires or ``max_steps``.
 
     Parameters
@@ -191,7 +192,20 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
         A parent run's branch file: where :func:`egbm.dem.branch.branch_check` allows it, the
         run continues from the parent's state instead of computing the same steps again (the
         run files are the same either way); otherwise it runs from the start and logs why.
-        The summary's ``branch`` says which. An own checkpoint is resumed from first.
+        The summary's ``branch`` says which. An own checkpoint is resumed from first. A
+        parent's continuation file (``continuation_out``) can be branched from the same way;
+        when the parent had passed its branch point, this run's branch point is the parent's
+        (the ``branch_state.npz`` beside the file), since its own would come after a
+        DFN-weakened break.
+    pause_fraction : float, optional
+        Stop computing once the load has fallen below this fraction of the peak after it (the
+        stop rule with this fraction; ``stop_reason`` "paused"), without changing the run's
+        settings: a paused run is the prefix of the run to its own stop rule, which may go on
+        from ``continuation_out`` (a calibration trial needs only P_max; the study run of the
+        same model continues where the trial paused).
+    continuation_out : path, optional
+        Write the run's end state there (paused or stopped), in the branch-file format with
+        the run's settings (:func:`egbm.dem.branch.write_branch_state`).
 
     Returns
     -------
@@ -210,6 +224,14 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
                              f"explicit start), got {static_start_fraction}")
         if not experiment.supports_static_start:
             experiment.static_loading(None)  # raises: names the experiment
+    pause_rule = None
+    if pause_fraction is not None:
+        if not 0.0 < pause_fraction < 1.0:
+            raise ValueError(f"pause_fraction must lie in (0, 1) (or be None), got "
+                             f"{pause_fraction}")
+        import dataclasses
+
+        pause_rule = dataclasses.replace(experiment, stop_fraction=float(pause_fraction))
     t_start = time.perf_counter()
     boundaries = experiment.boundaries(model)
     fixed = experiment.fixed_particles(model)
@@ -287,7 +309,13 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
     branch_point = None
     if branch_state_out is not None:
         branch_point = _BranchPoint(Path(branch_state_out), model, branch_settings)
-        branch_point.hold(sim, history, cracks, circle_rows, static_info, jumps)
+        inherited = None
+        if branch_info and branch_info.get("taken"):
+            from egbm.dem.branch import BRANCH_FILE
+
+            inherited = Path(branch_from).with_name(BRANCH_FILE)
+        branch_point.start(sim, history, cracks, circle_rows, static_info, jumps,
+                           inherited=inherited, resumed=resumed)
     while stop_reason is None and sim.step < step_limit:
         n = min(record_every, step_limit - sim.step)
         experiment.control(sim, history, n)
@@ -315,6 +343,9 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
             circle_rows.append({"step": sim.step, "time_s": sim.time, "circle": k,
                                 "sxx_Pa": s[0], "syy_Pa": s[1], "sxy_Pa": s[2]})
         stop_reason = experiment.stop(history)
+        if pause_rule is not None and stop_reason is None \
+                and pause_rule.stop(history) == "post_peak":
+            stop_reason = "paused"
         if static_jump_fraction and stop_reason is None:
             t_jump = time.perf_counter()
             started = bool(static_info and "error" not in static_info)
@@ -341,10 +372,17 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
             _write_checkpoint(ck_path, sim, history, cracks, circle_rows, static_info, jumps)
     if stop_reason is None:
         stop_reason = "max_steps"
-    if branch_point is not None and not branch_point.written:
-        if not branch_point.weak_pairs:  # nothing held per record: the end is the branch point
-            branch_point.hold(sim, history, cracks, circle_rows, static_info, jumps)
-        branch_point.write("no DFN-weakened contact broke: the run's last record")
+    if branch_point is not None:
+        branch_point.finish(sim, history, cracks, circle_rows, static_info, jumps)
+    if continuation_out is not None:
+        from egbm.dem.branch import write_branch_state
+
+        end = sim.get_state()
+        end["bdisp_total"] = np.array(sim.bdisp_total, copy=True)
+        write_branch_state(continuation_out, end,
+                           _tables(history, cracks, circle_rows, static_info, jumps),
+                           model=model, settings=branch_settings,
+                           reason=f"the run's end at step {sim.step} ({stop_reason})")
     wall = time.perf_counter() - t_start
     extra_columns = [k for k in (history[0] if history else {}) if k not in HISTORY_COLUMNS]
     hist = pd.DataFrame(history, columns=HISTORY_COLUMNS + extra_columns)
@@ -389,6 +427,8 @@ def run_simulation(model: Model, experiment, *, dt_safety=_DEFAULT.dt_safety,
         summary["branch"] = branch_info
     if branch_point is not None:
         summary["branch_point"] = branch_point.summary()
+    if pause_fraction is not None:
+        summary["pause_fraction"] = float(pause_fraction)
     if static_jump_fraction:
         summary["static_jumps"] = {
             "fraction": float(static_jump_fraction),
@@ -549,7 +589,12 @@ class _BranchPoint:
     the state of the record before (:mod:`egbm.dem.branch`); a model without weakened contacts
     holds nothing and writes its last record. Holding costs a state copy per record: the 19
     paper-resolution DFN-on runs took +1.9 % and -1.6 % of job time in two studies against runs
-    without it (2026-12-19), within the machine's scatter."""
+    without it (2026-12-19), within the machine's scatter.
+
+    A run that starts past a weakened break (resumed from its own checkpoint, or continued
+    from a parent's end state) can not hold its branch point any more: it keeps the file it
+    wrote before the interruption, or takes the parent's (``inherited``), which lies on the
+    same trajectory; with neither it writes its end and says so (a child then declines it)."""
 
     def __init__(self, path: Path, model: Model, settings: dict):
         from egbm.dem.branch import weakened_contacts
@@ -562,6 +607,42 @@ class _BranchPoint:
         self.written = False
         self.step = None
         self.reason = None
+        self.source = None
+
+    def _weak(self, cracks) -> list[int]:
+        return [int(c["step"]) for c in cracks
+                if (int(c["particle_i"]), int(c["particle_j"])) in self.weak_pairs]
+
+    def start(self, sim, history, cracks, circle_rows, static_info, jumps, *, inherited=None,
+              resumed=False):
+        """Hold the start state, or, where the run starts past a weakened break, adopt the
+        branch point written before (own, on a resume) or the parent's (``inherited``)."""
+        if not self._weak(cracks):
+            self.hold(sim, history, cracks, circle_rows, static_info, jumps)
+            return
+        from egbm.dem.branch import read_branch_state
+
+        candidates = ([self.path] if resumed else []) + ([Path(inherited)] if inherited else [])
+        for candidate in candidates:
+            try:
+                state, tables, info = read_branch_state(candidate)
+            except (CheckpointError, FileNotFoundError, ValueError, KeyError):
+                continue
+            if info.get("settings") != json.loads(json.dumps(self.settings, default=str)):
+                continue
+            if candidate != self.path:
+                from egbm.dem.branch import write_branch_state
+
+                write_branch_state(self.path, {k: v for k, v in state.items()
+                                               if k != "tables_json"}, tables,
+                                   model=self.model, settings=self.settings,
+                                   reason=info.get("reason", ""))
+                self.source = str(candidate)
+            self.step, self.reason, self.written = int(state["step_int"]), info.get("reason"), True
+            return
+        self.hold(sim, history, cracks, circle_rows, static_info, jumps)
+        self.write(f"the run started past a DFN-weakened break (step {min(self._weak(cracks))}) "
+                   "and found no branch point from before it: its start state")
 
     def hold(self, sim, history, cracks, circle_rows, static_info, jumps):
         state = sim.get_state()
@@ -572,13 +653,20 @@ class _BranchPoint:
     def record(self, sim, history, cracks, circle_rows, static_info, jumps):
         """After a record: write the held state if this record broke a weakened contact,
         else hold this record's state."""
-        weak = [int(c["step"]) for c in cracks[self.held[2]:]
-                if (int(c["particle_i"]), int(c["particle_j"])) in self.weak_pairs]
-        if weak:
+        if self._weak(cracks[self.held[2]:]):
+            weak = self._weak(cracks[self.held[2]:])
             self.write(f"the record before the first break of a DFN-weakened contact (step "
                        f"{min(weak)})")
         else:
             self.hold(sim, history, cracks, circle_rows, static_info, jumps)
+
+    def finish(self, sim, history, cracks, circle_rows, static_info, jumps):
+        """At the run's end: write the held state if nothing was written yet."""
+        if self.written:
+            return
+        if not self.weak_pairs:  # nothing held per record: the end is the branch point
+            self.hold(sim, history, cracks, circle_rows, static_info, jumps)
+        self.write("no DFN-weakened contact broke: the run's last record")
 
     def write(self, reason: str) -> None:
         from egbm.dem.branch import write_branch_state
@@ -590,7 +678,10 @@ class _BranchPoint:
         self.step, self.reason, self.written, self.held = int(state["step_int"]), reason, True, None
 
     def summary(self) -> dict:
-        return {"file": self.path.name, "step": self.step, "reason": self.reason}
+        out = {"file": self.path.name, "step": self.step, "reason": self.reason}
+        if self.source:
+            out["from"] = self.source
+        return out
 
 
 def _write_checkpoint(path: Path, sim: Simulation, history, cracks, circle_rows,

@@ -44,7 +44,17 @@ def _register_simulate(subparsers) -> None:
     p.add_argument("--branch-from", default=None, metavar="NPZ",
                    help="a parent run's branch point (--branch-state-out): continue from it "
                         "where the model differs only by larger strengths (a DFN-off variant), "
-                        "with the same files as a run from the start; else run from the start")
+                        "with the same files as a run from the start; else run from the start. "
+                        "A --continuation-out file of a paused run of the same model works "
+                        "the same way")
+    p.add_argument("--pause-fraction", type=float, default=None, metavar="F",
+                   help="stop computing once the load has fallen below F x P_max after the "
+                        "peak (stop reason 'paused'), the run's settings unchanged: the run "
+                        "is the prefix of the full run, which may continue from "
+                        "--continuation-out")
+    p.add_argument("--continuation-out", default=None, metavar="NPZ",
+                   help="write the run's end state there (branch-file format), for a run of "
+                        "the same model and settings to continue from with --branch-from")
     p.set_defaults(func=simulate_main)
 
 
@@ -205,7 +215,9 @@ def simulate_main(args: argparse.Namespace) -> int:
                                 observers=observers,
                                 progress_every_s=math.inf if bar else 10.0,
                                 branch_state_out=getattr(args, "branch_state_out", None),
-                                branch_from=branch_from)
+                                branch_from=branch_from,
+                                pause_fraction=getattr(args, "pause_fraction", None),
+                                continuation_out=getattr(args, "continuation_out", None))
     except SimulationError as exc:
         # a blow-up mid-run: one line naming the model, the step and the particles (the
         # traceback only with --debug); no run files are written, a checkpoint stays
