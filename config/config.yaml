@@ -195,8 +195,9 @@ calibration:
                                  # +-1.5 % under 1 % changes of the factor (2026-12-18: f 1.8841, 1.8917, 1.9035 gave
                                  # -1.0, -0.6, +1.6 %), so a 1 % tolerance chases that scatter for two more trials
   max_runs: 6                    # SCB trials at most before the search gives up
-  trial_stop_fraction: 0.7       # trials stop at 0.7 P_max after the peak: K_IC needs only P_max, and P_max does not
+  trial_stop_fraction: 0.7       # trials pause at 0.7 P_max after the peak: K_IC needs only P_max, and P_max does not
                                  # depend on the stop rule (docs/fidelity.md); the study's runs go on to 0.2
+  continue_trial: true           # the calibration specimen's study run goes on from the chosen trial's pause
 
 # Fidelity study (a separate target: snakemake -c2 fidelity; docs/fidelity.md).
 fidelity:

@@ -342,7 +342,8 @@ class CalibrationSettings(_ConfigSlice):
     ucs_target: float | None = None           # [ucs_target_mpa] Pa
     tolerance: float = 0.02                   # |K_IC - target| / target that ends the search
     max_runs: int = 6                         # SCB trials at most
-    trial_stop_fraction: float | None = None  # trials stop at this P_max fraction after the peak
+    trial_stop_fraction: float | None = None  # trials pause at this P_max fraction after the peak
+    continue_trial: bool = True               # the study run continues from the chosen trial
 
     SECTION = "calibration"
     KEYS = {"k_ic_target": ("k_ic_target_mpa_sqrt_m", 1e6),

@@ -154,9 +154,10 @@ def test_calibrate_from_config_writes_a_usable_parameter_set(small_model_path, t
 
     micro = params_to_config(table_a1())
     cfg = {"microparameters": dict(micro, parameter_set="table_a1"),
-           "calibration": {"k_ic_target_mpa_sqrt_m": 1.2, "tolerance": 0.01, "max_runs": 3}}
+           "calibration": {"k_ic_target_mpa_sqrt_m": 1.2, "tolerance": 0.01, "max_runs": 3,
+                           "trial_stop_fraction": 0.7}}
     experiment = get_experiment("scb", rate=0.1, ramp_transits=1.0, max_disp=0.05e-3,
-                                roller_radius=2e-3)
+                                roller_radius=2e-3, stop_fraction=0.2)
     try:
         res = calibrate_from_config(cfg, model=small_model_path, out=tmp_path / "cal",
                                     experiment=experiment, run_kwargs={"record_every": 25},
@@ -185,6 +186,23 @@ def test_calibrate_from_config_writes_a_usable_parameter_set(small_model_path, t
     base, study = load_model(small_model_path), load_model(tmp_path / "study.npz")
     assert np.allclose(study.pb_ten, base.pb_ten * res["strength_factor"])
     assert np.array_equal(study.contact_kn, base.contact_kn)
+    # the study run of that model continues from the chosen trial's pause and ends with the
+    # files of a run from the start
+    from egbm.dem.driver import run_simulation
+
+    chosen = record["study_continuation"]["run"]
+    assert next(t for t in record["trials"] if t["run"] == chosen)["stop_reason"] == "paused"
+    runs = {}
+    for name, branch in (("start", None), ("continued", tmp_path / "cal" / "continuation.npz")):
+        out = tmp_path / name
+        runs[name] = run_simulation(study, experiment, record_every=25, out_dir=out,
+                                    branch_from=branch, branch_state_out=out / "branch.npz")
+    continued = runs["continued"].summary
+    assert continued["branch"]["taken"], continued["branch"]
+    assert 0 < continued["branch"]["step"] < continued["steps"] == runs["start"].summary["steps"]
+    for name in ("history.csv", "cracks.csv", "circles.csv"):
+        assert (tmp_path / "continued" / name).read_bytes() == (
+            tmp_path / "start" / name).read_bytes(), name
 
 
 def test_apply_calibration_rejects_a_bad_record(small_model_path, tmp_path):

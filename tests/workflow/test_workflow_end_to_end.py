@@ -28,7 +28,8 @@ def finished_study(tmp_path_factory):
                        "alpha_sweep": {"values": [0.0, 0.8], "specimens": ["EGBM-2"], "in_study": True}}
     cfg["calibration"]["specimen"] = "EGBM-1"
     # the trials run to the study's stop rule here, so that the chosen trial and the study's
-    # EGBM-1 run are the same run bit for bit (test_calibration_runs_first_...)
+    # EGBM-1 run are the same run bit for bit (test_calibration_runs_first_...); the study run
+    # continues from the trial's end state (calibration.continue_trial)
     cfg["calibration"]["trial_stop_fraction"] = None
     (work / "config" / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     (work / "config" / "specimens.tsv").write_text(
@@ -138,6 +139,11 @@ def test_calibration_runs_first_and_sets_every_study_model(finished_study):
         study = load_model(finished_study / "results" / "models" / specimen / "dfn-on.npz")
         assert np.allclose(study.pb_ten, built.pb_ten * record["strength_factor"])
         assert np.allclose(study.sj_coh, built.sj_coh * record["strength_factor"])
+    # the study's EGBM-1 run continues from the chosen trial's end state (the same run)
+    summary = json.loads((finished_study / "results" / "runs" / "EGBM-1" / "dfn-on"
+                          / "summary.json").read_text())
+    assert summary["branch"]["from"] == "results/calibration/continuation.npz"
+    assert summary["branch"]["taken"], summary["branch"]
     # the calibrated EGBM-1 study run measures the K_IC the search found (same model, same flags)
     runs = pd.read_csv(finished_study / "results" / "tables" / "scb_runs.csv").set_index("specimen")
     assert runs.loc["EGBM-1", "k_ic_Pa_sqrt_m"] / 1e6 == pytest.approx(record["k_ic_mpa_sqrt_m"],

@@ -8,12 +8,14 @@
 
 # The calibration depends on its Table A1 model (a file input: particles, seeds, ... reach it
 # through that file), on the run settings of the SCB trials and on its own block; `enabled` is
-# left out so that switching it does not redo the search.
+# left out so that switching it does not redo the search, and so is `continue_trial` (whether the
+# study run continues from the chosen trial: the same files either way).
 CALIBRATION_KEYS = ("microparameters", *SIMULATE_KEYS)
 
 
 def calibration_trigger():
-    cal = {k: v for k, v in config.get("calibration", {}).items() if k != "enabled"}
+    cal = {k: v for k, v in config.get("calibration", {}).items()
+           if k not in ("enabled", "continue_trial")}
     keys = CALIBRATION_KEYS + (("ucs",) if _needs_ucs() else ())
     return json.dumps({"calibration": cal, "slices": config_slice(*keys)}, sort_keys=True)
 
@@ -95,6 +97,8 @@ rule calibrate:
         table="results/calibration/calibration.csv",
         markdown="results/calibration/calibration.md",
         record="results/calibration/calibration.json",
+        continuation="results/calibration/continuation.npz",
+        branch_point="results/calibration/branch_state.npz",
     log:
         "logs/calibration/calibrate.log",
     benchmark:

@@ -8,10 +8,16 @@ def scb_threads(w):
 
 
 def branch_parent(w):
-    """The DFN-on run's branch point that a DFN-off run continues from (egbm.dem.branch:
-    the same files as a run from the start, without computing the steps both share)."""
+    """What a run continues from (egbm.dem.branch: the same files as a run from the start,
+    without computing the steps both share): a DFN-off run from its DFN-on run's branch point;
+    the calibration specimen's DFN-on run from the chosen calibration trial's end state, with
+    the trial's branch point beside it (calibration.continue_trial)."""
     if w.variant == "dfn-off" and config["ablation"]["dfn_off_branch"]:
         return [f"results/runs/{w.specimen}/dfn-on/branch_state.npz"]
+    cal = CalibrationSettings.from_config(config)
+    if w.variant == "dfn-on" and cal.enabled and cal.continue_trial \
+            and w.specimen == cal.specimen:
+        return ["results/calibration/continuation.npz", "results/calibration/branch_state.npz"]
     return []
 
 
@@ -37,7 +43,7 @@ rule simulate_scb:
         checkpoints="results/checkpoints/{specimen}-{variant}",
         trigger=lambda w: config_slice(*SIMULATE_KEYS),
         cfg=RESOLVED_CONFIG,
-        branch=lambda w, input: f"--branch-from {input.parent}" if input.parent else "",
+        branch=lambda w, input: f"--branch-from {input.parent[0]}" if input.parent else "",
     threads: scb_threads
     priority: run_priority
     resources:

@@ -294,7 +294,8 @@ properties:
       ucs_target_mpa: {description: "UCS target (MPa), reported before and after", $ref: "#/$defs/positive"}
       tolerance: {description: "relative K_IC tolerance", $ref: "#/$defs/positive"}
       max_runs: {description: "SCB runs at most", type: integer, minimum: 1}
-      trial_stop_fraction: {description: "a calibration trial stops once the load has fallen below this fraction of P_max after the peak (only P_max enters K_IC); null or below the study's loading.stop_post_peak_fraction: the study's stop rule", type: ["number", "null"], exclusiveMinimum: 0, exclusiveMaximum: 1}
+      trial_stop_fraction: {description: "a calibration trial pauses once the load has fallen below this fraction of P_max after the peak (only P_max enters K_IC); null or below the study's loading.stop_post_peak_fraction: the study's stop rule", type: ["number", "null"], exclusiveMinimum: 0, exclusiveMaximum: 1}
+      continue_trial: {description: "the study run of the calibration specimen continues from the chosen trial's end state instead of computing the same steps again (the same run files; false: from the start)", type: boolean}
   ucs:
     description: the UCS test of Figure 11 (a separate target; docs/calibration.md)
     type: object

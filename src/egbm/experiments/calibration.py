@@ -29,6 +29,8 @@ from __future__ import annotations
 import copy
 import logging
 import math
+import shutil
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -36,8 +38,9 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from egbm.dem.branch import BRANCH_FILE
 from egbm.dem.model_file import Model
-from egbm.io import write_csv, write_json, write_text
+from egbm.io import atomic_path, write_csv, write_json, write_text
 from egbm.settings import MAX_STEPS, CalibrationSettings
 from egbm.specimen.calibrated import (  # noqa: F401 - the calibration record's readers
     MODULUS_ARRAYS,
@@ -47,6 +50,10 @@ from egbm.specimen.calibrated import (  # noqa: F401 - the calibration record's 
 )
 
 logger = logging.getLogger(__name__)
+
+#: the chosen trial's end state in the calibration folder (the study run of the calibration
+#: specimen continues from it; its branch point lies beside it as branch_state.npz)
+CONTINUATION_FILE = "continuation.npz"
 
 
 
@@ -307,14 +314,17 @@ def calibrate_from_config(cfg: dict, *, model, out, experiment, run_kwargs: dict
       steps, quasi-static difference), the final factors, whether the tolerance was met, and
       the provenance (model, base parameter set, run settings, time),
     - ``calibration.csv`` and ``calibration.md``: the before/after table,
-    - ``runs/scb-<k>/`` and ``runs/ucs-<k>/``: the run folders (docs/run-format.md).
+    - ``runs/scb-<k>/`` and ``runs/ucs-<k>/``: the run folders (docs/run-format.md),
+    - ``continuation.npz`` and ``branch_state.npz``: the chosen trial's end state and its
+      branch point (:mod:`egbm.dem.branch`), from which the study run of the calibrated model
+      continues (``egbm simulate --branch-from``: its files are those of a run from the
+      start). A trial pauses at ``calibration.trial_stop_fraction`` x P_max after the peak.
 
     ``experiment`` and ``run_kwargs`` are the SCB experiment and ``run_simulation`` settings
     of a study run (``egbm calibrate`` builds them from the same flags as ``egbm simulate``),
     so the calibrated K_IC is the K_IC the study measures. Everything is computed before
     anything is written.
     """
-    import dataclasses
     import datetime
 
     from egbm.analysis.toughness import scb_fracture_toughness
@@ -329,10 +339,12 @@ def calibrate_from_config(cfg: dict, *, model, out, experiment, run_kwargs: dict
     tolerance = cal.tolerance
     max_runs = int(max_runs if max_runs is not None else cal.max_runs)
     trial_stop = cal.trial_stop_fraction
-    if trial_stop is not None and trial_stop > experiment.stop_fraction:
-        # a trial needs only P_max: it may stop once the load has fallen past the peak, before
-        # the main crack crosses the ligament (the study's runs go on to the study's fraction)
-        experiment = dataclasses.replace(experiment, stop_fraction=float(trial_stop))
+    # a trial needs only P_max: it pauses once the load has fallen past the peak, before the
+    # main crack crosses the ligament; it runs with the study's settings otherwise (its
+    # circles too), so that the study run of the same model continues from the chosen
+    # trial's end state (egbm.dem.driver, pause_fraction) instead of computing it again
+    pause = float(trial_stop) if trial_stop is not None and trial_stop > experiment.stop_fraction \
+        else None
     if (e_target is not None or u_target is not None) and ucs_model is None:
         raise ValueError(f"{where}: calibration has E/UCS targets; pass --ucs-model")
     base = load_model(model)
@@ -346,18 +358,27 @@ def calibrate_from_config(cfg: dict, *, model, out, experiment, run_kwargs: dict
     thickness = float(base.thickness)
     runs: list[tuple[str, object]] = []
     trials: list[dict] = []
+    staging = tempfile.TemporaryDirectory(prefix="egbm-calibration-")
+    ends: dict[str, dict] = {}  # trial run -> its end state and branch point (staging files)
 
     def k_ic_of(s, m):
+        name = f"scb-{len(runs)}"
+        files = {"continuation": Path(staging.name) / name / CONTINUATION_FILE,
+                 "branch_point": Path(staging.name) / name / BRANCH_FILE}
         res = run_simulation(scale_model(base, strength_factor=s, modulus_factor=m), experiment,
-                             circles=False, **run_kwargs)
-        runs.append((f"scb-{len(runs)}", res))
+                             circles=True, pause_fraction=pause,
+                             continuation_out=files["continuation"],
+                             branch_state_out=files["branch_point"], **run_kwargs)
+        runs.append((name, res))
+        ends[name] = files
         k = scb_fracture_toughness(res.summary["peak_load_N"] or 0.0, radius=radius,
                                    thickness=thickness, notch=notch, span=span)
         qs = res.summary.get("quasi_static") or {}
-        trials.append({"run": runs[-1][0], "strength_factor": s, "modulus_factor": m,
+        trials.append({"run": name, "strength_factor": s, "modulus_factor": m,
                        "k_ic_Pa_sqrt_m": float(k),
                        "peak_load_N": float(res.summary["peak_load_N"] or 0.0),
                        "steps": int(res.summary["steps"]),
+                       "stop_reason": res.summary["stop_reason"],
                        "quasi_static_rel_diff": qs.get("rel_diff"),
                        "wall_s": float(res.summary.get("wall_s", math.nan))})
         return k
@@ -375,17 +396,24 @@ def calibrate_from_config(cfg: dict, *, model, out, experiment, run_kwargs: dict
         u = res.summary["ucs"]
         return {"youngs_modulus_Pa": u["youngs_modulus_Pa"], "ucs_Pa": u["ucs_Pa"]}
 
-    result = calibrate(k_ic_of=k_ic_of, k_ic_target=k_target,
-                       modulus_of=modulus_of if ucs_base is not None else None,
-                       youngs_modulus_target=e_target, ucs_target=u_target,
-                       tolerance=tolerance, max_runs=max_runs)
+    with staging:
+        result = calibrate(k_ic_of=k_ic_of, k_ic_target=k_target,
+                           modulus_of=modulus_of if ucs_base is not None else None,
+                           youngs_modulus_target=e_target, ucs_target=u_target,
+                           tolerance=tolerance, max_runs=max_runs)
+        best = next(t for t in trials if t["strength_factor"] == result["strength_factor"]
+                    and t["modulus_factor"] == result["modulus_factor"])
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        # the chosen trial's end state and branch point, for the study run of its model
+        for key, name in (("continuation", CONTINUATION_FILE), ("branch_point", BRANCH_FILE)):
+            with atomic_path(out / name) as tmp:
+                shutil.copyfile(ends[best["run"]][key], tmp)
     base_params = params_for_config(cfg, where=where)
     calibrated = scale_params(base_params, strength_factor=result["strength_factor"],
                               modulus_factor=result["modulus_factor"])
     table = before_after_table(result)
     chosen = cfg["microparameters"].get("parameter_set", "table_a1")
-    best = next(t for t in trials if t["strength_factor"] == result["strength_factor"]
-                and t["modulus_factor"] == result["modulus_factor"])
     record = {
         "specimen": specimen or base.meta.get("specimen"),
         "target": {"k_ic_mpa_sqrt_m": k_target / 1e6,
@@ -402,6 +430,8 @@ def calibrate_from_config(cfg: dict, *, model, out, experiment, run_kwargs: dict
         "tolerance_met": result["converged"],
         "bracketed": result["k_ic_search"]["bracketed"],
         "targets_met": _targets_met(result, tolerance),
+        "study_continuation": {"run": best["run"], "file": CONTINUATION_FILE,
+                               "branch_point": BRANCH_FILE, "pause_fraction": pause},
         "before": result["before"], "after": result["after"], "ucs_runs": result["ucs_runs"],
         "provenance": {"model": str(model), "base_parameter_set": chosen,
                        "ucs_model": None if ucs_model is None else str(ucs_model),
@@ -410,8 +440,6 @@ def calibrate_from_config(cfg: dict, *, model, out, experiment, run_kwargs: dict
                        "written_utc": datetime.datetime.now(datetime.UTC)
                        .strftime("%Y-%m-%dT%H:%M:%SZ")},
     }
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     for name, res in runs:
         write_run(out / "runs" / name, res, [])
     write_parameter_set(out / "parameters.yaml", calibrated,
