@@ -244,13 +244,19 @@ def _stiffness(rows: _Rows, coef: np.ndarray, partner: np.ndarray, ndof: int) ->
     """K = sum over rows of coef b b_partner^T on the contact's two nodes' 6 dofs (symmetric
     unless a contact slides)."""
     sel = np.flatnonzero(coef != 0)
-    dofs = np.column_stack([3 * rows.node_i[sel] + d for d in range(3)]
-                           + [3 * rows.node_j[sel] + d for d in range(3)])
+    m = sel.size
+    # 32-bit indices where they fit (as scipy stores them): the conversion to CSC moves half
+    # the bytes; the matrix is the same
+    dofs = np.empty((m, 6), np.int32 if 3 * ndof < np.iinfo(np.int32).max else np.int64)
+    node_i, node_j = rows.node_i[sel], rows.node_j[sel]
+    for d in range(3):
+        dofs[:, d] = 3 * node_i + d
+        dofs[:, 3 + d] = 3 * node_j + d
     b = rows.b[sel]
     bp = rows.b[partner[sel]]
     vals = coef[sel, None, None] * b[:, :, None] * bp[:, None, :]
-    r = np.repeat(dofs, 6, axis=1).ravel()
-    c = np.tile(dofs, (1, 6)).ravel()
+    r = np.broadcast_to(dofs[:, :, None], (m, 6, 6)).ravel()
+    c = np.broadcast_to(dofs[:, None, :], (m, 6, 6)).ravel()
     return sp.csc_matrix((vals.ravel(), (r, c)), shape=(ndof, ndof))
 
 
@@ -765,11 +771,11 @@ def _solve_active_once(sim, rows, geo, active, slip, pu, prescribed, n, nnodes, 
         # its only contact): a stiffness of REGULARISATION x its diagonal on every dof; the
         # residual is still checked against the unregularised matrix, and a mechanism the load
         # does excite shows as a displacement far beyond the prescribed one (an error below)
-        regular = (kff + sp.diags(REGULARISATION * kff.diagonal())).tocsc()
         order = [lu_option] + [k for k in range(len(_LU_OPTIONS)) if k != lu_option]
         for option in order:
             regularised, kw = _LU_OPTIONS[option]
-            mat = regular if regularised else kff
+            mat = (kff + sp.diags(REGULARISATION * kff.diagonal())).tocsc() if regularised \
+                else kff
             lu_option = option
             try:
                 lu = splu(mat, **kw)

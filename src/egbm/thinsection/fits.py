@@ -89,27 +89,36 @@ def _power_law_scan(sorted_x: np.ndarray, min_tail: int,
     with np.errstate(divide="ignore"):
         alphas = 1.0 + tail_n / denom
     best = (np.inf, -1, np.nan)
-    block = max(1, 4_000_000 // n)
-    cols = np.arange(n)
-    for start in range(0, candidates.size, block):
-        idx = candidates[start:start + block]
-        alpha = alphas[start:start + block]
-        tn = tail_n[start:start + block]
-        # rows: candidate cut-offs; columns: data points (masked below the cut-off)
-        rank = cols[None, :] - idx[:, None]
-        valid = rank >= 0
-        ratio = np.where(valid, sorted_x[None, :] / sorted_x[idx][:, None], 1.0)
-        model = 1.0 - ratio ** (1.0 - alpha[:, None])
-        lower = model - rank / tn[:, None]
+    # each candidate's row runs over the points at or above its cut-off only (the upper
+    # triangle of the candidates x points table), in blocks of about 4 M entries
+    block_entries = 4_000_000
+    start = 0
+    while start < candidates.size:
+        stop = start + 1
+        entries = n - candidates[start]
+        while stop < candidates.size and entries + n - candidates[stop] <= block_entries:
+            entries += n - candidates[stop]
+            stop += 1
+        idx = candidates[start:stop]
+        alpha = alphas[start:stop]
+        tn = tail_n[start:stop]
+        # flat entries: row k holds the points idx[k] .. n - 1
+        row = np.repeat(np.arange(idx.size), tn)
+        offsets = np.r_[0, np.cumsum(tn)[:-1]]
+        rank = np.arange(row.size) - offsets[row]
+        col = idx[row] + rank
+        model = 1.0 - (sorted_x[col] / sorted_x[idx][row]) ** (1.0 - alpha[row])
+        lower = model - rank / tn[row]
         if ks_convention == "two_sided":
-            gap = np.maximum((rank + 1) / tn[:, None] - model, lower)
+            gap = np.maximum((rank + 1) / tn[row] - model, lower)
         else:
             gap = np.abs(lower)
-        dist = np.where(valid, gap, -np.inf).max(axis=1)
+        dist = np.maximum.reduceat(gap, offsets)
         dist[~np.isfinite(alpha)] = np.inf
         j = int(np.argmin(dist))
         if dist[j] < best[0]:
             best = (float(dist[j]), int(idx[j]), float(alpha[j]))
+        start = stop
     ks, index, alpha = best
     return index, alpha, ks
 
@@ -144,6 +153,32 @@ BOOTSTRAP_PARAMS = {"lognormal": ("mu", "sigma"), "exponential": ("lambda_per_m"
 FULL_RANGE_MODELS = ("lognormal", "exponential", "weibull")
 
 
+def _lognormal_params(sample: np.ndarray) -> dict:
+    logs = np.log(sample)
+    return {"mu": float(np.mean(logs)), "sigma": float(np.std(logs))}
+
+
+def _exponential_params(sample: np.ndarray) -> dict:
+    return {"lambda_per_m": 1.0 / stats.expon.fit(sample, floc=0.0)[1]}
+
+
+def _weibull_params(sample: np.ndarray) -> dict:
+    shape, _, scale = stats.weibull_min.fit(sample, floc=0.0)
+    return {"shape": float(shape), "scale_m": float(scale)}
+
+
+def _power_law_params(sample: np.ndarray) -> dict:
+    x = np.sort(sample)
+    index, alpha, _ = _power_law_scan(x, MIN_POWER_LAW_TAIL)
+    return {"alpha": alpha, "xmin_m": float(x[index])}
+
+
+#: the bootstrapped parameters of each model, computed as its fitter computes them (the same
+#: numbers) without the likelihood, AIC and KS that a resample does not need
+_PARAMS_OF = {"lognormal": _lognormal_params, "exponential": _exponential_params,
+              "weibull": _weibull_params, "power_law": _power_law_params}
+
+
 def _bootstrap(lengths: np.ndarray, n_bootstrap: int, seed: int, confidence: float) -> dict:
     rng = np.random.default_rng(seed)
     n = lengths.size
@@ -152,7 +187,7 @@ def _bootstrap(lengths: np.ndarray, n_bootstrap: int, seed: int, confidence: flo
         sample = lengths[rng.integers(0, n, n)]
         for model, params in BOOTSTRAP_PARAMS.items():
             try:
-                fit = FITTERS[model](sample)
+                fit = _PARAMS_OF[model](sample)
             except ValueError:  # e.g. a resample with too few distinct values for a tail
                 continue
             for p in params:
