@@ -26,3 +26,19 @@ def test_help_lists_every_command_and_one_command_imports_one_stage():
             "print('egbm.plots.figures' in sys.modules, 'egbm.specimen.build' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]
+
+
+def test_a_command_runs_with_small_pages_unless_the_environment_says_otherwise():
+    # numpy's huge-page advice is off in an egbm process (the measured default), and the
+    # environment's NUMPY_MADVISE_HUGEPAGE wins over it
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "NUMPY_MADVISE_HUGEPAGE"}
+    fresh = ("import egbm.cli as c; c.small_pages_by_default(); import numpy as np;"
+             "f = np._core.multiarray._set_madvise_hugepage; print(f(False))")
+    out = subprocess.run([sys.executable, "-c", fresh], capture_output=True, text=True,
+                         check=True, env=env)
+    assert out.stdout.split() == ["False"]
+    out = subprocess.run([sys.executable, "-c", fresh], capture_output=True, text=True,
+                         check=True, env=dict(env, NUMPY_MADVISE_HUGEPAGE="1"))
+    assert out.stdout.split() == ["True"]

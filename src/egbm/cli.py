@@ -149,8 +149,23 @@ def set_threads(threads: int | None) -> None:
         pass
 
 
+def small_pages_by_default() -> None:
+    """Turn numpy's transparent-huge-page advice off for this process unless the environment
+    sets ``NUMPY_MADVISE_HUGEPAGE``; it takes effect only where numpy is not imported yet.
+
+    A workflow job allocates many short-lived arrays of several MB, and with the advice each
+    is faulted in as zeroed 2 MB pages. On the study's 2-core machine (2026-12-20, two runs
+    each) the kernel time of `egbm segment` fell from 4.9-5.6 s to 2.4-2.6 s without it (wall
+    17.0-18.1 to 13.8-14.7 s) and of `egbm build egbm` from 1.3-1.5 to 0.5-0.6 s; the DEM time
+    loop's arrays are below numpy's 4 MB threshold at paper resolution, and its throughput did
+    not move beyond the machine's scatter (four alternating benchmark runs each: 9.0-12.8 M
+    particle-steps/s either way)."""
+    os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
+    small_pages_by_default()
     parser = build_parser(argv)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,

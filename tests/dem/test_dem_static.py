@@ -108,3 +108,27 @@ def test_rattler_clusters_are_those_fewer_than_two_contacts_hold():
     active = np.ones(ni.size, bool)
     active[2] = False
     assert np.flatnonzero(_rattlers(rows, active, prescribed, 7)).tolist() == [2, 3, 4, 5, 6]
+
+
+def test_the_static_solve_runs_with_small_pages_and_restores_the_setting():
+    import numpy as np
+
+    from egbm.dem.static import _small_pages
+
+    flag = np._core.multiarray._set_madvise_hugepage
+    seen = []
+
+    @_small_pages
+    def probe():
+        previous = flag(False)
+        seen.append(previous)
+        raise RuntimeError("inside")
+
+    before = flag(True)
+    try:
+        with pytest.raises(RuntimeError, match="inside"):
+            probe()
+        assert seen == [False]
+        assert flag(True) is True  # restored after an exception too
+    finally:
+        flag(before)

@@ -32,6 +32,7 @@ fs = -k_s ds, M = -k_r dth. Walls and rollers are extra nodes whose motion is pr
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import time
@@ -489,6 +490,32 @@ def _pin_local_modes(kmat, fixed_dof, n):
     return (kmat + spring).tocsc(), np.unique(part)
 
 
+def _small_pages(func):
+    """``func`` with numpy's transparent-huge-page advice off while it runs (restored after).
+
+    An active-set iteration allocates some 100 MB of short-lived arrays (the COO triplets, the
+    CSC conversion, the strains); with the advice every one of them is faulted in as zeroed
+    2 MB pages. On the study's 2-core machine the kernel time of a paper-resolution static start
+    fell from 2.5-4.6 s to 1.2-1.6 s without it (EGBM-8, 2026-12-20, three runs each), and
+    the start from 8.2-11.5 to 5.9-7.9 s. The arrays the explicit run keeps are made outside.
+    """
+    setter = getattr(getattr(np, "_core", None), "multiarray", None)
+    setter = getattr(setter, "_set_madvise_hugepage", None)
+
+    @functools.wraps(func)
+    def wrapped(*args, **kwargs):
+        if setter is None:  # another numpy: leave its default
+            return func(*args, **kwargs)
+        previous = setter(False)
+        try:
+            return func(*args, **kwargs)
+        finally:
+            setter(previous)
+
+    return wrapped
+
+
+@_small_pages
 def solve_static(sim, *, particle_unit=None, boundary_unit=None, target=None,
                  warm=None, equilibrate=True, pin_rattlers=False,
                  max_iterations=MAX_ACTIVE_SET_ITERATIONS) -> StaticSolution:
@@ -934,6 +961,7 @@ class CorrectedState:
     residuals: list
 
 
+@_small_pages
 def corrected_state(sim, sol: StaticSolution, d: float, *, newton_steps: int = 3
                     ) -> CorrectedState:
     """The static state at prescribed displacement d [m], corrected by ``newton_steps``
