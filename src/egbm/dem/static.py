@@ -495,9 +495,10 @@ def _small_pages(func):
 
     An active-set iteration allocates some 100 MB of short-lived arrays (the COO triplets, the
     CSC conversion, the strains); with the advice every one of them is faulted in as zeroed
-    2 MB pages. On the study's 2-core machine the kernel time of a paper-resolution static start
-    fell from 2.5-4.6 s to 1.2-1.6 s without it (EGBM-8, 2026-12-20, three runs each), and
-    the start from 8.2-11.5 to 5.9-7.9 s. The arrays the explicit run keeps are made outside.
+    2 MB pages. On the study's 2-core machine the kernel (system) time of a paper-resolution
+    static start fell from 2.9-4.6 s to 1.1-1.6 s without it, and the start from 8.7-11.6 to
+    6.0-7.8 s (EGBM-3 and EGBM-8, three alternating runs each, 2026-12-20; the same run files).
+    The arrays the explicit run keeps are made outside (the hand-off).
     """
     setter = getattr(getattr(np, "_core", None), "multiarray", None)
     setter = getattr(setter, "_set_madvise_hugepage", None)
