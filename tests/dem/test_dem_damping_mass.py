@@ -141,5 +141,22 @@ def test_circle_raster_prefilter_gives_the_same_bits():
     plain = circle_stress(sim, circles)
     assert np.any(plain != 0)
     assert np.array_equal(plain, circle_stress(sim, circles, near=raster))
+    # and the same bits as the formula written out per circle (contact point inside, sum of
+    # F_j (x) (x_j - x_i) over the circle's volume), in contact order
+    from egbm.dem import kernels as K
+
+    pos, ci, cj = sim.pos, sim.ci, sim.cj
+    fx, fy = sim.cout[K.O_FX], sim.cout[K.O_FY]
+    branch = pos[cj] - pos[ci]
+    dist = np.hypot(branch[:, 0], branch[:, 1])
+    xc = pos[ci] + (sim.radius[ci] + 0.5 * (dist - sim.radius[ci] - sim.radius[cj]))[:, None] \
+        * (branch / dist[:, None])
+    for k, c in enumerate(circles):
+        inside = (xc[:, 0] - c["x_m"]) ** 2 + (xc[:, 1] - c["y_m"]) ** 2 <= c["radius_m"] ** 2
+        vol = np.pi * c["radius_m"] ** 2 * sim.thickness
+        lx, ly, f_x, f_y = branch[inside, 0], branch[inside, 1], fx[inside], fy[inside]
+        assert plain[k, 0] == -np.sum(f_x * lx) / vol
+        assert plain[k, 1] == -np.sum(f_y * ly) / vol
+        assert plain[k, 2] == -0.5 * np.sum(f_x * ly + f_y * lx) / vol
     with pytest.raises(ValueError, match="margin"):
         CircleRaster(circles, margin=-1.0)

@@ -69,15 +69,22 @@ def circle_stress(sim: Simulation, circles: list[dict], *, near: CircleRaster | 
     nrm = branch / dist[:, None]
     gap = dist - sim.radius[ci] - sim.radius[cj]
     xc = pos[ci] + (sim.radius[ci] + 0.5 * gap)[:, None] * nrm
+    # every circle's membership test at once, and every contact's products once: each circle
+    # then sums the same numbers in the same order as a test and a product per circle would
+    cx = np.array([c["x_m"] for c in circles], float)
+    cy = np.array([c["y_m"] for c in circles], float)
+    r2 = np.array([c["radius_m"] ** 2 for c in circles], float)
+    inside = (xc[None, :, 0] - cx[:, None]) ** 2 + (xc[None, :, 1] - cy[:, None]) ** 2 \
+        <= r2[:, None]
+    lx, ly = branch[:, 0], branch[:, 1]
+    pxx, pyy, pxy = fx * lx, fy * ly, fx * ly + fy * lx
     out = np.zeros((len(circles), 3))
     for k, c in enumerate(circles):
-        inside = (xc[:, 0] - c["x_m"]) ** 2 + (xc[:, 1] - c["y_m"]) ** 2 <= c["radius_m"] ** 2
+        sel = inside[k]
         vol = math.pi * c["radius_m"] ** 2 * sim.thickness
-        lx, ly = branch[inside, 0], branch[inside, 1]
-        f_x, f_y = fx[inside], fy[inside]
-        out[k, 0] = -np.sum(f_x * lx) / vol
-        out[k, 1] = -np.sum(f_y * ly) / vol
-        out[k, 2] = -0.5 * np.sum(f_x * ly + f_y * lx) / vol
+        out[k, 0] = -np.sum(pxx[sel]) / vol
+        out[k, 1] = -np.sum(pyy[sel]) / vol
+        out[k, 2] = -0.5 * np.sum(pxy[sel]) / vol
     return out
 
 
