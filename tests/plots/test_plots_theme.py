@@ -46,3 +46,39 @@ def test_pareto_figure_draws_each_specimen(tmp_path):
     pareto_figure(pd.DataFrame(rows), out)
     img = imread(out)
     assert img.shape[1] > 600 and np.asarray(img)[..., :3].std() > 0.05
+
+
+def test_the_kept_theme_is_what_seaborn_sets_and_needs_no_seaborn_import():
+    # theme_seaborn.json must be seaborn's own settings for the installed version (rewrite it
+    # with egbm.plots.theme.write_seaborn_theme after an upgrade), and applying it must leave
+    # matplotlib exactly as seaborn.set_theme does, without importing seaborn
+    import json
+    import subprocess
+    import sys
+
+    from egbm.plots.theme import THEME_FILE, seaborn_theme
+
+    kept = json.loads(THEME_FILE.read_text())
+    assert kept == json.loads(json.dumps(seaborn_theme()))
+    code = (
+        "import sys, json, matplotlib; matplotlib.use('Agg'); from egbm.plots import theme\n"
+        "if sys.argv[1] == 'seaborn':\n"
+        "    import seaborn as sns\n"
+        "    sns.set_theme(context='paper', style='ticks', palette='colorblind', rc=theme.RC)\n"
+        "else:\n"
+        "    theme.use_theme()\n"
+        "import matplotlib.colors as mc\n"
+        "cmap = matplotlib.colormaps[matplotlib.rcParams['image.cmap']]\n"
+        "print(json.dumps([{k: repr(v) for k, v in matplotlib.rcParams.items()},\n"
+        "                  {c: repr(mc.to_rgba(c)) for c in 'bgrmyck'},\n"
+        "                  repr(cmap(range(cmap.N)).tolist()), 'seaborn' in sys.modules]))\n")
+    out = {}
+    for mode in ("seaborn", "kept"):
+        run = subprocess.run([sys.executable, "-c", code, mode], capture_output=True, text=True,
+                             check=True)
+        out[mode] = json.loads(run.stdout)
+    rc_s, codes_s, cmap_s, _ = out["seaborn"]
+    rc_k, codes_k, cmap_k, imported = out["kept"]
+    assert {k for k in rc_s if rc_s[k] != rc_k.get(k)} == set()
+    assert codes_s == codes_k and cmap_s == cmap_k
+    assert imported is False
