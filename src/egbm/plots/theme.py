@@ -96,12 +96,10 @@ def use_theme() -> None:
         sns.set_theme(context=_THEME["context"], style=_THEME["style"],
                       palette=_THEME["palette"], font=_THEME["font"], rc=RC)
         return
-    from cycler import cycler
-
     params = matplotlib.rcParams
     params.update(kept["context"])
     params.update(kept["style"])
-    params["axes.prop_cycle"] = cycler("color", [tuple(c) for c in kept["cycle"]])
+    params["axes.prop_cycle"] = matplotlib.cycler("color", [tuple(c) for c in kept["cycle"]])
     for code, rgb in kept["color_codes"].items():
         matplotlib.colors.colorConverter.colors[code] = tuple(rgb)
     name = kept["cmap"]["name"]
