@@ -7,7 +7,6 @@ its boundaries, its measurements, its stop rule and its loading protocol.
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import time
@@ -627,7 +626,7 @@ class _BranchPoint:
         if not self._weak(cracks):
             self.hold(sim, history, cracks, circle_rows, static_info, jumps)
             return
-        from egbm.dem.branch import read_branch_state
+        from egbm.dem.branch import branch_check, read_branch_state
 
         candidates = ([self.path] if resumed else []) + ([Path(inherited)] if inherited else [])
         for candidate in candidates:
@@ -635,7 +634,9 @@ class _BranchPoint:
                 state, tables, info = read_branch_state(candidate)
             except (CheckpointError, FileNotFoundError, ValueError, KeyError):
                 continue
-            if info.get("settings") != json.loads(json.dumps(self.settings, default=str)):
+            # a point this run's own DFN-off child could take (the same settings, model and
+            # strengths check as a branch)
+            if not branch_check(info, tables, model=self.model, settings=self.settings)[0]:
                 continue
             if candidate != self.path:
                 from egbm.dem.branch import write_branch_state
@@ -660,8 +661,8 @@ class _BranchPoint:
     def record(self, sim, history, cracks, circle_rows, static_info, jumps):
         """After a record: write the held state if this record broke a weakened contact,
         else hold this record's state."""
-        if self._weak(cracks[self.held[2]:]):
-            weak = self._weak(cracks[self.held[2]:])
+        weak = self._weak(cracks[self.held[2]:])
+        if weak:
             self.write(f"the record before the first break of a DFN-weakened contact (step "
                        f"{min(weak)})")
         else:

@@ -56,7 +56,6 @@ logger = logging.getLogger(__name__)
 CONTINUATION_FILE = "continuation.npz"
 
 
-
 # ---------------------------------------------------------------------------- parameter sets
 def params_for_config(cfg: dict, *, where: str = "config") -> dict:
     """The SI microparameters the config names (see :func:`egbm.specimen.params.params_for_config`)."""

@@ -6,8 +6,9 @@ modules of every stage can apply it with only matplotlib imported. The theme is 
 rc parameters, the colour codes it remaps and the colour map it registers) is kept in
 ``theme_seaborn.json`` for the installed seaborn version: most figures use nothing else of
 seaborn, whose import takes 1.5 s alone and about 0.5 s of a movie job (2.6-2.9 s against
-3.1-3.2 s, 2026-12-20; the movie and all 12 study figures byte-identical). A different seaborn version applies the theme through seaborn
-itself; tests/plots/test_plots_theme.py checks that the kept copy is what seaborn sets.
+3.1-3.2 s, 2026-12-20; the movie and all 12 study figures byte-identical). A different seaborn
+version applies the theme through seaborn itself; tests/plots/test_plots_theme.py checks that
+the kept copy is what seaborn sets.
 """
 
 from __future__ import annotations

@@ -31,37 +31,52 @@ def _aic(log_likelihood: float, n_params: int) -> float:
     return 2.0 * n_params - 2.0 * log_likelihood
 
 
+def _lognormal_params(lengths: np.ndarray) -> dict:
+    logs = np.log(lengths)
+    # the MLE (ddof=0), as scipy.stats.lognorm.fit(floc=0)
+    return {"mu": float(np.mean(logs)), "sigma": float(np.std(logs))}
+
+
+def _exponential_params(lengths: np.ndarray) -> dict:
+    scale = float(stats.expon.fit(lengths, floc=0.0)[1])
+    return {"lambda_per_m": 1.0 / scale, "scale_m": scale}
+
+
+def _weibull_params(lengths: np.ndarray) -> dict:
+    shape, _, scale = stats.weibull_min.fit(lengths, floc=0.0)
+    return {"shape": float(shape), "scale_m": float(scale)}
+
+
 def fit_lognormal(lengths: np.ndarray) -> dict:
     """Lognormal MLE with location 0: ``mu`` and ``sigma`` of ln(length / 1 m)."""
-    logs = np.log(lengths)
-    mu = float(np.mean(logs))
-    sigma = float(np.std(logs))  # the MLE (ddof=0), as scipy.stats.lognorm.fit(floc=0)
+    params = _lognormal_params(lengths)
+    mu, sigma = params["mu"], params["sigma"]
     dist = stats.lognorm(s=sigma, scale=math.exp(mu))
     ll = float(np.sum(dist.logpdf(lengths)))
     x = np.sort(lengths)
-    return {"mu": mu, "sigma": sigma, "mean_m": float(dist.mean()), "median_m": math.exp(mu),
+    return {**params, "mean_m": float(dist.mean()), "median_m": math.exp(mu),
             "log_likelihood": ll, "n_params": 2, "aic": _aic(ll, 2),
             "ks": _ks_distance(x, dist.cdf(x))}
 
 
 def fit_exponential(lengths: np.ndarray) -> dict:
     """Exponential MLE with location 0: rate ``lambda_per_m`` = 1 / mean length."""
-    loc, scale = stats.expon.fit(lengths, floc=0.0)
-    dist = stats.expon(loc=loc, scale=scale)
+    params = _exponential_params(lengths)
+    dist = stats.expon(loc=0.0, scale=params["scale_m"])
     ll = float(np.sum(dist.logpdf(lengths)))
     x = np.sort(lengths)
-    return {"lambda_per_m": 1.0 / scale, "scale_m": float(scale), "log_likelihood": ll,
-            "n_params": 1, "aic": _aic(ll, 1), "ks": _ks_distance(x, dist.cdf(x))}
+    return {**params, "log_likelihood": ll, "n_params": 1, "aic": _aic(ll, 1),
+            "ks": _ks_distance(x, dist.cdf(x))}
 
 
 def fit_weibull(lengths: np.ndarray) -> dict:
     """Weibull MLE with location 0: ``shape`` k and ``scale_m``."""
-    shape, _, scale = stats.weibull_min.fit(lengths, floc=0.0)
-    dist = stats.weibull_min(shape, loc=0.0, scale=scale)
+    params = _weibull_params(lengths)
+    dist = stats.weibull_min(params["shape"], loc=0.0, scale=params["scale_m"])
     ll = float(np.sum(dist.logpdf(lengths)))
     x = np.sort(lengths)
-    return {"shape": float(shape), "scale_m": float(scale), "log_likelihood": ll, "n_params": 2,
-            "aic": _aic(ll, 2), "ks": _ks_distance(x, dist.cdf(x))}
+    return {**params, "log_likelihood": ll, "n_params": 2, "aic": _aic(ll, 2),
+            "ks": _ks_distance(x, dist.cdf(x))}
 
 
 #: empirical-CDF conventions of the cut-off search: the full two-sided KS distance, or the
@@ -153,30 +168,10 @@ BOOTSTRAP_PARAMS = {"lognormal": ("mu", "sigma"), "exponential": ("lambda_per_m"
 FULL_RANGE_MODELS = ("lognormal", "exponential", "weibull")
 
 
-def _lognormal_params(sample: np.ndarray) -> dict:
-    logs = np.log(sample)
-    return {"mu": float(np.mean(logs)), "sigma": float(np.std(logs))}
-
-
-def _exponential_params(sample: np.ndarray) -> dict:
-    return {"lambda_per_m": 1.0 / stats.expon.fit(sample, floc=0.0)[1]}
-
-
-def _weibull_params(sample: np.ndarray) -> dict:
-    shape, _, scale = stats.weibull_min.fit(sample, floc=0.0)
-    return {"shape": float(shape), "scale_m": float(scale)}
-
-
-def _power_law_params(sample: np.ndarray) -> dict:
-    x = np.sort(sample)
-    index, alpha, _ = _power_law_scan(x, MIN_POWER_LAW_TAIL)
-    return {"alpha": alpha, "xmin_m": float(x[index])}
-
-
-#: the bootstrapped parameters of each model, computed as its fitter computes them (the same
-#: numbers) without the likelihood, AIC and KS that a resample does not need
+#: the bootstrapped parameters of each model: for a resample the parameters alone (the numbers
+#: its fitter starts from), without the likelihood, AIC and KS; the power law's scan is its fit
 _PARAMS_OF = {"lognormal": _lognormal_params, "exponential": _exponential_params,
-              "weibull": _weibull_params, "power_law": _power_law_params}
+              "weibull": _weibull_params, "power_law": fit_power_law}
 
 
 def _bootstrap(lengths: np.ndarray, n_bootstrap: int, seed: int, confidence: float) -> dict:
