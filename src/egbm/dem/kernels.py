@@ -101,7 +101,8 @@ def _law_loop(lo, hi, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, k
     """Every contact of one law's group [lo, hi) through the law's ``evaluate`` (a global
     of each compiled copy, see :func:`kernels_for`). Returns the count of bad overlaps."""
     nbad = 0
-    for c in prange(lo, hi):
+    for c_signed in prange(lo, hi):
+        c = np.uintp(c_signed)  # unsigned: no negative-index wraparound in the law
         fx, fy, mi, mj, bad = evaluate(c, step, dt_inc, pos, vel, omg, radius, ci, cj,  # noqa: F821
                                        cstate, kp, kh, brk_step, brk, overlap_limit)
         cout[c, O_FX] = fx
@@ -159,9 +160,10 @@ def scatter_ser(ci, cj, cout, force, moment):
     same additions in the same order as :func:`gather_par`)."""
     force[:, :] = 0.0
     moment[:] = 0.0
-    for c in range(ci.shape[0]):
-        i = ci[c]
-        j = cj[c]
+    for c_signed in range(ci.shape[0]):
+        c = np.uintp(c_signed)
+        i = np.uintp(ci[c])
+        j = np.uintp(cj[c])
         fx = cout[c, O_FX]
         fy = cout[c, O_FY]
         force[i, 0] -= fx
@@ -182,7 +184,7 @@ def gather_par(adj_ptr, adj_idx, cout, force, moment):
         m = 0.0
         for k in range(adj_ptr[p], adj_ptr[p + 1]):
             e = adj_idx[k]
-            c = e >> 1
+            c = np.uintp(e >> 1)
             if e & 1:
                 fx += cout[c, O_FX]
                 fy += cout[c, O_FY]
@@ -262,7 +264,8 @@ def _integrate(dt, alpha, pos, vel, rot, omg, inv_mass, inv_inertia, fixed, forc
     far = 0
     nbad = 0
     spin_limit = speed_frac / dt
-    for p in prange(n):
+    for p_signed in prange(n):
+        p = np.uintp(p_signed)
         fx = force[p, 0]
         fy = force[p, 1]
         m = moment[p]

@@ -109,7 +109,11 @@ class ContactLaw:
     evaluate
         numba ``inline`` function ``(c, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate,
         kp, kh, brk_step, brk, overlap_limit) -> (fx, fy, mi, mj, bad)``: one contact over
-        one step (force on j, moments on i and j, overlap beyond the limit).
+        one step (force on j, moments on i and j, overlap beyond the limit). The contact
+        index ``c`` arrives as an unsigned ``np.uintp``, and the built-in laws turn ``ci[c]``,
+        ``cj[c]`` into ``np.uintp`` too: numba then skips the negative-index wraparound of
+        every array access (13 % of a parallel bond's time). Mixing them with signed
+        integers in arithmetic gives floats in numba, so a law indexes with them only.
     constants
         ``(fields, thickness, kp)``: write the law's own ``kp`` columns (rows of its
         contacts) from its model-file arrays (``fields``: the law's keys, those rows), SI;

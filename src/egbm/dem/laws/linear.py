@@ -31,8 +31,8 @@ def evaluate(c, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, brk
              overlap_limit):
     """One linear contact; an open contact with no shear history is skipped early (zero
     force). Returns (fx, fy, mi, mj, bad)."""
-    i = ci[c]
-    j = cj[c]
+    i = np.uintp(ci[c])
+    j = np.uintp(cj[c])
     ri = radius[i]
     rj = radius[j]
     dx = pos[j, 0] - pos[i, 0]

@@ -81,8 +81,8 @@ def evaluate(c, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, brk
              overlap_limit):
     """One parallel-bond contact (linear part plus bond). Returns (fx, fy, mi, mj, bad): force
     on j, moments on i and j, and whether a bond-free overlap is beyond the limit."""
-    i = ci[c]
-    j = cj[c]
+    i = np.uintp(ci[c])
+    j = np.uintp(cj[c])
     ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry = kinematics(i, j, pos, vel, omg, radius,
                                                                 dt_inc)
     ds = (-vrx * mny + vry * mnx) * dt_inc

@@ -86,8 +86,8 @@ def evaluate(c, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, brk
              overlap_limit):
     """One smooth-joint contact. Returns (fx, fy, mi, mj, bad) (never bad: a joint's overlap is
     its own business)."""
-    i = ci[c]
-    j = cj[c]
+    i = np.uintp(ci[c])
+    j = np.uintp(cj[c])
     ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry = kinematics(i, j, pos, vel, omg, radius,
                                                                 dt_inc)
     snx = kp[c, K_SNX]
