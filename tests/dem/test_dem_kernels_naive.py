@@ -92,3 +92,55 @@ def test_boundary_pass_is_a_linear_contact_with_the_wall():
     np.testing.assert_allclose(moment, ref[:, 2], rtol=0, atol=1e-10 * np.abs(ref[:, 2]).max())
     np.testing.assert_allclose(bc_fs, ref[:, 3], rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(breact[0], ref[:, :2].sum(0), rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("law_name", ["pbond", "sjoint"])
+@pytest.mark.parametrize("parallel", [False, True])
+def test_blocked_law_loop_gives_the_per_contact_loops_bits(law_name, parallel):
+    """The block loop (gather, geometry, respond) against the law's own per-contact
+    ``evaluate``, on 700 random pairs over three blocks from an unaligned start, with bonds
+    that break in tension and shear in this step."""
+    from egbm.dem import laws
+
+    law = next(law for law in laws.REGISTRY if law.name == law_name)
+    rng = np.random.default_rng(5)
+    n, nc = 400, 700
+    ci = rng.integers(0, n, nc).astype(np.int32)
+    cj = ((ci + rng.integers(1, n, nc)) % n).astype(np.int32)
+    radius = rng.uniform(1e-4, 2e-4, n)
+    pos = rng.uniform(0, 4e-3, (n, 2))
+    # place each j near touching its i, overlapping or open
+    angle = rng.uniform(0, 2 * np.pi, nc)
+    dist = (radius[ci] + radius[cj]) * rng.uniform(0.995, 1.005, nc)
+    pos[cj] = pos[ci] + dist[:, None] * np.c_[np.cos(angle), np.sin(angle)]
+    vel, omg = rng.normal(0, 1e-2, (n, 2)), rng.normal(0, 10.0, n)
+    kp = rng.uniform(0.5, 2.0, (nc, law.n_kp)) * 1e6
+    if law_name == "pbond":
+        kp[:, 2] = 0.5  # friction coefficient
+        kp[:, 6:8] = rng.uniform(0.5, 3.0, (nc, 2))  # strengths x area [N], near the forces
+        kp[:, 8] = 0.6  # tan(phi)
+        kp[:, 9] = 1.0  # moment factor [1/m]
+    else:
+        normal = np.c_[np.cos(angle + 0.2), np.sin(angle + 0.2)]
+        kp[:, 0], kp[:, 1] = normal[:, 0], normal[:, 1]
+        kp[:, 2] = 0.5
+        kp[:, 7] = 0.6
+    kh = rng.normal(0, 1.0, (nc, law.n_kh))
+    cstate = np.where(rng.random(nc) < 0.9, 3, 1).astype(np.int8)
+
+    def run(loop):
+        tables = [a.copy() for a in (cstate, kp, kh)]
+        brk_step, brk = np.full(nc, -1, np.int64), np.zeros((nc, K.N_BRK))
+        cout = np.zeros((nc, K.N_COUT))
+        nbad = loop(5, nc, 17, 1e-8, pos, vel, omg, radius, ci, cj, tables[0], tables[1],
+                    tables[2], brk_step, brk, 0.01, cout)
+        return nbad, tables[0], tables[2], brk_step, brk, cout
+
+    per_contact = K._twin(K._law_loop, f"test_per_contact_{law_name}", parallel, cache=False,
+                          evaluate=law.evaluate)
+    blocked = K._law_loops(law)[int(parallel)]
+    ref, got = run(per_contact), run(blocked)
+    assert np.count_nonzero(ref[1] != cstate) > 0  # some contacts broke in this step
+    assert ref[0] == got[0]
+    for a, b in zip(ref[1:], got[1:], strict=True):
+        np.testing.assert_array_equal(a, b)

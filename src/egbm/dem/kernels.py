@@ -61,6 +61,7 @@ from egbm.dem.laws.base import (
     OVERLAP_UNBONDED,
     cross,
     linear_update,
+    pair_geometry,
 )
 from egbm.dem.laws.base import K_KN as K_KN
 from egbm.dem.laws.base import K_KS as K_KS
@@ -111,6 +112,72 @@ def _law_loop(lo, hi, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, k
         cout[c, O_MJ] = mj
         if bad:
             nbad += 1
+    return nbad
+
+
+#: contacts per block of :func:`_law_loop_blocked` (its scratch: 15 x 8 bytes per contact)
+BLOCK = 256
+# scratch rows of a block: the gathered pair data, then the geometry
+_G_DX, _G_DY, _G_DVX, _G_DVY, _G_RI, _G_RJ, _G_WI, _G_WJ = range(8)
+_G_DIST, _G_GAP, _G_NX, _G_NY, _G_MNX, _G_MNY, _G_VRX, _G_VRY = range(8, 16)
+
+
+@inline
+def _block_geometry(m, dt_inc, g):
+    """:func:`egbm.dem.laws.base.pair_geometry` of the first ``m`` columns of the block
+    scratch ``g``: a loop without indirect loads or branches, which the compiler
+    pipelines."""
+    for k in range(m):
+        dist, gap, nx, ny, mnx, mny, vrx, vry = pair_geometry(
+            g[_G_DX, k], g[_G_DY, k], g[_G_DVX, k], g[_G_DVY, k], g[_G_RI, k], g[_G_RJ, k],
+            g[_G_WI, k], g[_G_WJ, k], dt_inc)
+        g[_G_DIST, k] = dist
+        g[_G_GAP, k] = gap
+        g[_G_NX, k] = nx
+        g[_G_NY, k] = ny
+        g[_G_MNX, k] = mnx
+        g[_G_MNY, k] = mny
+        g[_G_VRX, k] = vrx
+        g[_G_VRY, k] = vry
+
+
+def _law_loop_blocked(lo, hi, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh,
+                      brk_step, brk, overlap_limit, cout):
+    """:func:`_law_loop` for a law with ``respond`` (a global of each compiled copy): blocks
+    of :data:`BLOCK` contacts, each gathered, then its geometry in one loop, then the law's
+    responses. The same numbers as the per-contact loop."""
+    nbad = 0
+    nblocks = (hi - lo + BLOCK - 1) // BLOCK
+    for b in prange(nblocks):
+        first = lo + b * BLOCK
+        m = min(hi - first, BLOCK)
+        g = np.empty((16, BLOCK))
+        for k in range(m):
+            c = np.uintp(first + k)
+            i = np.uintp(ci[c])
+            j = np.uintp(cj[c])
+            g[_G_DX, k] = pos[j, 0] - pos[i, 0]
+            g[_G_DY, k] = pos[j, 1] - pos[i, 1]
+            g[_G_DVX, k] = vel[j, 0] - vel[i, 0]
+            g[_G_DVY, k] = vel[j, 1] - vel[i, 1]
+            g[_G_RI, k] = radius[i]
+            g[_G_RJ, k] = radius[j]
+            g[_G_WI, k] = omg[i]
+            g[_G_WJ, k] = omg[j]
+        _block_geometry(m, dt_inc, g)
+        for k in range(m):
+            c = np.uintp(first + k)
+            fx, fy, mi, mj, bad = respond(  # noqa: F821
+                c, np.uintp(ci[c]), np.uintp(cj[c]), step, dt_inc, pos, omg, cstate, kp, kh,
+                brk_step, brk, overlap_limit, g[_G_RI, k], g[_G_RJ, k], g[_G_DIST, k],
+                g[_G_GAP, k], g[_G_NX, k], g[_G_NY, k], g[_G_MNX, k], g[_G_MNY, k],
+                g[_G_VRX, k], g[_G_VRY, k])
+            cout[c, O_FX] = fx
+            cout[c, O_FY] = fy
+            cout[c, O_MI] = mi
+            cout[c, O_MJ] = mj
+            if bad:
+                nbad += 1
     return nbad
 
 
@@ -336,9 +403,13 @@ _KERNELS: dict = {}
 
 def _law_loops(law):
     if law.name not in _LOOPS:
+        if law.respond is not None:
+            template, own = _law_loop_blocked, {"respond": law.respond}
+        else:
+            template, own = _law_loop, {"evaluate": law.evaluate}
         _LOOPS[law.name] = tuple(
-            _twin(_law_loop, f"law_loop_{kind}_{law.name}", kind == "par",
-                  cache=law.jit_cache, evaluate=law.evaluate) for kind in ("ser", "par"))
+            _twin(template, f"law_loop_{kind}_{law.name}", kind == "par",
+                  cache=law.jit_cache, **own) for kind in ("ser", "par"))
     return _LOOPS[law.name]
 
 

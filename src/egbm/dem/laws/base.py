@@ -106,6 +106,14 @@ class ContactLaw:
         OVERLAP_* rule for the run's overlap limit.
     n_kp, n_kh
         Width of the law's ``kp``/``kh`` rows (shared linear columns included).
+    respond
+        Optional numba ``inline`` function ``(c, i, j, step, dt_inc, pos, omg, cstate, kp,
+        kh, brk_step, brk, overlap_limit, ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry) ->
+        (fx, fy, mi, mj, bad)``: ``evaluate`` after :func:`kinematics`, for a law that always
+        needs the pair's geometry. The kernels then compute the geometry of a block of
+        contacts in one loop of its own before the law's responses (the same numbers; the
+        geometry loop has no indirect loads or branches, so the compiler pipelines its
+        square roots and divisions: 21 against 28 ns per parallel bond).
     evaluate
         numba ``inline`` function ``(c, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate,
         kp, kh, brk_step, brk, overlap_limit) -> (fx, fy, mi, mj, bad)``: one contact over
@@ -164,6 +172,7 @@ class ContactLaw:
     n_kh: int
     evaluate: object
     constants: Callable
+    respond: object = None
     bond_radius: Callable | None = None
     energy: Callable | None = None
     timestep_stiffness: Callable | None = None
@@ -184,23 +193,19 @@ def cross(rx, ry, fx, fy):
 
 
 @inline
-def kinematics(i, j, pos, vel, omg, radius, dt_inc):
-    """Geometry at x^n and the relative contact velocity at x^(n-1/2).
+def pair_geometry(dx, dy, dvx, dvy, ri, rj, omg_i, omg_j, dt_inc):
+    """The pair's geometry at x^n and its relative contact velocity at x^(n-1/2), from the
+    separation (dx, dy) = x_j - x_i [m], the velocity difference (dvx, dvy) = v_j - v_i
+    [m/s], the radii [m] and spins [rad/s].
 
     The increments use the mid-step normal and lever arms (docs/decisions/dem.md): with the
     end-of-step normal the incremental laws drift at O(dt) whenever the pair rotates.
-    Returns (ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry).
+    Returns (dist, gap, nx, ny, mnx, mny, vrx, vry).
     """
-    ri = radius[i]
-    rj = radius[j]
-    dx = pos[j, 0] - pos[i, 0]
-    dy = pos[j, 1] - pos[i, 1]
     dist = math.sqrt(dx * dx + dy * dy)
     gap = dist - ri - rj
     nx = dx / dist
     ny = dy / dist
-    dvx = vel[j, 0] - vel[i, 0]
-    dvy = vel[j, 1] - vel[i, 1]
     mx = dx - 0.5 * dt_inc * dvx
     my = dy - 0.5 * dt_inc * dvy
     mdist = math.sqrt(mx * mx + my * my)
@@ -209,9 +214,21 @@ def kinematics(i, j, pos, vel, omg, radius, dt_inc):
     arm_i = ri + 0.5 * (mdist - ri - rj)
     arm_j = arm_i - mdist  # (x_c - x_j) = arm_j * n
     # v_rel = (v_j + w_j x (x_c - x_j)) - (v_i + w_i x (x_c - x_i)); w x r = w(-r_y, r_x)
-    spin = omg[j] * arm_j - omg[i] * arm_i
+    spin = omg_j * arm_j - omg_i * arm_i
     vrx = dvx - spin * mny
     vry = dvy + spin * mnx
+    return dist, gap, nx, ny, mnx, mny, vrx, vry
+
+
+@inline
+def kinematics(i, j, pos, vel, omg, radius, dt_inc):
+    """:func:`pair_geometry` of particles ``i`` and ``j``. Returns (ri, rj, dist, gap, nx, ny,
+    mnx, mny, vrx, vry)."""
+    ri = radius[i]
+    rj = radius[j]
+    dist, gap, nx, ny, mnx, mny, vrx, vry = pair_geometry(
+        pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], vel[j, 0] - vel[i, 0],
+        vel[j, 1] - vel[i, 1], ri, rj, omg[i], omg[j], dt_inc)
     return ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry
 
 

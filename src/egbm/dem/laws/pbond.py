@@ -77,14 +77,11 @@ def update(dn, ds, dtheta, fn, fs, mom, kna, ksa, kni, ten_a, coh_a, tan_fa, cm)
 
 
 @inline
-def evaluate(c, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, brk_step, brk,
-             overlap_limit):
-    """One parallel-bond contact (linear part plus bond). Returns (fx, fy, mi, mj, bad): force
-    on j, moments on i and j, and whether a bond-free overlap is beyond the limit."""
-    i = np.uintp(ci[c])
-    j = np.uintp(cj[c])
-    ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry = kinematics(i, j, pos, vel, omg, radius,
-                                                                dt_inc)
+def respond(c, i, j, step, dt_inc, pos, omg, cstate, kp, kh, brk_step, brk, overlap_limit, ri,
+            rj, dist, gap, nx, ny, mnx, mny, vrx, vry):
+    """One parallel-bond contact (linear part plus bond) from the pair's kinematics
+    (:func:`egbm.dem.laws.base.kinematics`). Returns (fx, fy, mi, mj, bad): force on j,
+    moments on i and j, and whether a bond-free overlap is beyond the limit."""
     ds = (-vrx * mny + vry * mnx) * dt_inc
     fn, fs, slip = linear_update(-gap, ds, kh[c, KH_FS], kp[c, K_KN], kp[c, K_KS], kp[c, K_MU])
     kh[c, KH_FS] = fs
@@ -129,6 +126,18 @@ def evaluate(c, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, brk
     # moments about the centres, lever arms to x_c at the current geometry; n x F = fs
     ai = ri + 0.5 * gap
     return fx, fy, -ai * fs - mom, (ai - dist) * fs + mom, bad
+
+
+@inline
+def evaluate(c, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, brk_step, brk,
+             overlap_limit):
+    """One parallel-bond contact: :func:`respond` after the pair's kinematics."""
+    i = np.uintp(ci[c])
+    j = np.uintp(cj[c])
+    ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry = kinematics(i, j, pos, vel, omg, radius,
+                                                                dt_inc)
+    return respond(c, i, j, step, dt_inc, pos, omg, cstate, kp, kh, brk_step, brk,
+                   overlap_limit, ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry)
 
 
 @inline
@@ -232,7 +241,7 @@ def single_pbond(dn, ds, dtheta, fn, fs, mom, kn, ks, rbar, thick, ten, coh, tan
 
 LAW = ContactLaw(
     name="pbond", code=CODE, crack_kind="intragranular", fields=FIELDS, starts_bonded=True,
-    linear_part=True, overlap_check=OVERLAP_UNBONDED, n_kp=10, n_kh=6, evaluate=evaluate,
+    linear_part=True, overlap_check=OVERLAP_UNBONDED, n_kp=10, n_kh=6, evaluate=evaluate, respond=respond,
     constants=constants, bond_radius=bond_radius, energy=energy,
     timestep_stiffness=timestep_stiffness, static_rows=static_rows, break_factor=break_factor,
     history_names={"bond_fn": KH_PFN, "bond_fs": KH_PFS, "bond_moment": KH_PM},

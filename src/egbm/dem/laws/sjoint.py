@@ -82,14 +82,11 @@ def update(dn, ds, fn, fs, un, state, kna, ksa, ten_a, coh_a, tan_fa, mu):
 
 
 @inline
-def evaluate(c, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, brk_step, brk,
-             overlap_limit):
-    """One smooth-joint contact. Returns (fx, fy, mi, mj, bad) (never bad: a joint's overlap is
-    its own business)."""
-    i = np.uintp(ci[c])
-    j = np.uintp(cj[c])
-    ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry = kinematics(i, j, pos, vel, omg, radius,
-                                                                dt_inc)
+def respond(c, i, j, step, dt_inc, pos, omg, cstate, kp, kh, brk_step, brk, overlap_limit, ri,
+            rj, dist, gap, nx, ny, mnx, mny, vrx, vry):
+    """One smooth-joint contact from the pair's kinematics
+    (:func:`egbm.dem.laws.base.kinematics`). Returns (fx, fy, mi, mj, bad) (never bad: a
+    joint's overlap is its own business)."""
     snx = kp[c, K_SNX]
     sny = kp[c, K_SNY]
     dn = -(vrx * snx + vry * sny) * dt_inc
@@ -120,6 +117,18 @@ def evaluate(c, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, brk
     ai = ri + 0.5 * gap
     aj = ai - dist
     return (fx, fy, -cross(ai * nx, ai * ny, fx, fy), cross(aj * nx, aj * ny, fx, fy), False)
+
+
+@inline
+def evaluate(c, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, brk_step, brk,
+             overlap_limit):
+    """One smooth-joint contact: :func:`respond` after the pair's kinematics."""
+    i = np.uintp(ci[c])
+    j = np.uintp(cj[c])
+    ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry = kinematics(i, j, pos, vel, omg, radius,
+                                                                dt_inc)
+    return respond(c, i, j, step, dt_inc, pos, omg, cstate, kp, kh, brk_step, brk,
+                   overlap_limit, ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry)
 
 
 def constants(fields: dict, thickness: float, kp: np.ndarray) -> None:
@@ -216,6 +225,7 @@ def single_sjoint(dn, ds, fn, fs, un, state, kn, ks, rbar, thick, ten, coh, tan_
 LAW = ContactLaw(
     name="sjoint", code=CODE, crack_kind="intergranular", fields=FIELDS, starts_bonded=True,
     linear_part=False, overlap_check=OVERLAP_NEVER, n_kp=9, n_kh=6, evaluate=evaluate,
+    respond=respond,
     constants=constants, bond_radius=bond_radius, energy=energy,
     timestep_stiffness=timestep_stiffness, static_rows=static_rows, break_factor=break_factor,
     history_names={"joint_fn": KH_SFN, "joint_fs": KH_SFS, "joint_un": KH_SUN,
