@@ -8,7 +8,9 @@ that one contact's numbers share one or two cache lines. Contacts are grouped by
 registry's order, group ``k`` in ``[law_ptr[k], law_ptr[k + 1])`` (parallel bonds, smooth
 joints, then linear contacts: model-file ones, then the neighbour search's), each group
 sorted by particle; the kernels run one compiled loop per law (:func:`kernels_for`) and
-never branch on the model.
+never branch on the model. A law with ``respond`` (parallel bonds, smooth joints) runs in blocks
+of contacts: gather, the block's geometry in one branch-free loop, then the responses
+(:func:`_law_loop_blocked`); the others contact by contact through ``evaluate``.
 
 The constants are what the laws use directly (stiffness times area, strength times area),
 so each contact streams 10 numbers instead of the 19 raw parameters of the model file.
@@ -115,7 +117,7 @@ def _law_loop(lo, hi, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, k
     return nbad
 
 
-#: contacts per block of :func:`_law_loop_blocked` (its scratch: 15 x 8 bytes per contact)
+#: contacts per block of :func:`_law_loop_blocked` (its scratch: 16 x 8 bytes per contact)
 BLOCK = 256
 # scratch rows of a block: the gathered pair data, then the geometry
 _G_DX, _G_DY, _G_DVX, _G_DVY, _G_RI, _G_RJ, _G_WI, _G_WJ = range(8)
