@@ -99,6 +99,15 @@ Contacts = namedtuple("Contacts", "ci cj cstate kp kh cout brk_step brk law_ptr 
 Boundaries = namedtuple("Boundaries", "bpar bc_p bc_b bc_fs bc_fn breact bfric bwork bdisp")
 
 
+@inline
+def _put_cout(cout, c, fx, fy, mi, mj):
+    """Contact ``c``'s row of ``cout``: force on j, moments on i and j."""
+    cout[c, O_FX] = fx
+    cout[c, O_FY] = fy
+    cout[c, O_MI] = mi
+    cout[c, O_MJ] = mj
+
+
 def _law_loop(lo, hi, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, brk_step,
               brk, overlap_limit, cout):
     """Every contact of one law's group [lo, hi) through the law's ``evaluate`` (a global
@@ -108,10 +117,7 @@ def _law_loop(lo, hi, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, k
         c = np.uintp(c_signed)  # unsigned: no negative-index wraparound in the law
         fx, fy, mi, mj, bad = evaluate(c, step, dt_inc, pos, vel, omg, radius, ci, cj,  # noqa: F821
                                        cstate, kp, kh, brk_step, brk, overlap_limit)
-        cout[c, O_FX] = fx
-        cout[c, O_FY] = fy
-        cout[c, O_MI] = mi
-        cout[c, O_MJ] = mj
+        _put_cout(cout, c, fx, fy, mi, mj)
         if bad:
             nbad += 1
     return nbad
@@ -174,10 +180,7 @@ def _law_loop_blocked(lo, hi, step, dt_inc, pos, vel, omg, radius, ci, cj, cstat
                 brk_step, brk, overlap_limit, g[_G_RI, k], g[_G_RJ, k], g[_G_DIST, k],
                 g[_G_GAP, k], g[_G_NX, k], g[_G_NY, k], g[_G_MNX, k], g[_G_MNY, k],
                 g[_G_VRX, k], g[_G_VRY, k])
-            cout[c, O_FX] = fx
-            cout[c, O_FY] = fy
-            cout[c, O_MI] = mi
-            cout[c, O_MJ] = mj
+            _put_cout(cout, c, fx, fy, mi, mj)
             if bad:
                 nbad += 1
     return nbad

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from types import FunctionType
 
 import numpy as np
 
@@ -113,7 +114,8 @@ class ContactLaw:
         needs the pair's geometry. The kernels then compute the geometry of a block of
         contacts in one loop of its own before the law's responses (the same numbers; the
         geometry loop has no indirect loads or branches, so the compiler pipelines its
-        square roots and divisions: 21 against 28 ns per parallel bond).
+        square roots and divisions: 21 against 28 ns per parallel bond). Such a law's
+        ``evaluate`` is :func:`evaluate_from` its ``respond``.
     evaluate
         numba ``inline`` function ``(c, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate,
         kp, kh, brk_step, brk, overlap_limit) -> (fx, fy, mi, mj, bad)``: one contact over
@@ -230,6 +232,31 @@ def kinematics(i, j, pos, vel, omg, radius, dt_inc):
         pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], vel[j, 0] - vel[i, 0],
         vel[j, 1] - vel[i, 1], ri, rj, omg[i], omg[j], dt_inc)
     return ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry
+
+
+def _evaluate_via_respond(c, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh,
+                          brk_step, brk, overlap_limit):
+    """One contact: the pair's :func:`kinematics`, then the law's ``respond`` (a global of
+    each copy, see :func:`evaluate_from`)."""
+    i = np.uintp(ci[c])
+    j = np.uintp(cj[c])
+    ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry = kinematics(i, j, pos, vel, omg, radius,
+                                                                dt_inc)
+    return respond(c, i, j, step, dt_inc, pos, omg, cstate, kp, kh, brk_step,  # noqa: F821
+                   brk, overlap_limit, ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry)
+
+
+def evaluate_from(respond, name: str):
+    """The per-contact ``evaluate`` of a law given by its ``respond`` (kinematics, then
+    respond), compiled under ``evaluate_<name>``: the reference the kernels' block loop is
+    tested against, and the loop a law without blocks would use."""
+    func = _evaluate_via_respond
+    scope = {**func.__globals__, "respond": respond}
+    copy = FunctionType(func.__code__, scope, f"evaluate_{name}", func.__defaults__,
+                        func.__closure__)
+    copy.__qualname__ = f"evaluate_{name}"
+    copy.__doc__ = func.__doc__
+    return inline(copy)
 
 
 @inline

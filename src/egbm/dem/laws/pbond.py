@@ -32,8 +32,8 @@ from egbm.dem.laws.base import (
     ContactLaw,
     Field,
     StaticRows,
+    evaluate_from,
     first_root,
-    kinematics,
     linear_update,
 )
 
@@ -128,16 +128,8 @@ def respond(c, i, j, step, dt_inc, pos, omg, cstate, kp, kh, brk_step, brk, over
     return fx, fy, -ai * fs - mom, (ai - dist) * fs + mom, bad
 
 
-@inline
-def evaluate(c, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, brk_step, brk,
-             overlap_limit):
-    """One parallel-bond contact: :func:`respond` after the pair's kinematics."""
-    i = np.uintp(ci[c])
-    j = np.uintp(cj[c])
-    ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry = kinematics(i, j, pos, vel, omg, radius,
-                                                                dt_inc)
-    return respond(c, i, j, step, dt_inc, pos, omg, cstate, kp, kh, brk_step, brk,
-                   overlap_limit, ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry)
+#: one parallel-bond contact through the per-contact path (the block loop's reference)
+evaluate = evaluate_from(respond, "pbond")
 
 
 @inline

@@ -28,9 +28,9 @@ from egbm.dem.laws.base import (
     Field,
     StaticRows,
     cross,
+    evaluate_from,
     first_root,
     frame_rows,
-    kinematics,
 )
 
 CODE = 2
@@ -119,16 +119,8 @@ def respond(c, i, j, step, dt_inc, pos, omg, cstate, kp, kh, brk_step, brk, over
     return (fx, fy, -cross(ai * nx, ai * ny, fx, fy), cross(aj * nx, aj * ny, fx, fy), False)
 
 
-@inline
-def evaluate(c, step, dt_inc, pos, vel, omg, radius, ci, cj, cstate, kp, kh, brk_step, brk,
-             overlap_limit):
-    """One smooth-joint contact: :func:`respond` after the pair's kinematics."""
-    i = np.uintp(ci[c])
-    j = np.uintp(cj[c])
-    ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry = kinematics(i, j, pos, vel, omg, radius,
-                                                                dt_inc)
-    return respond(c, i, j, step, dt_inc, pos, omg, cstate, kp, kh, brk_step, brk,
-                   overlap_limit, ri, rj, dist, gap, nx, ny, mnx, mny, vrx, vry)
+#: one smooth-joint contact through the per-contact path (the block loop's reference)
+evaluate = evaluate_from(respond, "sjoint")
 
 
 def constants(fields: dict, thickness: float, kp: np.ndarray) -> None:
