@@ -13,6 +13,7 @@ the kept copy is what seaborn sets.
 
 from __future__ import annotations
 
+import functools
 import json
 from importlib import metadata
 from pathlib import Path
@@ -74,8 +75,10 @@ def write_seaborn_theme(path=THEME_FILE) -> Path:
     return Path(path)
 
 
+@functools.cache
 def _kept_theme() -> dict | None:
-    """The kept theme where it was recorded with the installed seaborn, else None."""
+    """The kept theme where it was recorded with the installed seaborn, else None (read once
+    per process; every figure applies the theme)."""
     try:
         kept = json.loads(THEME_FILE.read_text())
         installed = metadata.version("seaborn")
