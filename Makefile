@@ -13,11 +13,18 @@ export PATH := $(CURDIR)/$(BIN):$(PATH)
 
 venv: $(VENV)/.installed
 
+# pip byte-compiles every file it installs, one at a time (the packages' own test suites
+# included: a third of the files); compileall does the same for all but those test folders on
+# $(CORES) processes. Fresh install on the study's 2-core machine (2026-12-20): 59.5 s before,
+# about 35 s so. The package's own sources are compiled too, so that a job started with
+# PYTHONDONTWRITEBYTECODE set still finds them compiled.
 $(VENV)/.installed: environment.lock pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade "pip>=24"
-	$(BIN)/python -m pip install --quiet --require-hashes -r environment.lock
-	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(BIN)/python -m pip install --quiet --no-compile --require-hashes -r environment.lock
+	$(BIN)/python -m pip install --quiet --no-compile --no-deps --no-build-isolation -e .
+	$(BIN)/python -m compileall -q -j $(CORES) -x '/tests?/' \
+	  "$$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')" src
 	touch $@
 
 run: venv

@@ -1,7 +1,14 @@
 import numpy as np
 import pytest
+from scipy import stats
 
-from egbm.thinsection.fits import fit_lengths, fit_power_law
+from egbm.thinsection.fits import (
+    _power_law_scan,
+    _power_law_scan_reference,
+    fit_lengths,
+    fit_power_law,
+    weibull_mle,
+)
 
 
 def test_lognormal_sample_is_recovered_and_preferred():
@@ -27,6 +34,31 @@ def test_weibull_and_exponential_samples_are_recovered():
     assert e["models"]["exponential"]["lambda_per_m"] == pytest.approx(1 / 3e-4, rel=0.05)
 
 
+@pytest.mark.parametrize("shape", [0.4, 1.7, 12.0])
+def test_weibull_mle_is_the_likelihood_maximum(shape):
+    # the likelihood's gradient in (k, lambda) vanishes at the root, and no other estimate
+    # (scipy's Nelder-Mead search, a step either side) has a higher likelihood
+    x = 3e-4 * np.random.default_rng(8).weibull(shape, 800)
+    k, lam = weibull_mle(x)
+
+    def loglik(kk, ll):
+        return float(stats.weibull_min(kk, scale=ll).logpdf(x).sum())
+
+    best = loglik(k, lam)
+    c, _, s = stats.weibull_min.fit(x, floc=0.0)
+    assert best >= loglik(c, s)
+    assert (k, lam) == pytest.approx((c, s), rel=2e-4)
+    for dk, dl in [(1e-6, 0), (-1e-6, 0), (0, 1e-6), (0, -1e-6)]:
+        assert best >= loglik(k * (1 + dk), lam * (1 + dl))
+    # the scale equation of the MLE: lambda^k = mean(x^k)
+    assert lam ** k == pytest.approx(np.mean(x ** k), rel=1e-12)
+
+
+def test_weibull_mle_refuses_equal_lengths():
+    with pytest.raises(ValueError, match="all lengths are equal"):
+        weibull_mle(np.full(5, 2e-4))
+
+
 def test_power_law_cut_off_and_exponent_are_found():
     rng = np.random.default_rng(2)
     body = rng.uniform(1e-4, 1e-3, 1500)  # below the cut-off: not a power law
@@ -34,6 +66,19 @@ def test_power_law_cut_off_and_exponent_are_found():
     pl = fit_power_law(np.r_[body, tail])
     assert pl["alpha"] == pytest.approx(2.5, abs=0.15)
     assert pl["xmin_m"] == pytest.approx(1e-3, rel=0.3)
+
+
+@pytest.mark.parametrize("convention", ["two_sided", "powerlaw_package"])
+def test_pruned_power_law_scan_gives_the_full_tables_bits(convention):
+    # resamples (many repeated values) and coarsely rounded lengths (ties between candidates'
+    # distances): the pruned scan picks the same cut-off, alpha and distance as the full table
+    rng = np.random.default_rng(21)
+    base = 1e-4 * (1 + rng.pareto(1.6, 400))
+    samples = [np.sort(base[rng.integers(0, base.size, base.size)]) for _ in range(20)]
+    samples += [np.sort(np.round(rng.pareto(1.5, n), 1) + 0.1) for n in (10, 25, 300)]
+    samples += [np.sort(rng.integers(1, 4, 60).astype(float))]
+    for x in samples:
+        assert _power_law_scan(x, 10, convention) == _power_law_scan_reference(x, 10, convention)
 
 
 def test_bootstrap_is_reproducible_with_its_seed():

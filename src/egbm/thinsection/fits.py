@@ -12,7 +12,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 from scipy import stats
+from scipy.optimize import brentq
 
 #: the smallest tail a power-law cut-off may leave (Clauset et al. warn that alpha is biased
 #: for small tails; fewer than this many points are never considered)
@@ -42,9 +44,45 @@ def _exponential_params(lengths: np.ndarray) -> dict:
     return {"lambda_per_m": 1.0 / scale, "scale_m": scale}
 
 
+def weibull_mle(lengths: np.ndarray) -> tuple[float, float]:
+    """Weibull maximum-likelihood (shape k, scale lambda [m]) with location 0, to rounding.
+
+    With the location fixed the scale has a closed form for each k, and the shape is the one
+    root of the profile-likelihood equation
+    ``g(k) = sum x^k ln x / sum x^k - 1/k - mean(ln x) = 0``; ``g`` is strictly increasing
+    (its derivative is the variance of ln x under the weights x^k, plus 1/k^2), so a bracketed
+    root finder (Brent) gives it to machine precision. ``scipy.stats.weibull_min.fit(floc=0)``
+    maximises the same likelihood with a Nelder-Mead search (relative tolerance 1e-4) and is
+    about 10x slower, which the bootstrap's hundreds of resamples per mineral feel.
+    Logarithms are taken relative to the largest length (``g`` does not depend on the unit),
+    so that x^k neither overflows nor underflows.
+    """
+    logs = np.log(np.asarray(lengths, dtype=float))
+    top = float(logs.max())
+    w = logs - top
+    mean_w = float(w.mean())
+    if not mean_w < 0.0:
+        raise ValueError("weibull: all lengths are equal (the shape is unbounded)")
+
+    def profile(k: float) -> float:
+        e = np.exp(k * w)
+        return float(e @ w) / float(e.sum()) - 1.0 / k - mean_w
+
+    lo, hi = 1.0, 1.0
+    while profile(lo) > 0.0:  # g(0+) = -inf
+        lo *= 0.5
+    while profile(hi) < 0.0:  # g(inf) = -mean_w > 0
+        hi *= 2.0
+        if hi > 1e6:
+            raise ValueError("weibull: shape above 1e6 (lengths almost all equal)")
+    shape = brentq(profile, lo, hi, xtol=1e-300, rtol=4.0 * np.finfo(float).eps, maxiter=200)
+    scale = math.exp(top) * float(np.mean(np.exp(shape * w))) ** (1.0 / shape)
+    return float(shape), float(scale)
+
+
 def _weibull_params(lengths: np.ndarray) -> dict:
-    shape, _, scale = stats.weibull_min.fit(lengths, floc=0.0)
-    return {"shape": float(shape), "scale_m": float(scale)}
+    shape, scale = weibull_mle(lengths)
+    return {"shape": shape, "scale_m": scale}
 
 
 def fit_lognormal(lengths: np.ndarray) -> dict:
@@ -85,15 +123,12 @@ def fit_weibull(lengths: np.ndarray) -> dict:
 KS_CONVENTIONS = ("two_sided", "powerlaw_package")
 
 
-def _power_law_scan(sorted_x: np.ndarray, min_tail: int,
-                    ks_convention: str = "two_sided") -> tuple[int, float, float]:
-    """Index of the best cut-off, its alpha and its tail KS distance (vectorised by blocks)."""
-    if ks_convention not in KS_CONVENTIONS:
-        raise ValueError(f"ks_convention {ks_convention!r}; expected one of {KS_CONVENTIONS}")
+def _power_law_candidates(sorted_x: np.ndarray, min_tail: int):
+    """Candidate cut-offs (indices into ``sorted_x``: distinct values leaving at least
+    ``min_tail`` points at or above them) and the tail MLE alpha of each."""
     n = sorted_x.size
     logs = np.log(sorted_x)
     suffix_log_sum = np.cumsum(logs[::-1])[::-1]
-    # candidates: distinct values leaving at least min_tail points at or above them
     first_of_value = np.r_[True, sorted_x[1:] > sorted_x[:-1]]
     candidates = np.flatnonzero(first_of_value & (n - np.arange(n) >= min_tail))
     candidates = candidates[sorted_x[candidates] > 0]
@@ -103,9 +138,23 @@ def _power_law_scan(sorted_x: np.ndarray, min_tail: int,
     denom = suffix_log_sum[candidates] - tail_n * logs[candidates]
     with np.errstate(divide="ignore"):
         alphas = 1.0 + tail_n / denom
+    return candidates, alphas
+
+
+def _check_convention(ks_convention: str) -> None:
+    if ks_convention not in KS_CONVENTIONS:
+        raise ValueError(f"ks_convention {ks_convention!r}; expected one of {KS_CONVENTIONS}")
+
+
+def _power_law_scan_reference(sorted_x: np.ndarray, min_tail: int,
+                              ks_convention: str = "two_sided") -> tuple[int, float, float]:
+    """:func:`_power_law_scan` in numpy, every candidate's whole tail (the candidates x
+    points table's upper triangle in blocks of about 4 M entries); the tests' reference."""
+    _check_convention(ks_convention)
+    n = sorted_x.size
+    candidates, alphas = _power_law_candidates(sorted_x, min_tail)
+    tail_n = n - candidates
     best = (np.inf, -1, np.nan)
-    # each candidate's row runs over the points at or above its cut-off only (the upper
-    # triangle of the candidates x points table), in blocks of about 4 M entries
     block_entries = 4_000_000
     start = 0
     while start < candidates.size:
@@ -136,6 +185,69 @@ def _power_law_scan(sorted_x: np.ndarray, min_tail: int,
         start = stop
     ks, index, alpha = best
     return index, alpha, ks
+
+
+@njit(cache=True)
+def _tail_ks(sorted_x, i, alpha, two_sided, bound, bound_inclusive):
+    """KS distance of the tail sorted_x[i:] from its power law; stops early (returning a
+    value at least ``bound``) once the running maximum exceeds ``bound``, or reaches it when
+    ``bound_inclusive``: such a candidate can no longer be the best."""
+    n = sorted_x.size
+    tn = n - i
+    xmin = sorted_x[i]
+    exponent = 1.0 - alpha
+    d = 0.0
+    for r in range(tn):
+        model = 1.0 - (sorted_x[i + r] / xmin) ** exponent
+        lower = model - r / tn
+        if two_sided:
+            gap = max((r + 1) / tn - model, lower)
+        else:
+            gap = abs(lower)
+        if gap > d:
+            d = gap
+            if d > bound or (bound_inclusive and d >= bound):
+                return d
+    return d
+
+
+@njit(cache=True)
+def _tail_ks_scan(sorted_x, candidates, alphas, two_sided):
+    """Position (in ``candidates``) of the cut-off with the smallest tail KS distance, the
+    first one on a tie, and that distance. A probe of every 16th candidate sets a bound
+    first; every candidate's distance is then computed only as far as it can still win, so
+    the result is that of the full table with a fraction of its entries."""
+    m = candidates.size
+    best_d = np.inf
+    best = -1
+    for phase in range(2):
+        step = 16 if phase == 0 else 1
+        for a in range(0, m, step):
+            if phase == 1 and a % 16 == 0:
+                continue  # the probe's candidates are done
+            if not np.isfinite(alphas[a]):
+                continue
+            # a later candidate must beat the bound, an earlier one may tie it
+            d = _tail_ks(sorted_x, candidates[a], alphas[a], two_sided, best_d, a > best)
+            if d < best_d or (d == best_d and a < best):
+                best_d = d
+                best = a
+    return best, best_d
+
+
+def _power_law_scan(sorted_x: np.ndarray, min_tail: int,
+                    ks_convention: str = "two_sided") -> tuple[int, float, float]:
+    """Index of the best cut-off, its alpha and its tail KS distance.
+
+    The same arithmetic per table entry as :func:`_power_law_scan_reference`, so the same
+    cut-off and distance bit for bit; about 20x faster on the study's quartz traces, where the
+    bootstrap scans 500 resamples per mineral."""
+    _check_convention(ks_convention)
+    candidates, alphas = _power_law_candidates(sorted_x, min_tail)
+    best, ks = _tail_ks_scan(sorted_x, candidates, alphas, ks_convention == "two_sided")
+    if best < 0:  # no candidate with a finite alpha
+        return -1, float("nan"), float("inf")
+    return int(candidates[best]), float(alphas[best]), float(ks)
 
 
 def fit_power_law(lengths: np.ndarray, *, min_tail: int = MIN_POWER_LAW_TAIL,
