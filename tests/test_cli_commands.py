@@ -42,3 +42,24 @@ def test_a_command_runs_with_small_pages_unless_the_environment_says_otherwise()
     out = subprocess.run([sys.executable, "-c", fresh], capture_output=True, text=True,
                          check=True, env=dict(env, NUMPY_MADVISE_HUGEPAGE="1"))
     assert out.stdout.split() == ["True"]
+
+
+def test_the_thread_count_reaches_numba_with_or_without_importing_it():
+    # the executable sets it through NUMBA_NUM_THREADS before numba is imported (a command
+    # that runs no kernel then never imports numba); an in-process caller imports numba and
+    # sets it there; either way numba ends up with min(threads, its own limit)
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_NUM_THREADS"}
+    probe = ("import sys; from egbm.cli import set_threads; set_threads({t}, whole_process={w});"
+             "print('numba' in sys.modules); import numba; print(numba.get_num_threads())")
+    cpus = len(os.sched_getaffinity(0))
+    for threads, extra, expected in [(1, {}, 1), (64, {}, cpus),
+                                     (64, {"NUMBA_NUM_THREADS": "1"}, 1)]:
+        for whole in (True, False):
+            out = subprocess.run([sys.executable, "-c", probe.format(t=threads, w=whole)],
+                                 capture_output=True, text=True, check=True,
+                                 env=dict(env, **extra))
+            imported, count = out.stdout.split()
+            assert imported == str(not whole)
+            assert int(count) == expected, (threads, extra, whole)

@@ -67,6 +67,8 @@ def load_contact_laws(modules: list[str]) -> None:
     """Import each ``module`` (or ``module:ATTRIBUTE``) and register the
     :class:`egbm.dem.laws.ContactLaw` it holds (attribute ``LAW`` by default), so that model
     files using the law's code load and run (egbm.dem.laws; docs/model-format.md)."""
+    if not modules:
+        return  # the registry (and numba, which its laws compile with) only where needed
     from egbm.dem import laws
 
     for spec in modules:
@@ -137,16 +139,46 @@ def _record_provenance(args: argparse.Namespace, argv: list[str]) -> None:
                       seed=seed if isinstance(seed, int) else None)
 
 
-def set_threads(threads: int | None) -> None:
-    """Set numba's thread count (from a rule's ``threads``) before any kernel runs."""
+def set_threads(threads: int | None, *, whole_process: bool = False) -> None:
+    """Set numba's thread count (from a rule's ``threads``) before any kernel runs.
+
+    ``whole_process``: the caller is the process's one command (the ``egbm`` executable),
+    which may then set it through the environment instead of importing numba; an in-process
+    caller (tests, scripts calling :func:`main` repeatedly) keeps numba's own setting, which a
+    later call can raise again."""
     if threads is None:
         threads = int(os.environ.get("EGBM_THREADS", "1"))
+    if whole_process and "numba" not in sys.modules and _preset_numba_threads(threads):
+        return
     try:
         import numba
 
         numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
     except ImportError:  # pragma: no cover
         pass
+
+
+def _preset_numba_threads(threads: int) -> bool:
+    """Give a process that has not imported numba the thread count that :func:`set_threads`
+    would set, through ``NUMBA_NUM_THREADS``, so that the commands that never run a kernel do
+    not import numba (0.2-0.5 s) for it. False, leaving it to numba as before, where numba's
+    own configuration is not just a valid ``NUMBA_NUM_THREADS``: a ``.numba_config.yaml`` in
+    the working directory, or a value numba warns about or refuses."""
+    if os.path.isfile(".numba_config.yaml"):
+        return False
+    limit = os.environ.get("NUMBA_NUM_THREADS")
+    if limit is None:  # numba's default: the CPUs this process may run on
+        limit = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
+            os.cpu_count() or 1)
+    else:
+        try:
+            limit = int(limit)
+        except ValueError:
+            return False
+        if limit < 1:
+            return False
+    os.environ["NUMBA_NUM_THREADS"] = str(max(1, min(threads, limit)))
+    return True
 
 
 def small_pages_by_default() -> None:
@@ -164,6 +196,7 @@ def small_pages_by_default() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    whole_process = argv is None  # the executable, not a caller inside a longer process
     argv = sys.argv[1:] if argv is None else list(argv)
     small_pages_by_default()
     parser = build_parser(argv)
@@ -173,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
-    set_threads(args.threads)
+    set_threads(args.threads, whole_process=whole_process)
     set_command(args.command)
     try:
         load_contact_laws(args.contact_law)

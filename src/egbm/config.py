@@ -12,13 +12,15 @@ import copy
 import hashlib
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import jsonschema
-import pandas as pd
 import yaml
 
 from egbm.io import yaml_safe_load, yaml_safe_loader
 from egbm.tables import read_table
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 SCHEMA_DIR = Path(__file__).resolve().parents[2] / "workflow" / "schemas"
 MINERALS = ("quartz", "kfeldspar", "plagioclase", "biotite")
@@ -102,6 +104,9 @@ def _read_yaml(path: Path) -> dict:
 
 def validate_config(cfg: dict, *, source: str = "config") -> dict:
     """Validate a merged config dict; return it unchanged or raise :class:`ConfigError`."""
+    # imported here: many commands import this module and never validate a config or a sheet
+    import jsonschema
+
     validator = jsonschema.Draft202012Validator(_schema("config.schema.yaml"))
     errors = sorted(validator.iter_errors(cfg), key=lambda e: (len(e.absolute_path), list(map(str, e.absolute_path))))
     if errors:
@@ -165,6 +170,8 @@ SHEET_COLUMNS = ["id", "kind", "photo", "centre_x_mm", "centre_y_mm", "rotation_
 
 def load_specimens(path: str | Path, cfg: dict) -> pd.DataFrame:
     """Read and validate the specimen sheet against its schema and the config; index by ``id``."""
+    import jsonschema
+
     path = Path(path)
     if not path.exists():
         raise ConfigError(f"{path}: specimen sheet not found")

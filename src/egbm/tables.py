@@ -11,8 +11,10 @@ from __future__ import annotations
 import csv
 import io
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import pandas as pd
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 def read_text(path: str | Path, *, what: str = "table") -> str:
@@ -60,6 +62,10 @@ def read_table(path: str | Path, *, sep: str = ",", what: str = "table", comment
         For an empty table, text that is not UTF-8, or a row with more fields than the header;
         the message names the file and the line.
     """
+    # imported here: egbm.config imports this module, and most commands that read a config
+    # never read a table (pandas takes 0.2-0.4 s)
+    import pandas as pd
+
     path = Path(path)
     text = read_text(path, what=what)
     rows, lines = [], []

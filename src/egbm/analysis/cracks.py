@@ -11,10 +11,6 @@ import math
 
 import numpy as np
 import pandas as pd
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components, dijkstra
-from scipy.spatial import cKDTree
-from scipy.spatial.distance import directed_hausdorff
 
 from egbm.minerals import NAMES
 
@@ -291,6 +287,12 @@ def quasi_static_check(history: pd.DataFrame, *, tolerance: float = 0.02) -> dic
 
 def crack_clusters(x: np.ndarray, y: np.ndarray, link_distance: float) -> np.ndarray:
     """Label cracks by connected clusters: two cracks closer than ``link_distance`` [m] connect."""
+    # scipy's graph and tree modules are imported where used: the movies and figures that import
+    # this module for the crack types do not need them (about 0.2 s)
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
     n = len(x)
     if n == 0:
         return np.zeros(0, dtype=np.int64)
@@ -391,6 +393,10 @@ def main_crack(
 
 def _longest_shortest_path(pts: np.ndarray, start: int, link_distance: float) -> np.ndarray:
     """Indices of the shortest path from ``start`` to the point farthest from it along the graph."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+    from scipy.spatial import cKDTree
+
     n = len(pts)
     if n == 1:
         return np.array([0])
@@ -420,6 +426,9 @@ def crack_path_distance(path_a, path_b, *, spacing: float | None = None) -> dict
         ``mean_distance_m``: the mean of the two directed mean closest-point distances (a
         symmetric average deviation); ``hausdorff_m``: the symmetric Hausdorff distance.
     """
+    from scipy.spatial import cKDTree
+    from scipy.spatial.distance import directed_hausdorff
+
     a = np.asarray(path_a, dtype=float).reshape(-1, 2)
     b = np.asarray(path_b, dtype=float).reshape(-1, 2)
     if len(a) == 0 or len(b) == 0:

@@ -8,19 +8,22 @@ pixel_polygons, simplify_coverage, check_coverage, boundary_segments, process_ph
 segment_photo, write_outputs, model_to_photo, check_window, read_polygon_shapefile.
 """
 
-from egbm.imaging.colour import srgb_to_lab
-from egbm.imaging.enhance import GREY_LEVELS, grey_image, remove_specks
-from egbm.imaging.grains import composition, grain_table, label_grains, size_statistics
-from egbm.imaging.photo import read_photo
-from egbm.imaging.pipeline import SegmentationResult, process_photo, segment_photo, write_outputs
-from egbm.imaging.segment import Thresholds, auto_thresholds, classify, median_classify
-from egbm.imaging.vectorise import (
-    boundary_segments,
-    check_coverage,
-    pixel_polygons,
-    simplify_coverage,
-)
-from egbm.imaging.window import check_window, model_to_photo, window_extent
+from egbm.lazy import lazy_exports
+
+#: module -> its public names, imported on first use: `egbm build egbm` needs only
+#: model_to_photo, not the segmentation's cv2, skimage, shapely and scipy.stats (about 0.5 s)
+_EXPORTS = {
+    "egbm.imaging.colour": ("srgb_to_lab",),
+    "egbm.imaging.enhance": ("GREY_LEVELS", "grey_image", "remove_specks"),
+    "egbm.imaging.grains": ("composition", "grain_table", "label_grains", "size_statistics"),
+    "egbm.imaging.photo": ("read_photo",),
+    "egbm.imaging.pipeline": ("SegmentationResult", "process_photo", "segment_photo",
+                              "write_outputs"),
+    "egbm.imaging.segment": ("Thresholds", "auto_thresholds", "classify", "median_classify"),
+    "egbm.imaging.vectorise": ("boundary_segments", "check_coverage", "pixel_polygons",
+                               "simplify_coverage"),
+    "egbm.imaging.window": ("check_window", "model_to_photo", "window_extent"),
+}
 
 __all__ = [
     "GREY_LEVELS", "SegmentationResult", "Thresholds", "auto_thresholds", "boundary_segments",
@@ -29,3 +32,5 @@ __all__ = [
     "read_photo", "remove_specks", "segment_photo", "simplify_coverage", "size_statistics",
     "srgb_to_lab", "window_extent", "write_outputs",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())

@@ -1,17 +1,23 @@
 """Figures of the study, one function per figure (see :mod:`egbm.plots.figures`)."""
 
-from .figures import (
-    fig12_load_displacement,
-    fig14_crack_maps,
-    fig15_crack_type_shares,
-    fig16_circle_stress,
-    fig17_toughness,
-    fig18_dfn_cracks,
-    fig19_dfn_comparison,
-    fig20_classification,
-    fig_alpha_sweep,
-    fig_group_comparison,
-)
+from egbm.lazy import lazy_exports
+
+#: the figures, imported on first use: the figure modules of the other stages import only
+#: egbm.plots.theme, not the study figures' analysis modules and pandas
+_EXPORTS = {
+    "egbm.plots.figures": (
+        "fig12_load_displacement",
+        "fig14_crack_maps",
+        "fig15_crack_type_shares",
+        "fig16_circle_stress",
+        "fig17_toughness",
+        "fig18_dfn_cracks",
+        "fig19_dfn_comparison",
+        "fig20_classification",
+        "fig_alpha_sweep",
+        "fig_group_comparison",
+    ),
+}
 
 __all__ = [
     "fig12_load_displacement",
@@ -25,3 +31,5 @@ __all__ = [
     "fig_alpha_sweep",
     "fig_group_comparison",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())

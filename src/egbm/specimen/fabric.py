@@ -6,7 +6,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from egbm.formats.grains import read_grains_npz
@@ -77,6 +76,8 @@ def sample_raster(points_photo: np.ndarray, grains: dict, *, where: str = "grain
     if np.any(bad):
         if np.all(unknown):
             raise ValueError(f"{where}: no classified pixel in the grain raster")
+        from scipy import ndimage  # imported here: 0.2 s, for a window with unclassified pixels
+
         _, (ri, ci) = ndimage.distance_transform_edt(unknown, return_indices=True)
         rr, cc = ri[row[bad], col[bad]], ci[row[bad], col[bad]]
         mineral[bad] = labels[rr, cc]
