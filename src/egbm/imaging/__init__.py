@@ -25,12 +25,6 @@ _EXPORTS = {
     "egbm.imaging.window": ("check_window", "model_to_photo", "window_extent"),
 }
 
-__all__ = [
-    "GREY_LEVELS", "SegmentationResult", "Thresholds", "auto_thresholds", "boundary_segments",
-    "check_coverage", "check_window", "classify", "composition", "grain_table", "grey_image",
-    "label_grains", "median_classify", "model_to_photo", "pixel_polygons", "process_photo",
-    "read_photo", "remove_specks", "segment_photo", "simplify_coverage", "size_statistics",
-    "srgb_to_lab", "window_extent", "write_outputs",
-]
+__all__ = sorted(name for names in _EXPORTS.values() for name in names)
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())

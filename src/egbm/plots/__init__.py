@@ -19,17 +19,6 @@ _EXPORTS = {
     ),
 }
 
-__all__ = [
-    "fig12_load_displacement",
-    "fig14_crack_maps",
-    "fig15_crack_type_shares",
-    "fig16_circle_stress",
-    "fig17_toughness",
-    "fig18_dfn_cracks",
-    "fig19_dfn_comparison",
-    "fig20_classification",
-    "fig_alpha_sweep",
-    "fig_group_comparison",
-]
+__all__ = [name for names in _EXPORTS.values() for name in names]
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())
