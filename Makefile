@@ -13,16 +13,24 @@ export PATH := $(CURDIR)/$(BIN):$(PATH)
 
 venv: $(VENV)/.installed
 
-# pip byte-compiles every file it installs, one at a time (the packages' own test suites
-# included: a third of the files); compileall does the same for all but those test folders on
-# $(CORES) processes. Fresh install on the study's 2-core machine (2026-12-20): 59.5 s before,
-# about 35 s so. The package's own sources are compiled too, so that a job started with
+# uv installs the lock on every core (pip, one package at a time, is the fallback where uv cannot
+# be had); neither byte-compiles: compileall does that for all but the packages' own test folders
+# (a third of the files) on $(CORES) processes. Fresh install on the study's 2-core machine
+# (2026-12-24, empty download caches): pip 33 s, uv about 21 s; 2026-12-20: 59.5 s with pip
+# compiling. The package's own sources are compiled too, so that a job started with
 # PYTHONDONTWRITEBYTECODE set still finds them compiled.
-$(VENV)/.installed: environment.lock pyproject.toml
+UV_INSTALL = $(BIN)/uv pip install --quiet --system-certs --python $(BIN)/python
+PIP_INSTALL = $(BIN)/python -m pip install --quiet --no-compile
+$(VENV)/.installed: environment.lock requirements-bootstrap.lock pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade "pip>=24"
-	$(BIN)/python -m pip install --quiet --no-compile --require-hashes -r environment.lock
-	$(BIN)/python -m pip install --quiet --no-compile --no-deps --no-build-isolation -e .
+	if $(PIP_INSTALL) --require-hashes -r requirements-bootstrap.lock && \
+	  $(UV_INSTALL) --require-hashes -r environment.lock && \
+	  $(UV_INSTALL) --no-deps --no-build-isolation -e .; then :; \
+	else \
+	  $(PIP_INSTALL) --upgrade "pip>=24" && \
+	  $(PIP_INSTALL) --require-hashes -r environment.lock && \
+	  $(PIP_INSTALL) --no-deps --no-build-isolation -e .; \
+	fi
 	$(BIN)/python -m compileall -q -j $(CORES) -x '/tests?/' \
 	  "$$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')" src
 	touch $@

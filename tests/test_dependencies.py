@@ -48,3 +48,13 @@ def test_the_locks_pin_every_declared_dependency():
                   re.finditer(r"^([A-Za-z0-9_.-]+)==", (ROOT / lock).read_text(), re.M)}
         missing = sorted(set(_declared()) - pinned)
         assert not missing, f"{lock} lacks {missing}; recompile it (command in its header)"
+
+
+def test_the_installer_lock_pins_what_its_input_names_with_hashes():
+    wanted = re.findall(r"^([A-Za-z0-9_.-]+==\S+)", (ROOT / "requirements-bootstrap.in").read_text(),
+                        re.M)
+    text = (ROOT / "requirements-bootstrap.lock").read_text()
+    pinned = re.findall(r"^([A-Za-z0-9_.-]+==\S+?)\s", text, re.M)
+    assert wanted and sorted(pinned) == sorted(wanted)
+    assert text.count("--hash=sha256:") >= len(pinned)
+    assert "requirements-bootstrap.lock" in (ROOT / "Makefile").read_text()

@@ -68,3 +68,25 @@ def test_other_version_refused(tmp_path):
     np.savez(tmp_path / "v2.npz", **data)
     with pytest.raises(ValueError, match=r"v2\.npz.*version is 2.*version 1"):
         load_model(tmp_path / "v2.npz")
+
+
+@pytest.mark.parametrize("spread", [1e-3, 1.0, 40.0])
+def test_near_pairs_holds_every_close_pair_once(spread):
+    """The overlap check's cell grid against scipy's KD-tree on random points, duplicates,
+    a line of points and a point far away from the rest."""
+    from scipy.spatial import cKDTree
+
+    from egbm.dem.model_file import near_pairs
+
+    rng = np.random.default_rng(7)
+    for n in (2, 3, 50, 400):
+        pos = rng.random((n, 2)) * spread
+        pos[1] = pos[0]
+        for cutoff in (1e-3 * spread, 0.05 * spread, 0.3 * spread, 3.0 * spread):
+            for points in (pos, np.column_stack([pos[:, 0], np.zeros(n)]),
+                           np.vstack([pos, [[1e12, -1e12]]])):
+                i, j = near_pairs(points, cutoff)
+                got = {(min(a, b), max(a, b)) for a, b in zip(i.tolist(), j.tolist())}
+                assert len(got) == len(i) and not any(a == b for a, b in got)
+                want = {tuple(p) for p in cKDTree(points).query_pairs(cutoff)}
+                assert want <= got

@@ -364,6 +364,45 @@ def load_model(path: str | os.PathLike) -> Model:
 MAX_INITIAL_OVERLAP = 0.1
 
 
+def near_pairs(pos: np.ndarray, cutoff: float) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs (i, j), i != j, each once, that include every pair of points closer than
+    ``cutoff`` [m] (and some farther ones: the candidates of a grid of ``cutoff`` cells).
+
+    A plain numpy cell grid: a run, an analysis or a movie loads a model without needing
+    scipy.spatial otherwise, whose import (about 0.3 s) cost more than this search (about
+    10 ms for 13,585 particles, measured 2026-12-24).
+    """
+    pos = np.asarray(pos, dtype=float)
+    if not (cutoff > 0 and np.isfinite(cutoff)) or not np.isfinite(pos).all():
+        raise ValueError(f"near_pairs needs finite positions and a cutoff > 0, got {cutoff}")
+    extent = (pos.max(axis=0) - pos.min(axis=0)) / cutoff + 3.0
+    if len(pos) < 2 or extent[0] * extent[1] > 2.0**60:
+        # one or no point, or a grid too fine to index (a point far away from the rest)
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(pos).query_pairs(cutoff, output_type="ndarray")
+        return pairs[:, 0], pairs[:, 1]
+    cell = np.floor((pos - pos.min(axis=0)) / cutoff).astype(np.int64)
+    rows = int(cell[:, 1].max()) + 3  # a margin row so that neighbour keys never wrap
+    key = (cell[:, 0] + 1) * rows + (cell[:, 1] + 1)
+    order = np.argsort(key, kind="stable")
+    sorted_key = key[order]
+    firsts, lasts = [], []
+    # the cell itself (later points only) and four of its eight neighbours: each pair once
+    for dx, dy in ((0, 0), (1, -1), (1, 0), (1, 1), (0, 1)):
+        target = sorted_key + dx * rows + dy
+        lo = np.searchsorted(sorted_key, target, side="left")
+        hi = np.searchsorted(sorted_key, target, side="right")
+        if dx == 0 and dy == 0:
+            lo = np.arange(len(order)) + 1
+        count = np.maximum(hi - lo, 0)
+        first = np.repeat(np.arange(len(order)), count)
+        start = np.repeat(lo - np.cumsum(count) + count, count)
+        firsts.append(order[first])
+        lasts.append(order[start + np.arange(int(count.sum()))])
+    return np.concatenate(firsts), np.concatenate(lasts)
+
+
 def check_initial_overlaps(pos: np.ndarray, radius: np.ndarray, *, where: str = "<model>",
                            limit: float = MAX_INITIAL_OVERLAP) -> None:
     """Refuse particles that overlap by more than ``limit`` x the smaller radius.
@@ -378,14 +417,11 @@ def check_initial_overlaps(pos: np.ndarray, radius: np.ndarray, *, where: str = 
     radius : (N,) ndarray
         Particle radii [m].
     """
-    from scipy.spatial import cKDTree
-
     if len(radius) < 2:
         return
-    pairs = cKDTree(pos).query_pairs(2.0 * float(radius.max()), output_type="ndarray")
-    if not len(pairs):
+    i, j = near_pairs(pos, 2.0 * float(radius.max()))
+    if not i.size:
         return
-    i, j = pairs[:, 0], pairs[:, 1]
     dist = np.hypot(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1])
     ratio = (radius[i] + radius[j] - dist) / np.minimum(radius[i], radius[j])
     bad = np.flatnonzero(ratio > limit)
