@@ -45,3 +45,17 @@ def test_a_failed_command_records_nothing(tmp_path):
     assert main(["build", "variant", "--model", str(tmp_path / "missing.npz"), "--dfn-off",
                  "--out", str(tmp_path / "v.npz")]) == 2
     assert not (tmp_path / "provenance.json").exists()
+
+
+def test_provenance_names_the_machine_and_its_numerics_settings(monkeypatch):
+    from egbm.io import provenance
+
+    monkeypatch.delenv("NUMBA_CPU_NAME", raising=False)
+    monkeypatch.setenv("OPENBLAS_CORETYPE", "Haswell")
+    block = provenance()["machine"]
+    assert block["cpu"] and block["platform"]
+    assert isinstance(block["numpy_simd"], list)
+    assert block["environment"]["OPENBLAS_CORETYPE"] == "Haswell"
+    assert "NUMBA_CPU_NAME" not in block["environment"]
+    monkeypatch.setenv("NUMBA_CPU_NAME", "generic")
+    assert provenance()["machine"]["environment"]["NUMBA_CPU_NAME"] == "generic"

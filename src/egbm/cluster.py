@@ -273,7 +273,8 @@ def packing_resources(config: Mapping, *, attempt: int = 1) -> dict[str, int]:
 #: the calibration and the jobs it waits for (its photo, segmentation, model build, the packing and
 #: the thin-section statistics): every study model waits for the calibration
 PRIORITY_CALIBRATION_PATH = 40
-#: calibrated study models and their variants (about 1.5 s each): every run waits for one
+#: the other model builds with the photos, segmentations and grain maps they wait for, the
+#: calibrated study models and their variants (1-10 s each): every run waits for one
 PRIORITY_UNLOCKS_RUN = 30
 #: a run with more work behind it: a DFN-on run whose DFN-off run waits for its branch point,
 #: that DFN-off run, and the alpha_m variants (explicit runs from zero)

@@ -8,10 +8,13 @@ rerun could mistake for a finished one.
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import json
 import os
+import platform
 import subprocess
+import sys
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -117,9 +120,66 @@ def config_hash(config: Any) -> str:
     return hashlib.sha256(blob).hexdigest()[:16]
 
 
+#: environment variables that change which numerical kernels numpy, OpenBLAS or numba use
+NUMERICS_ENVIRONMENT = ("OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES", "NPY_ENABLE_CPU_FEATURES",
+                        "NUMBA_CPU_NAME", "NUMBA_CPU_FEATURES")
+#: numpy SIMD extensions worth naming (its float kernels differ between them in the last bits)
+_SIMD_NAMED = ("FMA3", "AVX2", "AVX512F", "AVX512_SKX", "AVX512_ICL", "AVX512_SPR")
+
+
+def machine() -> dict:
+    """What a result's last bits depend on besides the code, the config and the seeds.
+
+    The DEM kernels are compiled by numba for the host processor (with multiply-add
+    contraction), and numpy and OpenBLAS choose their kernels by its instruction set, so the
+    same config gives the same bits on one kind of processor, not on every kind: rounding-level
+    differences grow along a crack path (docs/decisions/dem.md, "Reproducibility").
+    """
+    env = tuple((key, os.environ[key]) for key in NUMERICS_ENVIRONMENT if key in os.environ)
+    return dict(_machine("numba" in sys.modules, env))
+
+
+@functools.lru_cache(maxsize=4)
+def _machine(with_numba: bool, env: tuple) -> dict:
+    info: dict[str, Any] = {"platform": platform.machine(), "cpu": _cpu_model()}
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as features
+    except ImportError:  # numpy < 2
+        features = {}
+    info["numpy_simd"] = [name for name in _SIMD_NAMED if features.get(name)]
+    if with_numba:  # the target numba compiles for (llvmlite is not imported just for this)
+        from llvmlite import binding
+
+        info["numba_target"] = binding.get_host_cpu_name()
+    if env:
+        info["environment"] = dict(env)
+    return info
+
+
+def _cpu_model() -> str:
+    """The processor's name with its family/model/stepping numbers (a virtual machine often
+    names only the maker's line, "AMD EPYC")."""
+    fields: dict[str, str] = {}
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                key, _, value = line.partition(":")
+                key = key.strip()
+                if key in ("model name", "cpu family", "model", "stepping"):
+                    fields.setdefault(key, value.strip())
+                elif not key and fields:
+                    break  # the first processor's block is enough
+    except OSError:
+        pass
+    name = fields.get("model name") or platform.processor() or "unknown"
+    numbers = "/".join(fields[k] for k in ("cpu family", "model", "stepping") if k in fields)
+    return f"{name} (family/model/stepping {numbers})" if numbers else name
+
+
 def provenance(config: Any = None, *, seed: int | None = None, **extra: Any) -> dict:
-    """The provenance block stored beside every result: config hash, seed, version, commit."""
-    prov = {"egbm_version": __version__, "git_commit": git_commit()}
+    """The provenance block stored beside every result: config hash, seed, version, commit and
+    the machine (:func:`machine`)."""
+    prov = {"egbm_version": __version__, "git_commit": git_commit(), "machine": machine()}
     if config is not None:
         prov["config_hash"] = config_hash(config)
     if seed is not None:

@@ -61,7 +61,8 @@ def test_the_study_dag_schedules_calibration_then_runs_then_the_rest(tmp_path):
     cal = by_rule["calibrate"][0]
     assert cal["priority"] == cluster.PRIORITY_CALIBRATION_PATH
     assert cal["threads"] == 1  # all cores but one: the independent builds go on beside it
-    # the calibration specimen's photo, segmentation and build go first; the others' do not
+    # the calibration specimen's photo, segmentation and build go first, the others' before
+    # the runs (each unlocks one)
     cfg = load_config(work / "config" / "config.yaml")
     specimen = cfg["calibration"]["specimen"]
     photo = pd.read_csv(work / "config" / "specimens.tsv", sep="\t", index_col="id").loc[
@@ -70,7 +71,9 @@ def test_the_study_dag_schedules_calibration_then_runs_then_the_rest(tmp_path):
                            ("build_egbm", "specimen", specimen)):
         prio = {job["wildcards"][key]: job["priority"] for job in by_rule[rule]}
         assert prio.pop(own) == cluster.PRIORITY_CALIBRATION_PATH, rule
-        assert set(prio.values()) == {0}, (rule, prio)
+        assert set(prio.values()) == {cluster.PRIORITY_UNLOCKS_RUN}, (rule, prio)
+    for rule in ("build_vgbm", "synth_grainmap", "grainmap_analysis"):
+        assert {job["priority"] for job in by_rule[rule]} == {cluster.PRIORITY_UNLOCKS_RUN}, rule
     for rule in ("packing", "thinsection_stats", "synth_thinsections"):
         assert {job["priority"] for job in by_rule[rule]} == {cluster.PRIORITY_CALIBRATION_PATH}
     assert {job["priority"] for job in by_rule["calibrated_model"] + by_rule["model_variant"]} \

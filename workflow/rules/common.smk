@@ -80,15 +80,16 @@ def all_runs():
 
 
 def calibration_path_priority(photo=None, specimen=None):
-    """Scheduling priority of a job the calibration waits for (egbm.cluster): of the packing and
-    the thin-section statistics (no argument), of the calibration specimen's photo or model."""
+    """Scheduling priority of a job that a model build waits for, or of a model build
+    (egbm.cluster): the calibration's own path (the packing and the thin-section statistics, no
+    argument; the calibration specimen's photo or model) first, every other one before the runs."""
     if not calibration_enabled():
-        return 0
+        return cluster.PRIORITY_UNLOCKS_RUN
     cal = config["calibration"]["specimen"]
     if specimen is not None and specimen != cal:
-        return 0
+        return cluster.PRIORITY_UNLOCKS_RUN
     if photo is not None and (cal not in IMAGE_IDS or SPECIMENS.loc[cal, "photo"] != photo):
-        return 0
+        return cluster.PRIORITY_UNLOCKS_RUN
     return cluster.PRIORITY_CALIBRATION_PATH
 
 

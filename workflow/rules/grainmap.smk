@@ -61,6 +61,7 @@ rule synth_grainmap:
                                        for m in ("quartz", "kfeldspar", "plagioclase", "biotite")),
         pixel=lambda w: GRAIN_MAPS[w.section]["pixel_size_mm"],
     threads: 1
+    priority: cluster.PRIORITY_UNLOCKS_RUN
     message:
         "Generating the stand-in grain map {wildcards.section}"
     conda:
@@ -89,6 +90,7 @@ rule grainmap_analysis:
         cfg=RESOLVED_CONFIG,
         trigger=lambda w: config_slice("voronoi", "seeds"),
     threads: 1
+    priority: cluster.PRIORITY_UNLOCKS_RUN
     message:
         "Grain-map analysis (Appendix A3) of {wildcards.section}"
     conda:
