@@ -147,9 +147,8 @@ def _machine(with_numba: bool, env: tuple) -> dict:
     except ImportError:  # numpy < 2
         features = {}
     info["numpy_simd"] = [name for name in _SIMD_NAMED if features.get(name)]
-    if with_numba:  # the target numba compiles for (llvmlite is not imported just for this)
-        from llvmlite import binding
-
+    binding = sys.modules.get("llvmlite.binding") if with_numba else None
+    if binding is not None:  # the target numba compiles for (read only where numba is loaded)
         info["numba_target"] = binding.get_host_cpu_name()
     if env:
         info["environment"] = dict(env)

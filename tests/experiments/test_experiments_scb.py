@@ -138,10 +138,14 @@ START = 0.95
 #: P_max tolerance of the static start against the explicit run on this coarse model. After the
 #: first break its few hundred particles take a path that depends on the last bits of the
 #: arithmetic: the same code (2cf9400 and 178a242) gives +0.45 % on the machine of 2026-12-18 and
-#: +1.1 % on a 2-core AVX-512 AMD EPYC (2026-12-19); numba compiles for the host CPU, so
-#: floating-point sums may round differently from one CPU to another.
-#: The 0.5 % criterion is checked at paper resolution (docs/fidelity.md: within 0.052 %).
-PEAK_TOLERANCE = 0.02
+#: +1.1 % on a 2-core AVX-512 AMD EPYC (2026-12-19) and +2.2 % (130.1 against 127.3 kN) on the
+#: AMD EPYC of 2026-12-24 (family 26, numba target znver5); numba compiles for the host CPU and
+#: numpy picks its SIMD kernels by it, so the last bits differ from one CPU to another
+#: (docs/decisions/dem.md, "Reproducibility across processors"). The bound is that scatter with
+#: a margin: a start from a wrong state (forces or positions not handed off) moves the peak by
+#: far more. The 0.5 % criterion is checked at paper resolution (docs/fidelity.md: within
+#: 0.052 % of the explicit run and 0.28 % of the slow exact reference).
+PEAK_TOLERANCE = 0.05
 
 
 def _static_vs_explicit(small_model):

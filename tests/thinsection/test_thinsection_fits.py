@@ -69,16 +69,22 @@ def test_power_law_cut_off_and_exponent_are_found():
 
 
 @pytest.mark.parametrize("convention", ["two_sided", "powerlaw_package"])
-def test_pruned_power_law_scan_gives_the_full_tables_bits(convention):
+def test_pruned_power_law_scan_gives_the_full_tables_cut_off(convention):
     # resamples (many repeated values) and coarsely rounded lengths (ties between candidates'
-    # distances): the pruned scan picks the same cut-off, alpha and distance as the full table
+    # distances): the pruned scan picks the same cut-off as the full table, with its alpha and
+    # distance to the last bits where numpy's SIMD logarithms and sums round as the compiled
+    # loop does (2026-12-20), within 4e-15 relative where they do not (AVX-512, 2026-12-24)
     rng = np.random.default_rng(21)
     base = 1e-4 * (1 + rng.pareto(1.6, 400))
     samples = [np.sort(base[rng.integers(0, base.size, base.size)]) for _ in range(20)]
     samples += [np.sort(np.round(rng.pareto(1.5, n), 1) + 0.1) for n in (10, 25, 300)]
     samples += [np.sort(rng.integers(1, 4, 60).astype(float))]
     for x in samples:
-        assert _power_law_scan(x, 10, convention) == _power_law_scan_reference(x, 10, convention)
+        best, alpha, distance = _power_law_scan(x, 10, convention)
+        ref_best, ref_alpha, ref_distance = _power_law_scan_reference(x, 10, convention)
+        assert best == ref_best
+        assert alpha == pytest.approx(ref_alpha, rel=1e-13, abs=0)
+        assert distance == pytest.approx(ref_distance, rel=1e-13, abs=0)
 
 
 def test_bootstrap_is_reproducible_with_its_seed():

@@ -240,7 +240,9 @@ def _power_law_scan(sorted_x: np.ndarray, min_tail: int,
     """Index of the best cut-off, its alpha and its tail KS distance.
 
     The same arithmetic per table entry as :func:`_power_law_scan_reference`, so the same
-    cut-off and distance bit for bit; 16x faster on the study's quartz traces (2.3 against
+    cut-off, and alpha and distance bit for bit where numpy's logarithms and sums round as the
+    compiled loop does (the 2026-12-20 machine) or within 4e-15 relative where its SIMD kernels
+    do not (an AVX-512 machine, 2026-12-24); 16x faster on the study's quartz traces (2.3 against
     36 ms, 2026-12-20), where the bootstrap scans 500 resamples per mineral."""
     _check_convention(ks_convention)
     candidates, alphas = _power_law_candidates(sorted_x, min_tail)
