@@ -16,7 +16,7 @@ venv: $(VENV)/.installed
 # uv installs the lock on every core (pip, one package at a time, is the fallback where uv cannot
 # be had); neither byte-compiles: compileall does that for all but the packages' own test folders
 # (a third of the files) on $(CORES) processes. Fresh install on the study's 2-core machine
-# (2026-12-24, empty download caches): pip 33 s, uv about 21 s; 2026-12-20: 59.5 s with pip
+# (2026-12-24, empty download caches): pip 33-37 s, uv 23 s; 2026-12-20: 59.5 s with pip
 # compiling. The package's own sources are compiled too, so that a job started with
 # PYTHONDONTWRITEBYTECODE set still finds them compiled.
 UV_INSTALL = $(BIN)/uv pip install --quiet --system-certs --python $(BIN)/python
