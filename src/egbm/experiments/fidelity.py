@@ -642,10 +642,15 @@ KNOB_LABELS = {
 }
 
 
+#: marker per knob in the Pareto figure: with more knobs than the palette has colours, the
+#: marker tells two knobs of one colour apart
+_KNOB_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "p", "*", "h", "d", "H", "8")
+
+
 def pareto_figure(table: pd.DataFrame, out: str | Path, *, tolerance: float = 0.02) -> None:
     """Cost (particle-steps, which the machine's load does not move) against |K_IC error| per
-    specimen: one marker per setting (colour = knob), references as open markers, the Pareto
-    front as a step line, the tolerance line dashed."""
+    specimen: one marker per setting (colour and shape = knob), references as open circles at 0,
+    the Pareto front as a step line, the tolerance line dashed; one legend for all panels."""
     import matplotlib.pyplot as plt
     import seaborn as sns
 
@@ -655,45 +660,64 @@ def pareto_figure(table: pd.DataFrame, out: str | Path, *, tolerance: float = 0.
     specimens = list(dict.fromkeys(table["specimen"]))
     ncols = min(3, len(specimens))
     nrows = math.ceil(len(specimens) / ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(6.0 * ncols + 1.8, 4.8 * nrows),
-                             squeeze=False, sharey=True)
+    spare = nrows * ncols > len(specimens)  # an empty panel holds the legend
+    fig, axes = plt.subplots(nrows, ncols, figsize=(6.0 * ncols + (0 if spare else 3.5),
+                                                    4.8 * nrows), squeeze=False, sharey=True)
     flat = axes.ravel()
-    colours = dict(zip(KNOB_LABELS, sns.color_palette("colorblind", len(KNOB_LABELS)), strict=True))
+    knobs = list(KNOB_LABELS) + [k for k in dict.fromkeys(table["knob"]) if k not in KNOB_LABELS]
+    palette = sns.color_palette("colorblind", len(knobs))
+    colours = dict(zip(knobs, palette, strict=True))
+    markers = {k: _KNOB_MARKERS[i % len(_KNOB_MARKERS)] for i, k in enumerate(knobs)}
+    handles: dict[str, object] = {}
+    runs = table.drop_duplicates("run_id")
+    rate = float(np.median(runs["particle_steps"] / runs["wall_s"])) if len(runs) else math.nan
     for ax, specimen in zip(flat, specimens, strict=False):
         t = table[(table["specimen"] == specimen) & ~table["is_reference"]]
         # one marker per distinct run (the base appears under every knob)
         t = t.drop_duplicates(["knob", "run_id"])
         err = 100 * t["abs_k_ic_rel_err"]
         for knob, g in t.groupby("knob", sort=False):
-            sns.scatterplot(x=g["particle_steps"].to_numpy(float),
-                            y=100 * g["abs_k_ic_rel_err"].to_numpy(float),
-                            color=colours.get(knob), label=KNOB_LABELS.get(knob, knob), s=36,
-                            zorder=3, ax=ax)
+            handles[KNOB_LABELS.get(knob, knob)] = ax.scatter(
+                g["particle_steps"].to_numpy(float), 100 * g["abs_k_ic_rel_err"].to_numpy(float),
+                color=colours[knob], marker=markers[knob], s=90 if markers[knob] == "*" else 36,
+                zorder=3,
+                edgecolors="white", linewidths=0.4)
             for _, r in g.iterrows():
                 ax.annotate(f"{r['value']:g}", (r["particle_steps"], 100 * r["abs_k_ic_rel_err"]),
                             textcoords="offset points", xytext=(4, 3), fontsize=7)
         front = t.drop_duplicates("run_id")
         mask = pareto_front(front["particle_steps"], front["abs_k_ic_rel_err"])
         f = front[mask].sort_values("particle_steps")
-        ax.step(f["particle_steps"], 100 * f["abs_k_ic_rel_err"], where="post", color="k", lw=1,
-                label="Pareto front", zorder=2)
+        (handles["Pareto front"],) = ax.step(f["particle_steps"], 100 * f["abs_k_ic_rel_err"],
+                                             where="post", color="k", lw=1, zorder=2)
         refs = table[(table["specimen"] == specimen) & table["is_reference"]]
-        ax.scatter(refs["particle_steps"], np.zeros(len(refs)), facecolors="none",
-                   edgecolors=[colours.get(k) for k in refs["knob"]], s=60, marker="o",
-                   label="references (error 0)", zorder=3)
-        ax.axhline(100 * tolerance, color="tab:red", ls="--", lw=1,
-                   label=f"{100 * tolerance:g} % tolerance")
+        handles["references (error 0)"] = ax.scatter(
+            refs["particle_steps"], np.zeros(len(refs)), facecolors="none",
+            edgecolors=[colours[k] for k in refs["knob"]], s=60, marker="o", zorder=3)
+        handles[f"{100 * tolerance:g} % tolerance"] = ax.axhline(100 * tolerance, color="tab:red",
+                                                                ls="--", lw=1)
         ax.set_xscale("log")
         ax.set_yscale("symlog", linthresh=1.0)
         ax.set_ylim(bottom=0, top=max(100.0, float(np.nanmax(err)) * 1.5 if len(err) else 100))
-        ax.set_xlabel("cost per run [particle-steps] (wall time = cost / ~1.4e7 per s per core)")
+        ax.set_xlabel("cost per run [particle-steps]"
+                      + (f" (wall time = cost / {rate:.2g} per s, this study's median)"
+                         if np.isfinite(rate) else ""))
         ax.set_title(specimen)
         ax.grid(True, which="both", alpha=0.3)
     for row in axes:
         row[0].set_ylabel("|K_IC error| against the knob's reference [%]")
     for ax in flat[len(specimens):]:  # empty panels of the last row
         ax.set_visible(False)
-    flat[ncols - 1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    labels = list(handles)
+    if spare:
+        holder = flat[len(specimens)]
+        holder.set_visible(True)
+        holder.axis("off")
+        holder.legend([handles[k] for k in labels], labels, fontsize=8, loc="center",
+                      frameon=False)
+    else:
+        flat[ncols - 1].legend([handles[k] for k in labels], labels, fontsize=7,
+                               loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.suptitle("SCB fidelity: run cost against K_IC error, one knob varied at a time")
     fig.tight_layout()
     save_figure(out, fig, dpi=150)
