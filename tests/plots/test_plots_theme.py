@@ -3,6 +3,7 @@
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+import pytest
 from matplotlib.image import imread
 
 from egbm.experiments.fidelity import pareto_figure
@@ -35,13 +36,15 @@ def test_group_comparison_draws_every_specimen(tmp_path):
     assert img.shape[0] > 200 and img[..., :3].std() > 0.05
 
 
-def test_pareto_figure_draws_each_specimen(tmp_path):
+@pytest.mark.parametrize("specimens", [("A", "B"), ("A", "B", "C", "D")])
+def test_pareto_figure_draws_each_specimen(tmp_path, specimens):
+    # two panels: the legend beside them; four: the legend in the empty sixth panel
     rows = []
-    for specimen in ("A", "B"):
+    for specimen in specimens:
         for k, (knob, value) in enumerate([("r_min", 0.18), ("r_min", 0.36), ("rate", 0.01)]):
             rows.append({"specimen": specimen, "knob": knob, "value": value, "run_id": f"{k}",
                          "is_reference": k == 0, "particle_steps": 10.0 ** (9 - k),
-                         "abs_k_ic_rel_err": 0.0 if k == 0 else 0.05 * k})
+                         "abs_k_ic_rel_err": 0.0 if k == 0 else 0.05 * k, "wall_s": 10.0 - k})
     out = tmp_path / "pareto.png"
     pareto_figure(pd.DataFrame(rows), out)
     img = imread(out)

@@ -670,7 +670,8 @@ def pareto_figure(table: pd.DataFrame, out: str | Path, *, tolerance: float = 0.
     markers = {k: _KNOB_MARKERS[i % len(_KNOB_MARKERS)] for i, k in enumerate(knobs)}
     handles: dict[str, object] = {}
     runs = table.drop_duplicates("run_id")
-    rate = float(np.median(runs["particle_steps"] / runs["wall_s"])) if len(runs) else math.nan
+    rate = (float(np.median(runs["particle_steps"] / runs["wall_s"]))
+            if len(runs) and "wall_s" in runs else math.nan)
     for ax, specimen in zip(flat, specimens, strict=False):
         t = table[(table["specimen"] == specimen) & ~table["is_reference"]]
         # one marker per distinct run (the base appears under every knob)
