@@ -90,3 +90,11 @@ def test_near_pairs_holds_every_close_pair_once(spread):
                 assert len(got) == len(i) and not any(a == b for a, b in got)
                 want = {tuple(p) for p in cKDTree(points).query_pairs(cutoff)}
                 assert want <= got
+
+
+def test_near_pairs_of_fewer_than_two_points_is_empty():
+    from egbm.dem.model_file import near_pairs
+
+    for pos in (np.empty((0, 2)), np.zeros((1, 2))):
+        i, j = near_pairs(pos, 1.0)
+        assert i.size == 0 and j.size == 0

@@ -79,7 +79,7 @@ def all_runs():
     return [(s, v) for s in ALL_IDS for v in variants_of(s)]
 
 
-def calibration_path_priority(photo=None, specimen=None):
+def model_build_priority(photo=None, specimen=None):
     """Scheduling priority of a job that a model build waits for, or of a model build
     (egbm.cluster): the calibration's own path (the packing and the thin-section statistics, no
     argument; the calibration specimen's photo or model) first, every other one before the runs."""

@@ -24,7 +24,7 @@ rule segment_photo:
                                       "imaging": config["imaging"]}, sort_keys=True),
         outdir="results/imaging/{photo}",
     threads: 1
-    priority: lambda w: calibration_path_priority(photo=w.photo)
+    priority: lambda w: model_build_priority(photo=w.photo)
     resources:
         mem_mb=4000,
     message:

@@ -37,7 +37,7 @@ rule synth_photo:
     wildcard_constraints:
         photo="|".join(synthetic_photo_names()) or "NONE",
     threads: 1
-    priority: lambda w: calibration_path_priority(photo=w.photo)
+    priority: lambda w: model_build_priority(photo=w.photo)
     message:
         "Generating the stand-in photograph {wildcards.photo}"
     shell:
@@ -63,7 +63,7 @@ if config["thinsection"]["synthetic"]:
         params:
             seed=config["seeds"]["synth_thinsections"],
         threads: 1
-        priority: calibration_path_priority()
+        priority: model_build_priority()
         message:
             "Generating the stand-in thin sections"
         shell:

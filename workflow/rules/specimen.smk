@@ -21,7 +21,7 @@ rule packing:
         cfg=RESOLVED_CONFIG,
         trigger=lambda w: config_slice("particles", "scb", "seeds"),
     threads: 1
-    priority: calibration_path_priority()
+    priority: model_build_priority()
     resources:
         mem_mb=lambda w, attempt: cluster.packing_resources(config, attempt=attempt)["mem_mb"],
         runtime=lambda w, attempt: cluster.packing_resources(config, attempt=attempt)["runtime"],
@@ -62,7 +62,7 @@ rule build_egbm:
         rot=lambda w: image_row(w)["rotation_deg"],
         seed=lambda w: specimen_seed("dfn", w.specimen),
     threads: 1
-    priority: lambda w: calibration_path_priority(specimen=w.specimen)
+    priority: lambda w: model_build_priority(specimen=w.specimen)
     resources:
         mem_mb=lambda w, attempt: cluster.packing_resources(config, attempt=attempt)["mem_mb"],
         runtime=lambda w, attempt: cluster.packing_resources(config, attempt=attempt)["runtime"],
@@ -108,7 +108,7 @@ rule build_vgbm:
         from_map="--composition-from-grain-map" if GRAIN_SIZES_FROM == "thinsections" else "",
         seed=lambda w: specimen_seed("voronoi", w.specimen),
     threads: 1
-    priority: lambda w: calibration_path_priority(specimen=w.specimen)
+    priority: lambda w: model_build_priority(specimen=w.specimen)
     resources:
         mem_mb=lambda w, attempt: cluster.packing_resources(config, attempt=attempt)["mem_mb"],
         runtime=lambda w, attempt: cluster.packing_resources(config, attempt=attempt)["runtime"],

@@ -23,7 +23,7 @@ rule thinsection_stats:
         trigger=lambda w: json.dumps({"thinsection": config["thinsection"],
                                       "seed": config["seeds"]["bootstrap"]}, sort_keys=True),
     threads: 1
-    priority: calibration_path_priority()
+    priority: model_build_priority()
     message:
         "Fitting the thin-section microcrack statistics"
     shell:
